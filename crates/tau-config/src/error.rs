@@ -1,0 +1,169 @@
+//! Configuration errors that say what is wrong, where (file, line, column, key) and what is allowed.
+//!
+//! Not here: the schema (`raw.rs`) or the checks (`lower.rs`).
+
+use std::fmt;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use toml::de::{DeTable, DeValue};
+
+/// A rejected configuration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConfigError {
+    /// The file (or a name for in-memory text).
+    pub file: PathBuf,
+    /// 1-based line and column of the offending key or value, when known.
+    pub position: Option<(usize, usize)>,
+    /// Dotted key path, e.g. `geometry.chain[2].elbow.length_m` (chains numbered from 1, as in the thesis).
+    pub key: String,
+    /// What is wrong and what is allowed.
+    pub message: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file.display())?;
+        if let Some((line, column)) = self.position {
+            write!(f, ":{line}:{column}")?;
+        }
+        if self.key.is_empty() {
+            write!(f, ": {}", self.message)
+        } else {
+            write!(f, ": `{}`: {}", self.key, self.message)
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// Maps between byte offsets, key paths and line numbers of one TOML document.
+pub(crate) struct SourceMap<'a> {
+    file: &'a Path,
+    text: &'a str,
+    root: Option<DeTable<'a>>,
+}
+
+/// One step of a key path.
+enum Step<'p> {
+    Key(&'p str),
+    /// 0-based array index.
+    Index(usize),
+}
+
+/// Splits `a.b[2].c` into steps; indices in paths are 1-based (as printed), converted to 0-based here.
+fn steps(path: &str) -> Vec<Step<'_>> {
+    let mut out = Vec::new();
+    for part in path.split('.') {
+        let (name, rest) = part.split_once('[').unwrap_or((part, ""));
+        if !name.is_empty() {
+            out.push(Step::Key(name));
+        }
+        for idx in rest.split('[') {
+            if let Ok(i) = idx.trim_end_matches(']').parse::<usize>() {
+                out.push(Step::Index(i.saturating_sub(1)));
+            }
+        }
+    }
+    out
+}
+
+impl<'a> SourceMap<'a> {
+    pub(crate) fn new(file: &'a Path, text: &'a str) -> SourceMap<'a> {
+        let root = DeTable::parse(text).ok().map(|t| t.into_inner());
+        SourceMap { file, text, root }
+    }
+
+    /// 1-based (line, column) of a byte offset.
+    pub(crate) fn line_col(&self, offset: usize) -> (usize, usize) {
+        let before = &self.text[..offset.min(self.text.len())];
+        let line = before.matches('\n').count() + 1;
+        let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+        (line, column)
+    }
+
+    /// Span of the value at `path` (or of its nearest existing parent key).
+    pub(crate) fn span_of(&self, path: &str) -> Option<Range<usize>> {
+        let mut table = self.root.as_ref()?;
+        let mut span = None;
+        let mut value: Option<&DeValue<'_>> = None;
+        for step in steps(path) {
+            match step {
+                Step::Key(k) => {
+                    let t = match value {
+                        None => table,
+                        Some(v) => v.as_table()?,
+                    };
+                    let Some((key, v)) = t.iter().find(|(key, _)| key.get_ref().as_ref() == k) else { break };
+                    span = Some(key.span());
+                    table = t;
+                    value = Some(v.get_ref());
+                }
+                Step::Index(i) => {
+                    let Some(arr) = value.and_then(|v| v.as_array()) else { break };
+                    let Some(item) = arr.get(i) else { break };
+                    span = Some(item.span());
+                    value = Some(item.get_ref());
+                }
+            }
+        }
+        let _ = table;
+        span
+    }
+
+    /// Key path at a byte offset (for errors reported by the TOML parser with a span only): the innermost key
+    /// whose key or scalar value contains the offset, searched over the whole document.
+    pub(crate) fn key_at(&self, offset: usize) -> String {
+        fn walk(v: &DeValue<'_>, offset: usize, path: &str, best: &mut Option<(usize, String)>) {
+            if let Some(t) = v.as_table() {
+                for (key, value) in t.iter() {
+                    let here =
+                        if path.is_empty() { key.get_ref().to_string() } else { format!("{path}.{}", key.get_ref()) };
+                    let (ks, vs) = (key.span(), value.span());
+                    let scalar = value.get_ref().as_table().is_none() && value.get_ref().as_array().is_none();
+                    if ks.contains(&offset)
+                        || (scalar && vs.contains(&offset))
+                        || (vs.contains(&offset) && value.get_ref().as_array().is_some())
+                    {
+                        let depth = here.len();
+                        if best.as_ref().is_none_or(|(d, _)| depth >= *d) {
+                            *best = Some((depth, here.clone()));
+                        }
+                    }
+                    walk(value.get_ref(), offset, &here, best);
+                }
+            } else if let Some(a) = v.as_array() {
+                for (i, item) in a.iter().enumerate() {
+                    walk(item.get_ref(), offset, &format!("{path}[{}]", i + 1), best);
+                }
+            }
+        }
+        let mut best = None;
+        if let Some(root) = &self.root {
+            let root = DeValue::Table(root.clone());
+            walk(&root, offset, "", &mut best);
+        }
+        best.map(|(_, p)| p).unwrap_or_default()
+    }
+
+    /// An error at `path`, with the line of that key.
+    pub(crate) fn error(&self, path: &str, message: impl Into<String>) -> ConfigError {
+        ConfigError {
+            file: self.file.to_path_buf(),
+            position: self.span_of(path).map(|s| self.line_col(s.start)),
+            key: path.to_string(),
+            message: message.into(),
+        }
+    }
+
+    /// An error reported by the TOML parser or deserializer.
+    pub(crate) fn toml_error(&self, e: &toml::de::Error) -> ConfigError {
+        let span = e.span();
+        ConfigError {
+            file: self.file.to_path_buf(),
+            position: span.as_ref().map(|s| self.line_col(s.start)),
+            key: span.map(|s| self.key_at(s.start)).unwrap_or_default(),
+            message: e.message().trim().to_string(),
+        }
+    }
+}

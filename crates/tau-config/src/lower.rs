@@ -1,0 +1,182 @@
+//! Raw configuration → validated domain types. Every check names the key it rejects and what is allowed.
+//!
+//! Not here: parsing (serde does it, `raw.rs` is the schema) or file I/O (`lib.rs`).
+
+use nalgebra::{Unit, Vector3};
+use tau_kinematics::{
+    Chain, ElbowBranch, ElbowLink, Geometry, Joints, Kinematics, Link, Pose, Rod, SolverSettings, Workspace,
+};
+
+use crate::ConfigError;
+use crate::error::SourceMap;
+use crate::raw::{RawBranch, RawChain, RawConfig, RawKinematics};
+
+type Result<T> = std::result::Result<T, ConfigError>;
+
+struct Lower<'a> {
+    map: &'a SourceMap<'a>,
+}
+
+impl Lower<'_> {
+    fn finite(&self, key: &str, v: f64) -> Result<f64> {
+        if v.is_finite() { Ok(v) } else { Err(self.map.error(key, "must be a finite number")) }
+    }
+
+    fn vec3(&self, key: &str, v: [f64; 3]) -> Result<Vector3<f64>> {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(Vector3::from(v))
+        } else {
+            Err(self.map.error(key, "all three components must be finite numbers"))
+        }
+    }
+
+    fn positive(&self, key: &str, v: f64) -> Result<f64> {
+        if v > 0.0 && v.is_finite() {
+            Ok(v)
+        } else {
+            Err(self.map.error(key, format!("must be a positive finite number, got {v}")))
+        }
+    }
+
+    /// A unit vector; within 1e-6 of unit length it is normalised, else rejected.
+    fn unit(&self, key: &str, v: [f64; 3]) -> Result<Unit<Vector3<f64>>> {
+        let v = self.vec3(key, v)?;
+        let n = v.norm();
+        if (n - 1.0).abs() > 1e-6 {
+            return Err(self
+                .map
+                .error(key, format!("must be a unit vector (its length is {n:.6}); divide it by its length")));
+        }
+        Ok(Unit::new_normalize(v))
+    }
+
+    fn chain(&self, k: usize, raw: &RawChain) -> Result<Chain> {
+        let at = |key: &str| format!("geometry.chain[{}].{key}", k + 1);
+        let link = match (&raw.elbow, &raw.rod) {
+            (Some(e), None) => {
+                let length_m = self.positive(&at("elbow.length_m"), e.length_m)?;
+                let offset_m = self.finite(&at("elbow.offset_m"), e.offset_m)?;
+                if offset_m.abs() >= length_m {
+                    return Err(self.map.error(
+                        &at("elbow.offset_m"),
+                        format!("|offset_m| must be less than length_m ({length_m} m), got {offset_m}"),
+                    ));
+                }
+                Link::Elbow(ElbowLink {
+                    elbow_in_arm_m: self.vec3(&at("elbow.elbow_in_arm_m"), e.elbow_in_arm_m)?,
+                    axis_in_arm: self.unit(&at("elbow.axis_in_arm"), e.axis_in_arm)?,
+                    s_in_platform_m: self.vec3(&at("elbow.s_in_platform_m"), e.s_in_platform_m)?,
+                    length_m,
+                    offset_m,
+                    branch: match e.branch {
+                        RawBranch::Positive => ElbowBranch::Positive,
+                        RawBranch::Negative => ElbowBranch::Negative,
+                    },
+                })
+            }
+            (None, Some(rods)) if rods.len() == 2 => {
+                let rod = |i: usize| -> Result<Rod> {
+                    let r = &rods[i];
+                    let at = |key: &str| format!("geometry.chain[{}].rod[{}].{key}", k + 1, i + 1);
+                    Ok(Rod {
+                        u_in_arm_m: self.vec3(&at("u_in_arm_m"), r.u_in_arm_m)?,
+                        s_in_platform_m: self.vec3(&at("s_in_platform_m"), r.s_in_platform_m)?,
+                        length_m: self.positive(&at("length_m"), r.length_m)?,
+                    })
+                };
+                Link::TwoRods([rod(0)?, rod(1)?])
+            }
+            (None, Some(rods)) => {
+                return Err(self
+                    .map
+                    .error(&at("rod"), format!("a chain needs exactly 2 rods (two constraints), got {}", rods.len())));
+            }
+            (Some(_), Some(_)) => {
+                return Err(self.map.error(&at("rod"), "give either `elbow` or two `rod`s, not both"));
+            }
+            (None, None) => {
+                return Err(self.map.error(
+                    &format!("geometry.chain[{}]", k + 1),
+                    "the chain has no passive link: add a [geometry.chain.elbow] table or two [[geometry.chain.rod]]",
+                ));
+            }
+        };
+        Ok(Chain {
+            pivot_z_m: self.finite(&at("pivot_z_m"), raw.pivot_z_m)?,
+            pivot_in_revolving_m: self.vec3(&at("pivot_in_revolving_m"), raw.pivot_in_revolving_m)?,
+            arm_axis_in_revolving: self.unit(&at("arm_axis_in_revolving"), raw.arm_axis_in_revolving)?,
+            link,
+        })
+    }
+
+    fn solver(&self, raw: &RawKinematics) -> Result<SolverSettings> {
+        let count = |key: &str, v: u32, max: u32| {
+            if (1..=max).contains(&v) {
+                Ok(v)
+            } else {
+                Err(self.map.error(&format!("kinematics.{key}"), format!("must be between 1 and {max}, got {v}")))
+            }
+        };
+        let pos = |key: &str, v: f64| self.positive(&format!("kinematics.{key}"), v);
+        let warn = raw.singularity_warn_ratio;
+        let refuse = raw.singularity_refuse_ratio;
+        if !(0.0..1.0).contains(&refuse) {
+            return Err(self
+                .map
+                .error("kinematics.singularity_refuse_ratio", format!("must be in [0, 1), got {refuse}")));
+        }
+        if !(refuse..1.0).contains(&warn) {
+            return Err(self.map.error(
+                "kinematics.singularity_warn_ratio",
+                format!("must be in [singularity_refuse_ratio = {refuse}, 1), got {warn}"),
+            ));
+        }
+        Ok(SolverSettings {
+            fk_max_iterations: count("fk_max_iterations", raw.fk_max_iterations, 100)?,
+            fk_tolerance_m: pos("fk_tolerance_m", raw.fk_tolerance_m)?,
+            fk_max_step_m: pos("fk_max_step_m", raw.fk_max_step_m)?,
+            fk_max_step_rad: pos("fk_max_step_rad", raw.fk_max_step_rad)?,
+            ik_max_iterations: count("ik_max_iterations", raw.ik_max_iterations, 100)?,
+            ik_tolerance_m: pos("ik_tolerance_m", raw.ik_tolerance_m)?,
+            characteristic_length_m: pos("characteristic_length_m", raw.characteristic_length_m)?,
+            singularity_warn_ratio: warn,
+            singularity_refuse_ratio: refuse,
+            assembly_tolerance_rad: pos("assembly_tolerance_rad", raw.assembly_tolerance_rad)?,
+        })
+    }
+}
+
+/// Validates a parsed configuration into the kinematic model.
+pub(crate) fn lower(map: &SourceMap<'_>, raw: &RawConfig) -> Result<Kinematics> {
+    let l = Lower { map };
+    let g = &raw.geometry;
+    if g.chain.len() != 3 {
+        return Err(map.error(
+            "geometry.chain",
+            format!("the TAU has exactly 3 chains ([[geometry.chain]] tables), got {}", g.chain.len()),
+        ));
+    }
+    let chains = [l.chain(0, &g.chain[0])?, l.chain(1, &g.chain[1])?, l.chain(2, &g.chain[2])?];
+    let half = l.vec3("workspace.half_extent_m", raw.workspace.half_extent_m)?;
+    if half.iter().any(|h| *h <= 0.0) {
+        return Err(map.error("workspace.half_extent_m", "every half extent must be positive"));
+    }
+    let geometry = Geometry {
+        chains,
+        tcp_in_platform_m: l.vec3("geometry.tcp_in_platform_m", g.tcp_in_platform_m)?,
+        home: Pose::from_rpy(
+            l.vec3("geometry.home.tcp_position_m", g.home.tcp_position_m)?,
+            l.vec3("geometry.home.rpy_rad", g.home.rpy_rad)?,
+        ),
+        workspace: Workspace { center_m: l.vec3("workspace.center_m", raw.workspace.center_m)?, half_extent_m: half },
+        solver: l.solver(&raw.kinematics)?,
+    };
+    let hint = g.home_joints_hint_deg.map(|d| Joints::from(d).map(f64::to_radians));
+    Kinematics::with_home_hint(geometry, hint).map_err(|e| {
+        if e.location.starts_with("geometry.home") {
+            map.error("geometry.home.tcp_position_m", e.message)
+        } else {
+            map.error("geometry", format!("{}: {}", e.location, e.message))
+        }
+    })
+}

@@ -1,0 +1,154 @@
+//! The configuration file's schema as plain serde types: what `config/tau.toml` may contain, key by key.
+//! Unknown keys are rejected. Units are SI and part of every key's name.
+//!
+//! Not here: checks of values (ranges, unit vectors, counts): see `lower.rs`.
+
+use serde::Deserialize;
+use tau_kinematics::SolverSettings;
+
+/// The whole file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawConfig {
+    /// Device geometry.
+    pub geometry: RawGeometry,
+    /// The workspace box.
+    pub workspace: RawWorkspace,
+    /// Solver bounds and singularity thresholds.
+    #[serde(default)]
+    pub kinematics: RawKinematics,
+}
+
+/// `[geometry]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawGeometry {
+    /// TCP in the platform frame (m).
+    pub tcp_in_platform_m: [f64; 3],
+    /// The operating point.
+    pub home: RawHome,
+    /// Joint angles at the operating point (deg), needed only for chains without a closed-form inverse.
+    pub home_joints_hint_deg: Option<[f64; 6]>,
+    /// `[[geometry.chain]]`, exactly three.
+    pub chain: Vec<RawChain>,
+}
+
+/// `[geometry.home]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawHome {
+    /// TCP position (m).
+    pub tcp_position_m: [f64; 3],
+    /// Roll, pitch, yaw (rad).
+    pub rpy_rad: [f64; 3],
+}
+
+/// `[[geometry.chain]]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawChain {
+    /// Arm pivot height (m).
+    pub pivot_z_m: f64,
+    /// Arm pivot offset in the revolving frame (m).
+    pub pivot_in_revolving_m: [f64; 3],
+    /// Arm joint axis in the revolving frame (unit vector).
+    pub arm_axis_in_revolving: [f64; 3],
+    /// Passive elbow link (give this or two `rod`s).
+    pub elbow: Option<RawElbow>,
+    /// Two rods (give these or `elbow`).
+    pub rod: Option<Vec<RawRod>>,
+}
+
+/// Elbow assembly branch.
+#[derive(Debug, Deserialize, Clone, Copy)]
+#[serde(rename_all = "lowercase")]
+pub enum RawBranch {
+    /// φ > 0.
+    Positive,
+    /// φ < 0.
+    Negative,
+}
+
+/// `[geometry.chain.elbow]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawElbow {
+    /// Elbow centre in the upper-arm frame (m).
+    pub elbow_in_arm_m: [f64; 3],
+    /// Elbow axis in the upper-arm frame (unit vector).
+    pub axis_in_arm: [f64; 3],
+    /// Spherical joint in the platform frame (m).
+    pub s_in_platform_m: [f64; 3],
+    /// Elbow centre to spherical joint centre (m).
+    pub length_m: f64,
+    /// Lateral offset along the elbow axis (m).
+    pub offset_m: f64,
+    /// Assembly branch.
+    pub branch: RawBranch,
+}
+
+/// `[[geometry.chain.rod]]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawRod {
+    /// Joint centre on the upper arm (m).
+    pub u_in_arm_m: [f64; 3],
+    /// Spherical joint in the platform frame (m).
+    pub s_in_platform_m: [f64; 3],
+    /// Rod length (m).
+    pub length_m: f64,
+}
+
+/// `[workspace]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawWorkspace {
+    /// Box centre (m).
+    pub center_m: [f64; 3],
+    /// Half edge lengths (m).
+    pub half_extent_m: [f64; 3],
+}
+
+/// `[kinematics]`; every key optional, defaults from [`SolverSettings::default`].
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawKinematics {
+    /// See [`SolverSettings::fk_max_iterations`].
+    pub fk_max_iterations: u32,
+    /// See [`SolverSettings::fk_tolerance_m`].
+    pub fk_tolerance_m: f64,
+    /// See [`SolverSettings::fk_max_step_m`].
+    pub fk_max_step_m: f64,
+    /// See [`SolverSettings::fk_max_step_rad`].
+    pub fk_max_step_rad: f64,
+    /// See [`SolverSettings::ik_max_iterations`].
+    pub ik_max_iterations: u32,
+    /// See [`SolverSettings::ik_tolerance_m`].
+    pub ik_tolerance_m: f64,
+    /// See [`SolverSettings::characteristic_length_m`].
+    pub characteristic_length_m: f64,
+    /// See [`SolverSettings::singularity_warn_ratio`].
+    pub singularity_warn_ratio: f64,
+    /// See [`SolverSettings::singularity_refuse_ratio`].
+    pub singularity_refuse_ratio: f64,
+    /// See [`SolverSettings::assembly_tolerance_rad`].
+    pub assembly_tolerance_rad: f64,
+}
+
+impl Default for RawKinematics {
+    fn default() -> Self {
+        let s = SolverSettings::default();
+        RawKinematics {
+            fk_max_iterations: s.fk_max_iterations,
+            fk_tolerance_m: s.fk_tolerance_m,
+            fk_max_step_m: s.fk_max_step_m,
+            fk_max_step_rad: s.fk_max_step_rad,
+            ik_max_iterations: s.ik_max_iterations,
+            ik_tolerance_m: s.ik_tolerance_m,
+            characteristic_length_m: s.characteristic_length_m,
+            singularity_warn_ratio: s.singularity_warn_ratio,
+            singularity_refuse_ratio: s.singularity_refuse_ratio,
+            assembly_tolerance_rad: s.assembly_tolerance_rad,
+        }
+    }
+}

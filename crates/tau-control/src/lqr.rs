@@ -1,0 +1,194 @@
+//! Discrete LQR gains from the DARE, plain (`u = −K x`) and with integral action on chosen outputs
+//! (thesis eq. 14-17).
+//!
+//! Not here: the runtime control law that applies the gains each cycle (allocation-free, fixed size);
+//! it lives in the loop-facing code and consumes [`LqiDesign::l`] and [`LqiDesign::l_i`].
+
+use nalgebra::{Complex, DMatrix};
+
+use crate::ControlError;
+use crate::check;
+use crate::dare::{self, DareOptions};
+
+/// A discrete LQR design for `x_{t+1} = A x_t + B u_t` with the law `u_t = −K x_t`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Lqr {
+    /// Gain `K = (R + BᵀPB)⁻¹ BᵀPA` (m×n); the law is `u = −K x`.
+    pub k: DMatrix<f64>,
+    /// Stabilizing DARE solution (n×n, symmetric positive semidefinite).
+    pub p: DMatrix<f64>,
+    /// Relative DARE residual of `p`, see [`dare_residual_rel`](crate::dare_residual_rel).
+    pub residual_rel: f64,
+    /// Eigenvalues of `A − BK`, by decreasing magnitude.
+    pub closed_loop_eigenvalues: Vec<Complex<f64>>,
+    /// `max |λ(A − BK)|`, strictly below 1.
+    pub spectral_radius: f64,
+    /// SDA doubling steps used.
+    pub iterations: usize,
+    /// Newton refinement steps kept after SDA (see [`solve_dare`](crate::solve_dare)).
+    pub refinement_steps: usize,
+}
+
+/// Discrete LQR with [`DareOptions::default`]: minimizes `Σ xᵀQx + uᵀRu` over `u = −K x`.
+///
+/// # Errors
+/// As [`dlqr_with`].
+pub fn dlqr(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatrix<f64>) -> Result<Lqr, ControlError> {
+    dlqr_with(a, b, q, r, &DareOptions::default())
+}
+
+/// Discrete LQR with explicit DARE options.
+///
+/// Solves the DARE with [`solve_dare`](crate::solve_dare), then `K = (R + BᵀPB)⁻¹ BᵀPA` by a Cholesky
+/// solve, and checks the closed loop `A − BK`.
+///
+/// # Errors
+/// Every error of [`solve_dare`](crate::solve_dare); [`ControlError::SingularSolve`] if `R + BᵀPB` is not
+/// positive definite; [`ControlError::ClosedLoopUnstable`] if rounding left `ρ(A − BK) ≥ 1`.
+pub fn dlqr_with(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    opts: &DareOptions,
+) -> Result<Lqr, ControlError> {
+    let solution = dare::solve_dare(a, b, q, r, opts)?;
+    let (k, _) = dare::riccati_gain(a, b, &check::symmetrize(r), &solution.p)?;
+    let closed_loop = a - b * &k;
+    let closed_loop_eigenvalues =
+        check::eigenvalues(&closed_loop, "QR eigenvalue iteration on A − BK did not converge")?;
+    let spectral_radius = closed_loop_eigenvalues.iter().map(|z| z.norm()).fold(0.0, f64::max);
+    if spectral_radius >= 1.0 {
+        return Err(ControlError::ClosedLoopUnstable { spectral_radius });
+    }
+    Ok(Lqr {
+        k,
+        p: solution.p,
+        residual_rel: solution.residual_rel,
+        closed_loop_eigenvalues,
+        spectral_radius,
+        iterations: solution.iterations,
+        refinement_steps: solution.refinement_steps,
+    })
+}
+
+/// A discrete LQR design with integral action (thesis eq. 14-17).
+///
+/// Plant `x_{t+1} = Φ x_t + Γ u_t`, integral state `i_{t+1} = i_t + h (r_t − C_q x_t)`, law
+/// `u_t = −L x_t − l_i i_t`. See [`design_lqi`] for the sign convention.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LqiDesign {
+    /// State-feedback gain `L` (m×n).
+    pub l: DMatrix<f64>,
+    /// Integral gain `l_i` (m×p).
+    pub l_i: DMatrix<f64>,
+    /// Stabilizing DARE solution of the augmented problem ((n+p)×(n+p)).
+    pub p_riccati: DMatrix<f64>,
+    /// Eigenvalues of `A_aug − B_aug [L, l_i]`, by decreasing magnitude.
+    pub closed_loop_eigenvalues: Vec<Complex<f64>>,
+    /// `max |λ|` of the closed loop, strictly below 1.
+    pub spectral_radius: f64,
+    /// Relative DARE residual of `p_riccati`, see [`dare_residual_rel`](crate::dare_residual_rel).
+    pub residual_rel: f64,
+    /// SDA doubling steps used.
+    pub iterations: usize,
+    /// Newton refinement steps kept after SDA (see [`solve_dare`](crate::solve_dare)).
+    pub refinement_steps: usize,
+    /// Augmented transition `A_aug = [[Φ, 0], [−h C_q, I]]` ((n+p)×(n+p)).
+    pub phi_aug: DMatrix<f64>,
+    /// Augmented input matrix `B_aug = [[Γ], [0]]` ((n+p)×m).
+    pub gamma_aug: DMatrix<f64>,
+    /// Sampling period `h` in seconds used for the integrator.
+    pub period_s: f64,
+}
+
+/// LQR with integral action with [`DareOptions::default`]; see [`design_lqi_with`].
+///
+/// # Errors
+/// As [`design_lqi_with`].
+pub fn design_lqi(
+    phi: &DMatrix<f64>,
+    gamma: &DMatrix<f64>,
+    c_q: &DMatrix<f64>,
+    period_s: f64,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+) -> Result<LqiDesign, ControlError> {
+    design_lqi_with(phi, gamma, c_q, period_s, q, r, &DareOptions::default())
+}
+
+/// Designs `u = −L x − l_i i` for the sampled plant `x_{t+1} = Φ x_t + Γ u_t` with integral action on
+/// the outputs `C_q x` (thesis eq. 14-17).
+///
+/// * `phi` (n×n), `gamma` (n×m): the ZOH plant, e.g. from [`zoh`](crate::zoh).
+/// * `c_q` (p×n): selects the tracked outputs; for the TAU, `[0₆ I₆]` picks the joint angles out of
+///   `x = [q̇1..q̇6, q1..q6]`.
+/// * `period_s`: the sampling period `h` of the integrator.
+/// * `q` ((n+p)×(n+p)): weight of the augmented state `[x; i]`; the thesis uses
+///   `blockdiag(I₆, 10⁶·I₆, 10⁸·I₆)`. `r` (m×m): input weight, the thesis uses `I₆`.
+///
+/// **Sign convention.** The integral state accumulates the tracking error,
+/// `i_{t+1} = i_t + h (r_t − C_q x_t)` (rad·s for joint angles), and the law is
+/// `u_t = −L x_t − l_i i_t`. The design is the DARE/LQR of the augmented regulator
+///
+/// ```text
+/// [x; i]_{t+1} = A_aug [x; i]_t + B_aug u_t,   A_aug = [[Φ, 0], [−h C_q, I]],   B_aug = [[Γ], [0]]
+/// ```
+///
+/// (the reference enters as the disturbance `[0; h r_t]`), with `[L, l_i] = K_aug`. Because `i` grows
+/// when the output lags the reference, `l_i` acts with the opposite sign to the position part of `L`:
+/// for the TAU its diagonal is negative, so a positive error pushes the torque positive. With any
+/// constant reference the closed loop settles where `C_q x = r` (zero steady-state error).
+///
+/// # Errors
+/// [`ControlError::InvalidPeriod`]; shape/finiteness errors (`Φ` n×n, `Γ` n×m, `C_q` p×n, `Q`
+/// (n+p)×(n+p), `R` m×m); every error of [`dlqr_with`] for the augmented system, e.g.
+/// [`ControlError::NotStabilizable`] if the tracked outputs cannot be held (more outputs than inputs,
+/// or a transmission zero at 1).
+pub fn design_lqi_with(
+    phi: &DMatrix<f64>,
+    gamma: &DMatrix<f64>,
+    c_q: &DMatrix<f64>,
+    period_s: f64,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    opts: &DareOptions,
+) -> Result<LqiDesign, ControlError> {
+    if !(period_s.is_finite() && period_s > 0.0) {
+        return Err(ControlError::InvalidPeriod { period_s });
+    }
+    let n = check::square(phi, "Φ")?;
+    check::non_empty(gamma, "Γ")?;
+    check::shape(gamma, "Γ", n, gamma.ncols(), "one row per state of Φ")?;
+    let m = gamma.ncols();
+    check::non_empty(c_q, "C_q")?;
+    check::shape(c_q, "C_q", c_q.nrows(), n, "one column per state of Φ")?;
+    let p = c_q.nrows();
+    check::shape(q, "Q", n + p, n + p, "one row and column per augmented state [x; i] (n + p)")?;
+    check::shape(r, "R", m, m, "one row and column per input (column of Γ)")?;
+    for (mat, name) in [(phi, "Φ"), (gamma, "Γ"), (c_q, "C_q")] {
+        check::finite(mat, name)?;
+    }
+
+    let mut phi_aug = DMatrix::<f64>::zeros(n + p, n + p);
+    phi_aug.view_mut((0, 0), (n, n)).copy_from(phi);
+    phi_aug.view_mut((n, 0), (p, n)).copy_from(&(c_q * -period_s));
+    phi_aug.view_mut((n, n), (p, p)).fill_with_identity();
+    let mut gamma_aug = DMatrix::<f64>::zeros(n + p, m);
+    gamma_aug.view_mut((0, 0), (n, m)).copy_from(gamma);
+
+    let lqr = dlqr_with(&phi_aug, &gamma_aug, q, r, opts)?;
+    Ok(LqiDesign {
+        l: lqr.k.view((0, 0), (m, n)).into_owned(),
+        l_i: lqr.k.view((0, n), (m, p)).into_owned(),
+        p_riccati: lqr.p,
+        closed_loop_eigenvalues: lqr.closed_loop_eigenvalues,
+        spectral_radius: lqr.spectral_radius,
+        residual_rel: lqr.residual_rel,
+        iterations: lqr.iterations,
+        refinement_steps: lqr.refinement_steps,
+        phi_aug,
+        gamma_aug,
+        period_s,
+    })
+}

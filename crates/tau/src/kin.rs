@@ -1,0 +1,230 @@
+//! `tau kin`: forward and inverse kinematics at the command line, and the workspace scan with its plot.
+//!
+//! Not here: the kinematics itself (`tau-kinematics`); this file parses arguments and formats results.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Subcommand;
+use nalgebra::Vector3;
+use serde_json::json;
+use tau_kinematics::{Joints, Kinematics, Pose};
+use tau_plot::HeatMap;
+
+use crate::{ConfigArg, Failure, print_json};
+
+/// `tau kin …`
+#[derive(Subcommand)]
+pub enum KinCommand {
+    /// Forward kinematics: six joint angles → TCP pose (cold start at the operating point).
+    Fk {
+        /// Joint angles q1..q6 in degrees, comma-separated (thesis order: 1, 3, 5 column; 2, 4, 6 arm).
+        #[arg(long, value_delimiter = ',', num_args = 1, allow_hyphen_values = true, required = true)]
+        joints_deg: Vec<f64>,
+        #[command(flatten)]
+        config: ConfigArg,
+    },
+    /// Inverse kinematics: TCP pose → six joint angles.
+    Ik {
+        /// TCP position x,y,z in metres (world frame).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true, required = true)]
+        position_m: Vec<f64>,
+        /// Roll, pitch, yaw in radians (R = Rz(yaw) Ry(pitch) Rx(roll)).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_value = "0,0,0")]
+        rpy_rad: Vec<f64>,
+        #[command(flatten)]
+        config: ConfigArg,
+    },
+    /// Scans the workspace cube and a band around it: reachability and condition number, plotted on slices.
+    Workspace {
+        /// Grid step (mm).
+        #[arg(long, default_value_t = 5.0)]
+        step_mm: f64,
+        /// Width of the band scanned around the cube (mm).
+        #[arg(long, default_value_t = 10.0)]
+        band_mm: f64,
+        /// Platform orientation of the scan: roll, pitch, yaw (rad).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_value = "0,0,0")]
+        rpy_rad: Vec<f64>,
+        /// Output SVG file.
+        #[arg(long, value_name = "FILE.svg")]
+        out: PathBuf,
+        #[command(flatten)]
+        config: ConfigArg,
+    },
+}
+
+fn three(name: &str, v: &[f64]) -> Result<Vector3<f64>, Failure> {
+    match v {
+        [a, b, c] if v.iter().all(|x| x.is_finite()) => Ok(Vector3::new(*a, *b, *c)),
+        _ => Err(Failure::Input(format!("--{name} takes three finite comma-separated numbers, got {}", v.len()))),
+    }
+}
+
+/// Runs one `tau kin` subcommand.
+pub fn run(cmd: KinCommand) -> Result<(), Failure> {
+    match cmd {
+        KinCommand::Fk { joints_deg, config } => {
+            if joints_deg.len() != 6 || !joints_deg.iter().all(|x| x.is_finite()) {
+                return Err(Failure::Input(format!(
+                    "--joints-deg takes six finite comma-separated angles (deg), got {}",
+                    joints_deg.len()
+                )));
+            }
+            let kin = config.load()?.kinematics;
+            let q = Joints::from_iterator(joints_deg.iter().map(|d| d.to_radians()));
+            let fk = kin.forward(&q, &kin.geometry().home).map_err(|e| Failure::Input(e.to_string()))?;
+            let p = fk.tcp.position_m;
+            let rpy = fk.tcp.rpy_rad();
+            print_json(&json!({
+                "position_m": [p.x, p.y, p.z],
+                "rpy_rad": [rpy.x, rpy.y, rpy.z],
+                "iterations": fk.iterations,
+                "residual": fk.residual_m,
+                "condition": fk.condition(kin.geometry().solver.characteristic_length_m),
+                "position_mm": [p.x * 1e3, p.y * 1e3, p.z * 1e3],
+                "rpy_deg": [rpy.x.to_degrees(), rpy.y.to_degrees(), rpy.z.to_degrees()],
+                "parallel_ratio": fk.parallel_ratio,
+                "serial_ratio": fk.serial_ratio,
+                "near_singular": fk.near_singular,
+            }))
+        }
+        KinCommand::Ik { position_m, rpy_rad, config } => {
+            let pose = Pose::from_rpy(three("position-m", &position_m)?, three("rpy-rad", &rpy_rad)?);
+            let kin = config.load()?.kinematics;
+            let q = kin.inverse(&pose, &kin.home_joints()).map_err(|e| Failure::Input(e.to_string()))?;
+            print_json(&json!({
+                "joints_rad": q.as_slice(),
+                "joints_deg": q.map(f64::to_degrees).as_slice(),
+            }))
+        }
+        KinCommand::Workspace { step_mm, band_mm, rpy_rad, out, config } => {
+            if !(step_mm > 0.0 && step_mm.is_finite() && band_mm >= 0.0 && band_mm.is_finite()) {
+                return Err(Failure::Input("--step-mm must be positive and --band-mm non-negative".into()));
+            }
+            let rpy = three("rpy-rad", &rpy_rad)?;
+            let kin = config.load()?.kinematics;
+            let report = scan(&kin, step_mm * 1e-3, band_mm * 1e-3, rpy);
+            std::fs::write(&out, &report.svg).with_context(|| format!("cannot write {}", out.display()))?;
+            print_json(&report.summary(&out))
+        }
+    }
+}
+
+/// Condition number at a pose, or `None` if unreachable or refused by FK.
+fn condition_at(kin: &Kinematics, pose: &Pose) -> Option<f64> {
+    let q = kin.inverse(pose, &kin.home_joints()).ok()?;
+    let fk = kin.forward(&q, &kin.geometry().home).ok()?;
+    ((fk.tcp.position_m - pose.position_m).amax() < 1e-9)
+        .then(|| fk.condition(kin.geometry().solver.characteristic_length_m))
+}
+
+struct ScanReport {
+    svg: String,
+    cube_points: usize,
+    cube_unreachable: usize,
+    band_points: usize,
+    band_unreachable: usize,
+    worst: (f64, Vector3<f64>),
+    best: f64,
+}
+
+impl ScanReport {
+    fn summary(&self, out: &std::path::Path) -> serde_json::Value {
+        let w = self.worst.1;
+        json!({
+            "worst_condition_in_cube": self.worst.0,
+            "worst_condition_position_m": [w.x, w.y, w.z],
+            "best_condition_in_cube": self.best,
+            "cube_points": self.cube_points,
+            "cube_unreachable": self.cube_unreachable,
+            "band_points": self.band_points,
+            "band_unreachable": self.band_unreachable,
+            "plot": out.display().to_string(),
+        })
+    }
+}
+
+fn scan(kin: &Kinematics, step_m: f64, band_m: f64, rpy: Vector3<f64>) -> ScanReport {
+    let ws = &kin.geometry().workspace;
+    let half = ws.half_extent_m + Vector3::repeat(band_m);
+    let n = |i: usize| (2.0 * half[i] / step_m).round().max(1.0) as usize;
+    let (nx, ny, nz) = (n(0), n(1), n(2));
+    let at = |i: usize, k: usize, count: usize| ws.center_m[k] - half[k] + 2.0 * half[k] * i as f64 / count as f64;
+    let mut report = ScanReport {
+        svg: String::new(),
+        cube_points: 0,
+        cube_unreachable: 0,
+        band_points: 0,
+        band_unreachable: 0,
+        worst: (0.0, ws.center_m),
+        best: f64::INFINITY,
+    };
+    for iz in 0..=nz {
+        for iy in 0..=ny {
+            for ix in 0..=nx {
+                let p = Vector3::new(at(ix, 0, nx), at(iy, 1, ny), at(iz, 2, nz));
+                let inside = ws.contains(&p, 1e-12);
+                let kappa = condition_at(kin, &Pose::from_rpy(p, rpy));
+                if inside {
+                    report.cube_points += 1;
+                    match kappa {
+                        Some(k) => {
+                            if k > report.worst.0 {
+                                report.worst = (k, p);
+                            }
+                            report.best = report.best.min(k);
+                        }
+                        None => {
+                            report.cube_unreachable += 1;
+                            report.worst = (f64::INFINITY, p);
+                        }
+                    }
+                } else {
+                    report.band_points += 1;
+                    report.band_unreachable += usize::from(kappa.is_none());
+                }
+            }
+        }
+    }
+    // Slices at the cube's bottom, centre and top and at the band's edges.
+    let cz = ws.center_m.z;
+    let hz = ws.half_extent_m.z;
+    let mut levels = vec![-hz - band_m, -hz, 0.0, hz, hz + band_m];
+    levels.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+    let maps: Vec<HeatMap> = levels
+        .iter()
+        .map(|dz| {
+            let values = (0..=ny)
+                .map(|iy| {
+                    (0..=nx)
+                        .map(|ix| {
+                            condition_at(kin, &Pose::from_rpy(Vector3::new(at(ix, 0, nx), at(iy, 1, ny), cz + dz), rpy))
+                        })
+                        .collect()
+                })
+                .collect();
+            let c = ws.center_m * 1e3;
+            let (hx, hy) = (ws.half_extent_m.x * 1e3, ws.half_extent_m.y * 1e3);
+            HeatMap {
+                title: format!("z = {:+.1} mm from the centre", dz * 1e3),
+                x_range: ((ws.center_m.x - half.x) * 1e3, (ws.center_m.x + half.x) * 1e3),
+                y_range: ((ws.center_m.y - half.y) * 1e3, (ws.center_m.y + half.y) * 1e3),
+                values,
+                outline: (dz.abs() <= hz + 1e-12).then_some((c.x - hx, c.y - hy, c.x + hx, c.y + hy)),
+            }
+        })
+        .collect();
+    let title = format!(
+        "TAU workspace: condition number of the normalised Jacobian (L_c = {} mm), orientation rpy = ({:.3}, {:.3}, {:.3}) rad; dashed: the cube",
+        kin.geometry().solver.characteristic_length_m * 1e3,
+        rpy.x,
+        rpy.y,
+        rpy.z
+    );
+    let shown = maps.iter().flat_map(|m| m.values.iter().flatten().flatten().copied()).filter(|k| k.is_finite());
+    let (lo, hi) = shown.fold((f64::INFINITY, 0.0_f64), |(lo, hi), k| (lo.min(k), hi.max(k)));
+    let scale = if lo.is_finite() { ((lo * 10.0).floor() / 10.0, (hi * 10.0).ceil() / 10.0) } else { (1.0, 10.0) };
+    report.svg = tau_plot::heat_maps(&title, &maps, ("x (mm)", "y (mm)"), scale, "condition");
+    report
+}

@@ -1,0 +1,141 @@
+//! `cargo xtask …`: the project's workflows as Rust instead of shell scripts.
+//!
+//! - `cargo xtask test`: everything CI checks (formatting, lints, the whole test suite); installs what the
+//!   tests need first.
+//! - `cargo xtask demo`: the main job on a fresh machine.
+//! - `cargo xtask bench [FILTER]`: runs the criterion benches and prints their medians as a table
+//!   (the numbers in `docs/performance.md`).
+//! - `cargo xtask hil-smoke`: boots the HIL guest (qemu, Debian's kernel, `vcan0`) and proves that CAN and
+//!   host-built binaries work in it (see `hil`).
+//!
+//! Not here: anything the daemon or the tools do at run time.
+
+mod hil;
+
+use std::process::{Command, ExitCode};
+
+use anyhow::{Context, Result, bail};
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let result = match args.first().map(String::as_str) {
+        Some("test") => test(),
+        Some("demo") => demo(),
+        Some("bench") => bench(args.get(1).map(String::as_str)),
+        Some("hil-smoke") => hil::smoke::main(&args[1..]),
+        _ => {
+            eprintln!("usage: cargo xtask <test|demo|bench [FILTER]|hil-smoke>");
+            return ExitCode::from(2);
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("xtask: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Runs a command, echoing it, and fails if it fails.
+fn run(program: &str, args: &[&str]) -> Result<()> {
+    eprintln!("xtask: $ {program} {}", args.join(" "));
+    let status = Command::new(program).args(args).status().with_context(|| format!("cannot start {program}"))?;
+    if !status.success() {
+        bail!("`{program} {}` failed with {status}", args.join(" "));
+    }
+    Ok(())
+}
+
+fn cargo(args: &[&str]) -> Result<()> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    run(&cargo, args)
+}
+
+fn test() -> Result<()> {
+    cargo(&["fmt", "--all", "--", "--check"])?;
+    cargo(&["build", "--workspace", "--all-targets", "--locked"])?;
+    cargo(&["clippy", "--workspace", "--all-targets", "--locked", "--", "-D", "warnings"])?;
+    cargo(&["test", "--workspace", "--locked"])?;
+    Ok(())
+}
+
+fn demo() -> Result<()> {
+    cargo(&[
+        "run",
+        "--release",
+        "--locked",
+        "-p",
+        "tau",
+        "--",
+        "kin",
+        "fk",
+        "--joints-deg",
+        "-49.6425,0,49.6425,0,0,24",
+    ])?;
+    Ok(())
+}
+
+/// Runs every criterion bench (optionally filtered), then prints the median of each from criterion's estimates.
+#[allow(clippy::print_stdout)]
+fn bench(filter: Option<&str>) -> Result<()> {
+    let mut args =
+        vec!["bench", "--workspace", "--benches", "--locked", "--", "--warm-up-time", "1", "--measurement-time", "5"];
+    if let Some(f) = filter {
+        args.push(f);
+    }
+    cargo(&args)?;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/criterion");
+    let mut rows = Vec::new();
+    collect_medians(&root, &root, &mut rows)?;
+    rows.sort_by(|a, b| a.0.cmp(&b.0));
+    println!("| bench | median | 95 % interval of the median |");
+    println!("|---|---|---|");
+    for (name, median, lo, hi) in rows {
+        println!("| {name} | {} | {} – {} |", human_ns(median), human_ns(lo), human_ns(hi));
+    }
+    Ok(())
+}
+
+fn human_ns(ns: f64) -> String {
+    if ns < 1e3 {
+        format!("{ns:.0} ns")
+    } else if ns < 1e6 {
+        format!("{:.2} µs", ns / 1e3)
+    } else {
+        format!("{:.2} ms", ns / 1e6)
+    }
+}
+
+/// Finds `<bench>/new/estimates.json` below `dir` and reads the median's point estimate and interval (ns).
+fn collect_medians(
+    root: &std::path::Path,
+    dir: &std::path::Path,
+    rows: &mut Vec<(String, f64, f64, f64)>,
+) -> Result<()> {
+    let Ok(entries) = std::fs::read_dir(dir) else { return Ok(()) };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if !path.is_dir() {
+            continue;
+        }
+        let estimates = path.join("new/estimates.json");
+        if estimates.is_file() {
+            let text = std::fs::read_to_string(&estimates)?;
+            let v: serde_json::Value =
+                serde_json::from_str(&text).with_context(|| format!("{}", estimates.display()))?;
+            let m = &v["median"];
+            let get = |k: &serde_json::Value| k.as_f64().unwrap_or(f64::NAN);
+            let name = path.strip_prefix(root).unwrap_or(&path).display().to_string();
+            rows.push((
+                name,
+                get(&m["point_estimate"]),
+                get(&m["confidence_interval"]["lower_bound"]),
+                get(&m["confidence_interval"]["upper_bound"]),
+            ));
+        } else if path.file_name().is_some_and(|n| n != "report") {
+            collect_medians(root, &path, rows)?;
+        }
+    }
+    Ok(())
+}
