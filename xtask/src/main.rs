@@ -57,6 +57,8 @@ fn test() -> Result<()> {
     cargo(&["build", "--workspace", "--all-targets", "--locked"])?;
     cargo(&["clippy", "--workspace", "--all-targets", "--locked", "--", "-D", "warnings"])?;
     cargo(&["test", "--workspace", "--locked"])?;
+    // The HIL guest: installs qemu and Debian's kernel (cached), boots it, checks vcan and the job contract.
+    hil::smoke::main(&[])?;
     Ok(())
 }
 

@@ -40,6 +40,9 @@ fn smoke() -> Result<()> {
     let prepared = started.elapsed();
 
     let exe = std::env::current_exe().context("locating the xtask binary")?;
+    // When cargo rebuilt xtask while this process runs (as `cargo xtask test` does), /proc/self/exe names the
+    // old inode "… (deleted)"; the file at the path itself is the rebuilt binary, equally usable in the guest.
+    let exe = std::path::PathBuf::from(exe.to_string_lossy().trim_end_matches(" (deleted)"));
     let target_dir = exe
         .parent()
         .and_then(Path::parent)
@@ -52,15 +55,15 @@ fn smoke() -> Result<()> {
     let mut job = GuestJob::new(smoke_script(&exe), SMOKE_TIMEOUT, &results_dir);
     job.workdir = workspace_root();
     let outcome = guest::run(&image, job)?;
-    if !outcome.console_log.contains(&format!("{MARK_JOB_EXIT}0")) {
-        bail!("the console log lacks /init's job exit line; see {}", outcome.results_dir.join("console.log").display());
-    }
     if outcome.exit_code != 0 {
         bail!(
             "the smoke job exited with {}; see {}",
             outcome.exit_code,
             outcome.results_dir.join("console.log").display()
         );
+    }
+    if !outcome.console_log.contains(&format!("{MARK_JOB_EXIT}0")) {
+        bail!("the console log lacks /init's job exit line; see {}", outcome.results_dir.join("console.log").display());
     }
 
     let candump_path = outcome.results_dir.join("candump.log");
