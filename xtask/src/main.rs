@@ -78,15 +78,30 @@ fn demo() -> Result<()> {
     Ok(())
 }
 
-/// Runs every criterion bench (optionally filtered), then prints the median of each from criterion's estimates.
+/// Runs every criterion bench (`crates/<package>/benches/<name>.rs`, optionally filtered), then prints the median
+/// of each from criterion's estimates.
 #[allow(clippy::print_stdout)]
 fn bench(filter: Option<&str>) -> Result<()> {
-    let mut args =
-        vec!["bench", "--workspace", "--benches", "--locked", "--", "--warm-up-time", "1", "--measurement-time", "5"];
-    if let Some(f) = filter {
-        args.push(f);
+    let crates = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../crates");
+    let mut targets = Vec::new();
+    for krate in std::fs::read_dir(&crates)?.flatten() {
+        let Ok(benches) = std::fs::read_dir(krate.path().join("benches")) else { continue };
+        for b in benches.flatten() {
+            let path = b.path();
+            if path.extension().is_some_and(|e| e == "rs") {
+                let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+                targets.push((krate.file_name().to_string_lossy().into_owned(), stem));
+            }
+        }
     }
-    cargo(&args)?;
+    targets.sort();
+    for (package, name) in &targets {
+        let mut args = vec!["bench", "--locked", "-p", package, "--bench", name, "--", "--warm-up-time", "1", "--measurement-time", "5"];
+        if let Some(f) = filter {
+            args.push(f);
+        }
+        cargo(&args)?;
+    }
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/criterion");
     let mut rows = Vec::new();
     collect_medians(&root, &root, &mut rows)?;

@@ -27,6 +27,7 @@
 
 mod equilibrium;
 mod integrate;
+mod linalg;
 mod linearize;
 mod model;
 mod params;

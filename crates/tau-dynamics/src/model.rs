@@ -38,9 +38,10 @@
 //!
 //! Not here: time integration (`integrate.rs`), equilibrium (`equilibrium.rs`), linearization (`linearize.rs`).
 
-use nalgebra::{Cholesky, Matrix2, Matrix2x6, Matrix3, Matrix3x2, Matrix6, Matrix6x3, Vector2, Vector3, Vector6};
+use nalgebra::{Matrix2, Matrix2x6, Matrix3, Matrix3x2, Matrix6, Matrix6x3, Vector2, Vector3, Vector6};
 use tau_kinematics::{ArmPlacement, Joints, Kinematics, Link, Pose};
 
+use crate::linalg::cholesky_solve6;
 use crate::params::{BodyParams, DynamicsParams, ParamsError};
 use crate::so3::skew;
 use crate::{DynamicsError, State};
@@ -119,8 +120,20 @@ fn parallel_axis(mass_kg: f64, d: &Vector3<f64>) -> Matrix3<f64> {
 #[derive(Clone, Copy, Debug)]
 struct ChainModel {
     rows: [ConstraintRow; 2],
+    /// Height of the arm pivot on the column (m).
+    pivot_z_m: f64,
+    /// Arm pivot in the revolving frame (m).
+    pivot_in_revolving_m: Vector3<f64>,
+    /// Arm joint axis a in the revolving frame; it is also the arm axis in the arm frame (the arm turns about it).
+    axis: Vector3<f64>,
+    /// `[a]×` and `[a]×²` for Rodrigues' formula.
+    axis_skew: Matrix3<f64>,
+    axis_skew_sq: Matrix3<f64>,
     /// Upper arm plus the arm-side share of the lower arm.
     arm: Composite,
+    /// `I a` and `aᵀ I a` of the arm body (arm frame, about its COM).
+    inertia_axis: Vector3<f64>,
+    axis_inertia_kg_m2: f64,
     /// Revolving platform about the column axis plus the column motor's reflected rotor (kg·m²).
     column_inertia_kg_m2: f64,
     /// The arm motor's reflected rotor (kg·m²).
@@ -184,8 +197,7 @@ impl EquationsOfMotion {
     /// Solves `M ν̇ = J⁻ᵀ (τ − τ_f) + W f − h − G` for the twist rate ν̇ = (a, α) (m/s², rad/s²).
     pub fn twist_rate(&self, torques_nm: &Vector6<f64>, tcp_force_n: &Vector3<f64>) -> Result<Vector6<f64>, DynamicsError> {
         let rhs = self.generalized_force(&(torques_nm - self.friction_nm), tcp_force_n) - self.coriolis - self.gravity;
-        let chol = Cholesky::new(self.mass_matrix).ok_or(DynamicsError::MassMatrixNotPositiveDefinite)?;
-        let a = chol.solve(&rhs);
+        let a = cholesky_solve6(&self.mass_matrix, &rhs).ok_or(DynamicsError::MassMatrixNotPositiveDefinite)?;
         if a.iter().all(|x| x.is_finite()) { Ok(a) } else { Err(DynamicsError::NonFinite { what: "acceleration" }) }
     }
 
@@ -281,7 +293,14 @@ impl Dynamics {
                 arm_point_m: Vector3::zeros(),
                 platform_point_m: Vector3::zeros(),
             }; 2],
+            pivot_z_m: 0.0,
+            pivot_in_revolving_m: Vector3::zeros(),
+            axis: Vector3::zeros(),
+            axis_skew: Matrix3::zeros(),
+            axis_skew_sq: Matrix3::zeros(),
             arm: Composite::empty(),
+            inertia_axis: Vector3::zeros(),
+            axis_inertia_kg_m2: 0.0,
             column_inertia_kg_m2: 0.0,
             arm_rotor_kg_m2: 0.0,
         }; 3];
@@ -318,9 +337,19 @@ impl Dynamics {
                 platform =
                     platform.add(Composite::point(share * (1.0 - cp.lower_arm_elbow_fraction), end.platform_point_m));
             }
+            let axis = chain.arm_axis_in_revolving.into_inner();
+            let axis_skew = skew(&axis);
+            let inertia_axis = arm.inertia_com_kg_m2 * axis;
             chains[k] = ChainModel {
                 rows,
+                pivot_z_m: chain.pivot_z_m,
+                pivot_in_revolving_m: chain.pivot_in_revolving_m,
+                axis,
+                axis_skew,
+                axis_skew_sq: axis_skew * axis_skew,
                 arm,
+                inertia_axis,
+                axis_inertia_kg_m2: axis.dot(&inertia_axis),
                 column_inertia_kg_m2: cp.revolving_inertia_kg_m2 + params.joints[2 * k].rotor_inertia_kg_m2,
                 arm_rotor_kg_m2: params.joints[2 * k + 1].rotor_inertia_kg_m2,
             };
@@ -378,10 +407,32 @@ impl Dynamics {
         let fk = self.kin.forward(q, seed).map_err(DynamicsError::Forward)?;
         let platform = self.platform_pose(&fk.tcp);
         let rot = *platform.orientation.to_rotation_matrix().matrix();
-        let jac = self.chain_jacobians(&platform.position_m, &rot, &self.kin.arm_placements(q))?;
+        let jac = self.chain_jacobians(&platform.position_m, &rot, &self.arm_placements(q))?;
         let lu = jac.lu();
         let twist = lu.solve(qdot).ok_or(DynamicsError::ParallelSingular)?;
         Ok(State { platform, twist })
+    }
+
+    /// Where the three upper arms are for joints `q` (what `Kinematics::arm_placements` gives, by Rodrigues'
+    /// formula with precomputed axis matrices).
+    fn arm_placements(&self, q: &Joints) -> [ArmPlacement; 3] {
+        std::array::from_fn(|k| {
+            let ch = &self.chains[k];
+            let (s, c) = q[2 * k].sin_cos();
+            let (sa, ca) = q[2 * k + 1].sin_cos();
+            let local = Matrix3::identity() + ch.axis_skew * sa + ch.axis_skew_sq * (1.0 - ca);
+            let rz = |v: &Vector3<f64>| Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z);
+            let mut arm_rotation = local;
+            for col in 0..3 {
+                let rotated = rz(&Vector3::new(local[(0, col)], local[(1, col)], local[(2, col)]));
+                arm_rotation.set_column(col, &rotated);
+            }
+            ArmPlacement {
+                pivot_m: Vector3::new(0.0, 0.0, ch.pivot_z_m) + rz(&ch.pivot_in_revolving_m),
+                arm_axis: rz(&ch.axis),
+                arm_rotation,
+            }
+        })
     }
 
     /// J⁻¹ = −B⁻¹A at a configuration.
@@ -404,7 +455,7 @@ impl Dynamics {
         let q = self.joints(&state.platform)?;
         let rot = *state.platform.orientation.to_rotation_matrix().matrix();
         let p = state.platform.position_m;
-        let arms = self.kin.arm_placements(&q);
+        let arms = self.arm_placements(&q);
         let v = nu.fixed_rows::<3>(0).into_owned();
         let w = nu.fixed_rows::<3>(3).into_owned();
         let g = self.params.gravity_m_per_s2;
@@ -422,8 +473,7 @@ impl Dynamics {
         };
         for (k, (chain, arm)) in self.chains.iter().zip(&arms).enumerate() {
             let t = chain_terms(chain, arm, &p, &rot, nu, &v, &w, g).ok_or(DynamicsError::SerialSingular { chain: k + 1 })?;
-            let mj = t.mass * t.jinv;
-            out.mass_matrix += t.jinv.tr_mul(&mj);
+            add_congruence_upper(&mut out.mass_matrix, &t.jinv, &t.mass);
             out.coriolis += t.jinv.tr_mul(&(t.coriolis - t.mass * t.qdd_bias));
             out.gravity += t.jinv.tr_mul(&t.gravity);
             out.inverse_jacobian.fixed_rows_mut::<2>(2 * k).copy_from(&t.jinv);
@@ -442,6 +492,12 @@ impl Dynamics {
         m_p.fixed_view_mut::<3, 3>(3, 0).copy_from(&mc_x);
         m_p.fixed_view_mut::<3, 3>(3, 3).copy_from(&i_o);
         out.mass_matrix += m_p;
+        // The chains filled the upper triangle only: mirror it (this also makes M exactly symmetric).
+        for c in 0..6 {
+            for r in c + 1..6 {
+                out.mass_matrix[(r, c)] = out.mass_matrix[(c, r)];
+            }
+        }
         let h_f = w.cross(&w.cross(&mc));
         let h_m = w.cross(&(i_o * w));
         let g_m = mc.cross(&E_Z) * g;
@@ -451,8 +507,6 @@ impl Dynamics {
             out.gravity[3 + i] += g_m[i];
         }
         out.gravity[2] += pl.mass_kg * g;
-        // Symmetrise against rounding (the Cholesky reads one triangle only).
-        out.mass_matrix = (out.mass_matrix + out.mass_matrix.transpose()) * 0.5;
 
         let lever = state.platform.orientation * self.kin.geometry().tcp_in_platform_m;
         out.tcp_force_map.fixed_view_mut::<3, 3>(0, 0).fill_diagonal(1.0);
@@ -514,7 +568,7 @@ impl Dynamics {
         let eom = self.equations_of_motion(state)?;
         let kinetic_j = 0.5 * state.twist.dot(&(eom.mass_matrix * state.twist));
         let g = self.params.gravity_m_per_s2;
-        let arms = self.kin.arm_placements(&eom.joints_rad);
+        let arms = self.arm_placements(&eom.joints_rad);
         let mut potential_j = 0.0;
         for (chain, arm) in self.chains.iter().zip(&arms) {
             potential_j += g * chain.arm.mass_kg * arm.point(&chain.arm.com_m).z;
@@ -566,6 +620,17 @@ fn constraint_rows(
         }
     }
     (a, b, geo)
+}
+
+/// Adds `jᵀ k j` to the upper triangle of `m` (k symmetric 2 × 2).
+#[inline]
+fn add_congruence_upper(m: &mut Matrix6<f64>, j: &Matrix2x6<f64>, k: &Matrix2<f64>) {
+    let t = k * j;
+    for c in 0..6 {
+        for r in 0..=c {
+            m[(r, c)] += j[(0, r)] * t[(0, c)] + j[(1, r)] * t[(1, c)];
+        }
+    }
 }
 
 #[inline]
@@ -628,14 +693,24 @@ fn chain_terms(
     let body = &chain.arm;
     let c = arm.point(&body.com_m);
     let jc = point_jacobian(arm, &c);
-    let j_omega = Matrix3x2::from_columns(&[E_Z, arm.arm_axis]);
-    let i_w = arm.arm_rotation * body.inertia_com_kg_m2 * arm.arm_rotation.transpose();
-    let mut mass = jc.tr_mul(&jc) * body.mass_kg + j_omega.tr_mul(&(i_w * j_omega));
+    // Rotational terms in the arm frame: e_z and the arm axis there are Raᵀ e_z (the third row of Ra) and a.
+    let ra = &arm.arm_rotation;
+    let ez_b = Vector3::new(ra[(2, 0)], ra[(2, 1)], ra[(2, 2)]);
+    let a_b = &chain.axis;
+    let i = &body.inertia_com_kg_m2;
+    let i_ez = i * ez_b;
+    let i_a = &chain.inertia_axis;
+    let (col_rate, arm_rate) = (qdot.x, qdot.y);
+    let omega_b = ez_b * col_rate + a_b * arm_rate;
+    let i_omega = i_ez * col_rate + i_a * arm_rate;
+    let spin = i * ez_b.cross(a_b) * (col_rate * arm_rate) + omega_b.cross(&i_omega);
+    let m_ca = ez_b.dot(i_a);
+    let mut mass = jc.tr_mul(&jc) * body.mass_kg
+        + Matrix2::new(ez_b.dot(&i_ez), m_ca, m_ca, chain.axis_inertia_kg_m2);
     mass[(0, 0)] += chain.column_inertia_kg_m2;
     mass[(1, 1)] += chain.arm_rotor_kg_m2;
     let (_, c_acc) = motion.point(&c);
-    let spin = i_w * motion.omega_dot_bias + motion.omega.cross(&(i_w * motion.omega));
-    let coriolis = jc.tr_mul(&c_acc) * body.mass_kg + j_omega.tr_mul(&spin);
+    let coriolis = jc.tr_mul(&c_acc) * body.mass_kg + Vector2::new(ez_b.dot(&spin), a_b.dot(&spin));
     let gravity = Vector2::new(jc[(2, 0)], jc[(2, 1)]) * (body.mass_kg * g);
     Some(ChainTerms { jinv, qdot, qdd_bias, mass, coriolis, gravity })
 }
@@ -663,6 +738,20 @@ mod tests {
         let jinv = model.chain_jacobians(&tcp.position_m, &rot, &arms).expect("regular");
         let reference = jac.inverse_platform().expect("regular");
         assert!((jinv - reference).amax() < 1e-12);
+    }
+
+    #[test]
+    fn arm_placements_match_the_kinematics_crate() {
+        let kin = Kinematics::new(Geometry::g0()).expect("G0");
+        let model = Dynamics::new(kin.clone(), DynamicsParams::default()).expect("defaults");
+        let q = Joints::from_column_slice(&[-0.7, 0.2, 0.9, -0.3, 0.1, 0.5]);
+        let ours = model.arm_placements(&q);
+        let theirs = kin.arm_placements(&q);
+        for k in 0..3 {
+            assert!((ours[k].pivot_m - theirs[k].pivot_m).amax() < 1e-15);
+            assert!((ours[k].arm_axis - theirs[k].arm_axis).amax() < 1e-15);
+            assert!((ours[k].arm_rotation - theirs[k].arm_rotation).amax() < 1e-15);
+        }
     }
 
     #[test]
