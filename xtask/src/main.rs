@@ -96,7 +96,19 @@ fn bench(filter: Option<&str>) -> Result<()> {
     }
     targets.sort();
     for (package, name) in &targets {
-        let mut args = vec!["bench", "--locked", "-p", package, "--bench", name, "--", "--warm-up-time", "1", "--measurement-time", "5"];
+        let mut args = vec![
+            "bench",
+            "--locked",
+            "-p",
+            package,
+            "--bench",
+            name,
+            "--",
+            "--warm-up-time",
+            "1",
+            "--measurement-time",
+            "5",
+        ];
         if let Some(f) = filter {
             args.push(f);
         }

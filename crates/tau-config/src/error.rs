@@ -163,7 +163,18 @@ impl<'a> SourceMap<'a> {
             file: self.file.to_path_buf(),
             position: span.as_ref().map(|s| self.line_col(s.start)),
             key: span.map(|s| self.key_at(s.start)).unwrap_or_default(),
-            message: e.message().trim().to_string(),
+            message: with_hint(e.message().trim()),
         }
+    }
+}
+
+/// Adds what to do to the parser's terse messages.
+fn with_hint(message: &str) -> String {
+    if message.starts_with("missing field") {
+        format!("{message}: add it (every key is documented in the shipped config/tau.toml)")
+    } else if message.starts_with("unknown field") {
+        format!("{message}; check the spelling (unknown keys are rejected so that a typo cannot be ignored)")
+    } else {
+        message.to_string()
     }
 }

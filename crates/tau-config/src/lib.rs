@@ -16,6 +16,23 @@ use tau_kinematics::Kinematics;
 /// The default configuration file, relative to the repository root (or the working directory).
 pub const DEFAULT_PATH: &str = "config/tau.toml";
 
+/// Controller design settings (`[control]`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControlSettings {
+    /// Control period h (s).
+    pub period_s: f64,
+    /// LQR weight on each joint velocity: Q = blockdiag(q_velocity·I₆, q_angle·I₆, q_integral·I₆).
+    pub q_velocity: f64,
+    /// LQR weight on each joint angle.
+    pub q_angle: f64,
+    /// LQR weight on each integral state.
+    pub q_integral: f64,
+    /// LQR weight on each torque: R = r_torque·I₆ (torques in N·m).
+    pub r_torque: f64,
+    /// Gain file as written in the configuration (relative to the configuration's folder unless absolute).
+    pub gain_file: PathBuf,
+}
+
 /// A validated configuration.
 #[derive(Clone, Debug)]
 pub struct Config {
@@ -23,6 +40,12 @@ pub struct Config {
     pub source: PathBuf,
     /// The validated kinematic model (geometry, workspace, solver settings).
     pub kinematics: Kinematics,
+    /// Mass, inertia and friction parameters.
+    pub dynamics: tau_dynamics::DynamicsParams,
+    /// Controller design settings.
+    pub control: ControlSettings,
+    /// Largest torque per joint (N·m).
+    pub torque_nm_max: [f64; 6],
 }
 
 impl Config {
@@ -41,7 +64,22 @@ impl Config {
     pub fn parse(text: &str, name: &Path) -> Result<Config, ConfigError> {
         let map = error::SourceMap::new(name, text);
         let raw: raw::RawConfig = toml::from_str(text).map_err(|e| map.toml_error(&e))?;
-        let kinematics = lower::lower(&map, &raw)?;
-        Ok(Config { source: name.to_path_buf(), kinematics })
+        let l = lower::lower_all(&map, &raw)?;
+        Ok(Config {
+            source: name.to_path_buf(),
+            kinematics: l.kinematics,
+            dynamics: l.dynamics,
+            control: l.control,
+            torque_nm_max: l.torque_nm_max,
+        })
+    }
+
+    /// The gain file's path, resolved against the configuration file's folder.
+    pub fn gain_file(&self) -> PathBuf {
+        if self.control.gain_file.is_absolute() {
+            self.control.gain_file.clone()
+        } else {
+            self.source.parent().unwrap_or(Path::new(".")).join(&self.control.gain_file)
+        }
     }
 }

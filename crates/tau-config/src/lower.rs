@@ -7,9 +7,12 @@ use tau_kinematics::{
     Chain, ElbowBranch, ElbowLink, Geometry, Joints, Kinematics, Link, Pose, Rod, SolverSettings, Workspace,
 };
 
-use crate::ConfigError;
+use nalgebra::Matrix3;
+use tau_dynamics::{BodyParams, ChainParams, DynamicsParams, JointParams};
+
 use crate::error::SourceMap;
-use crate::raw::{RawBranch, RawChain, RawConfig, RawKinematics};
+use crate::raw::{RawBody, RawBranch, RawChain, RawConfig, RawControl, RawDynamics, RawKinematics, RawLimits};
+use crate::{ConfigError, ControlSettings};
 
 type Result<T> = std::result::Result<T, ConfigError>;
 
@@ -144,6 +147,144 @@ impl Lower<'_> {
             assembly_tolerance_rad: pos("assembly_tolerance_rad", raw.assembly_tolerance_rad)?,
         })
     }
+}
+
+impl Lower<'_> {
+    fn non_negative(&self, key: &str, v: f64) -> Result<f64> {
+        if v >= 0.0 && v.is_finite() {
+            Ok(v)
+        } else {
+            Err(self.map.error(key, format!("must be a finite number >= 0, got {v}")))
+        }
+    }
+
+    fn body(&self, at: &str, b: &RawBody) -> Result<BodyParams> {
+        let rows = b.inertia_kg_m2;
+        if !rows.iter().flatten().all(|x| x.is_finite()) {
+            return Err(self.map.error(&format!("{at}.inertia_kg_m2"), "all nine entries must be finite (kg*m^2)"));
+        }
+        Ok(BodyParams {
+            mass_kg: self.non_negative(&format!("{at}.mass_kg"), b.mass_kg)?,
+            com_m: self.vec3(&format!("{at}.com_m"), b.com_m)?,
+            inertia_kg_m2: Matrix3::from_fn(|r, c| rows[r][c]),
+        })
+    }
+
+    fn dynamics(&self, d: &RawDynamics) -> Result<DynamicsParams> {
+        if d.chain.len() != 3 {
+            return Err(self
+                .map
+                .error("dynamics.chain", format!("need exactly 3 [[dynamics.chain]] tables, got {}", d.chain.len())));
+        }
+        if d.joint.len() != 6 {
+            return Err(self.map.error(
+                "dynamics.joint",
+                format!("need exactly 6 [[dynamics.joint]] tables (joints 1..6), got {}", d.joint.len()),
+            ));
+        }
+        let chain = |k: usize| -> Result<ChainParams> {
+            let c = &d.chain[k];
+            let at = |f: &str| format!("dynamics.chain[{}].{f}", k + 1);
+            let fraction = c.lower_arm_elbow_fraction;
+            if !(0.0..=1.0).contains(&fraction) {
+                return Err(self
+                    .map
+                    .error(&at("lower_arm_elbow_fraction"), format!("must lie in [0, 1], got {fraction}")));
+            }
+            Ok(ChainParams {
+                revolving_inertia_kg_m2: self
+                    .non_negative(&at("revolving_inertia_kg_m2"), c.revolving_inertia_kg_m2)?,
+                upper_arm: self.body(&at("upper_arm"), &c.upper_arm)?,
+                lower_arm_mass_kg: self.non_negative(&at("lower_arm_mass_kg"), c.lower_arm_mass_kg)?,
+                lower_arm_elbow_fraction: fraction,
+            })
+        };
+        let joint = |j: usize| -> Result<JointParams> {
+            let p = &d.joint[j];
+            let at = |f: &str| format!("dynamics.joint[{}].{f}", j + 1);
+            Ok(JointParams {
+                rotor_inertia_kg_m2: self.non_negative(&at("rotor_inertia_kg_m2"), p.rotor_inertia_kg_m2)?,
+                viscous_nm_s_per_rad: self.non_negative(&at("viscous_nm_s_per_rad"), p.viscous_nm_s_per_rad)?,
+                coulomb_nm: self.non_negative(&at("coulomb_nm"), p.coulomb_nm)?,
+            })
+        };
+        let params = DynamicsParams {
+            gravity_m_per_s2: self.non_negative("dynamics.gravity_m_per_s2", d.gravity_m_per_s2)?,
+            platform: self.body("dynamics.platform", &d.platform)?,
+            chains: [chain(0)?, chain(1)?, chain(2)?],
+            joints: [joint(0)?, joint(1)?, joint(2)?, joint(3)?, joint(4)?, joint(5)?],
+            coulomb_smoothing_rad_per_s: self
+                .positive("dynamics.coulomb_smoothing_rad_per_s", d.coulomb_smoothing_rad_per_s)?,
+        };
+        // The model's own checks (symmetric, physically realisable inertias), mapped back to the file's keys.
+        params.validate().map_err(|e| self.map.error(&params_key(&e.field), e.problem))?;
+        Ok(params)
+    }
+
+    fn control(&self, c: &RawControl) -> Result<ControlSettings> {
+        let period_s = self.positive("control.period_s", c.period_s)?;
+        if !(1e-5..=0.1).contains(&period_s) {
+            return Err(self.map.error("control.period_s", format!("must lie in [1e-5, 0.1] s, got {period_s}")));
+        }
+        Ok(ControlSettings {
+            period_s,
+            q_velocity: self.non_negative("control.q_velocity", c.q_velocity)?,
+            q_angle: self.non_negative("control.q_angle", c.q_angle)?,
+            q_integral: self.non_negative("control.q_integral", c.q_integral)?,
+            r_torque: self.positive("control.r_torque", c.r_torque)?,
+            gain_file: c.gain_file.clone().into(),
+        })
+    }
+
+    fn limits(&self, l: &RawLimits) -> Result<[f64; 6]> {
+        let mut out = [0.0; 6];
+        for (j, v) in l.torque_nm_max.iter().enumerate() {
+            if !(*v > 0.0 && v.is_finite()) {
+                return Err(self.map.error(
+                    "limits.torque_nm_max",
+                    format!("joint {}: must be a positive finite torque (N*m), got {v}", j + 1),
+                ));
+            }
+            out[j] = *v;
+        }
+        Ok(out)
+    }
+}
+
+/// `chains[1].upper_arm.mass_kg` (the model's 0-based field path) → `dynamics.chain[2].upper_arm.mass_kg`.
+fn params_key(field: &str) -> String {
+    let mut out = String::from("dynamics.");
+    let mut rest = field;
+    for (model, file) in [("chains[", "chain["), ("joints[", "joint[")] {
+        if let Some(tail) = rest.strip_prefix(model) {
+            if let Some((idx, tail)) = tail.split_once(']') {
+                let i = idx.parse::<usize>().map_or(idx.to_string(), |i| (i + 1).to_string());
+                out.push_str(&format!("{file}{i}]"));
+                rest = tail;
+            }
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
+/// Everything validated.
+pub(crate) struct Lowered {
+    pub kinematics: Kinematics,
+    pub dynamics: DynamicsParams,
+    pub control: ControlSettings,
+    pub torque_nm_max: [f64; 6],
+}
+
+/// Validates a parsed configuration into domain types.
+pub(crate) fn lower_all(map: &SourceMap<'_>, raw: &RawConfig) -> Result<Lowered> {
+    let l = Lower { map };
+    Ok(Lowered {
+        kinematics: lower(map, raw)?,
+        dynamics: l.dynamics(&raw.dynamics)?,
+        control: l.control(&raw.control)?,
+        torque_nm_max: l.limits(&raw.limits)?,
+    })
 }
 
 /// Validates a parsed configuration into the kinematic model.

@@ -17,6 +17,92 @@ pub struct RawConfig {
     /// Solver bounds and singularity thresholds.
     #[serde(default)]
     pub kinematics: RawKinematics,
+    /// Masses, inertias, friction.
+    pub dynamics: RawDynamics,
+    /// Controller design settings.
+    pub control: RawControl,
+    /// Actuator limits.
+    pub limits: RawLimits,
+}
+
+/// A rigid body's mass properties.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawBody {
+    /// Mass (kg).
+    pub mass_kg: f64,
+    /// Centre of mass in the body's frame (m).
+    pub com_m: [f64; 3],
+    /// Inertia tensor about the centre of mass, in the body's frame (kg·m²), rows.
+    pub inertia_kg_m2: [[f64; 3]; 3],
+}
+
+/// `[dynamics]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawDynamics {
+    /// Gravity along −z (m/s²).
+    pub gravity_m_per_s2: f64,
+    /// Speed below which Coulomb friction is smoothed (rad/s).
+    pub coulomb_smoothing_rad_per_s: f64,
+    /// The moving platform with the tool.
+    pub platform: RawBody,
+    /// `[[dynamics.chain]]`, three.
+    pub chain: Vec<RawChainMass>,
+    /// `[[dynamics.joint]]`, six.
+    pub joint: Vec<RawJointMass>,
+}
+
+/// `[[dynamics.chain]]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawChainMass {
+    /// Revolving platform inertia about the column (kg·m²).
+    pub revolving_inertia_kg_m2: f64,
+    /// Lower-arm mass (kg).
+    pub lower_arm_mass_kg: f64,
+    /// Fraction of the lower-arm mass lumped at the elbow (the rest at the spherical joint).
+    pub lower_arm_elbow_fraction: f64,
+    /// The upper arm.
+    pub upper_arm: RawBody,
+}
+
+/// `[[dynamics.joint]]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawJointMass {
+    /// Rotor (and transmission) inertia reflected to the joint (kg·m²).
+    pub rotor_inertia_kg_m2: f64,
+    /// Viscous friction (N·m·s/rad).
+    pub viscous_nm_s_per_rad: f64,
+    /// Coulomb friction (N·m).
+    pub coulomb_nm: f64,
+}
+
+/// `[control]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawControl {
+    /// Control period (s).
+    pub period_s: f64,
+    /// LQR weight on each joint velocity.
+    pub q_velocity: f64,
+    /// LQR weight on each joint angle.
+    pub q_angle: f64,
+    /// LQR weight on each integral state.
+    pub q_integral: f64,
+    /// LQR weight on each torque.
+    pub r_torque: f64,
+    /// Gain file written by `tau design`, relative to the configuration file's folder.
+    pub gain_file: String,
+}
+
+/// `[limits]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawLimits {
+    /// Largest torque per joint (N·m), joints 1..6.
+    pub torque_nm_max: [f64; 6],
 }
 
 /// `[geometry]`.

@@ -53,6 +53,16 @@ fn shipped_config_is_g0() {
     assert!((got.home.position_m - g0.home.position_m).amax() < 1e-15);
     assert_eq!(got.solver, g0.solver);
     assert_eq!(got.workspace, g0.workspace);
+    assert_eq!(
+        config.dynamics,
+        tau_dynamics::DynamicsParams::default(),
+        "config/tau.toml [dynamics] is the documented default"
+    );
+    assert_eq!(config.control.period_s, 1e-3);
+    assert_eq!(
+        (config.control.q_velocity, config.control.q_angle, config.control.q_integral, config.control.r_torque),
+        (1.0, 1e6, 1e8, 1.0)
+    );
     let t3 = Geometry::table3_joints();
     assert!((config.kinematics.home_joints() - t3).amax() < 1e-11);
 }

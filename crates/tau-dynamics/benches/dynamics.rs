@@ -11,16 +11,21 @@ use tau_dynamics::{Dynamics, DynamicsParams, State};
 use tau_kinematics::{Geometry, Kinematics, Pose};
 
 fn benches(c: &mut Criterion) {
-    let model = Dynamics::new(Kinematics::new(Geometry::g0()).expect("G0"), DynamicsParams::default()).expect("defaults");
+    let model =
+        Dynamics::new(Kinematics::new(Geometry::g0()).expect("G0"), DynamicsParams::default()).expect("defaults");
     let home = model.home();
     let pose = Pose::from_rpy(home.position_m + Vector3::new(0.01, -0.008, 0.012), Vector3::new(0.05, -0.08, 0.1));
     let state = State { platform: pose, twist: Vector6::new(0.05, -0.03, 0.02, 0.5, -0.3, 0.4) };
     let tau = model.equilibrium_torques(&pose).expect("reachable");
     let f = Vector3::new(1.0, 0.0, -2.0);
 
-    c.bench_function("eom_accelerations", |b| b.iter(|| model.accelerations(black_box(&state), black_box(&tau), black_box(&f))));
+    c.bench_function("eom_accelerations", |b| {
+        b.iter(|| model.accelerations(black_box(&state), black_box(&tau), black_box(&f)))
+    });
     c.bench_function("eom_terms_only", |b| b.iter(|| model.equations_of_motion(black_box(&state))));
-    c.bench_function("step_rk4", |b| b.iter(|| model.step(black_box(&state), black_box(&tau), black_box(&f), black_box(1e-4))));
+    c.bench_function("step_rk4", |b| {
+        b.iter(|| model.step(black_box(&state), black_box(&tau), black_box(&f), black_box(1e-4)))
+    });
 }
 
 criterion_group!(dynamics, benches);

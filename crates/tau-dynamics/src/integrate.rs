@@ -51,7 +51,10 @@ impl Dynamics {
         F: FnMut(&Joints, &Vector6<f64>) -> Vector6<f64>,
     {
         if !(dt_s.is_finite() && dt_s > 0.0) {
-            return Err(DynamicsError::InvalidArgument { what: "step dt_s", requirement: "must be positive and finite" });
+            return Err(DynamicsError::InvalidArgument {
+                what: "step dt_s",
+                requirement: "must be positive and finite",
+            });
         }
         let p0 = state.platform.position_m;
         let r0 = state.platform.orientation;

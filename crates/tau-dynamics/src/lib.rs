@@ -71,7 +71,9 @@ pub enum DynamicsError {
     #[error("{0}")]
     Forward(FkError),
     /// A chain is at a serial singularity (det B_k = 0): its joint rates are undefined.
-    #[error("chain {chain} is at a serial singularity (det B = 0): move the platform away from the stretched or folded arm")]
+    #[error(
+        "chain {chain} is at a serial singularity (det B = 0): move the platform away from the stretched or folded arm"
+    )]
     SerialSingular {
         /// Chain number, 1-based.
         chain: usize,

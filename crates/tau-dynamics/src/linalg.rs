@@ -16,21 +16,16 @@ pub(crate) fn cholesky_solve6(m: &Matrix6<f64>, b: &Vector6<f64>) -> Option<Vect
     }
     let floor = 1e-14 * scale;
     for j in 0..6 {
-        let mut d = m[(j, j)];
-        for k in 0..j {
-            d -= l[j][k] * l[j][k];
-        }
-        if !(d > floor) {
+        let d = m[(j, j)] - l[j][..j].iter().map(|x| x * x).sum::<f64>();
+        // Also refuses NaN.
+        if d.is_nan() || d <= floor {
             return None;
         }
         let ljj = d.sqrt();
         l[j][j] = ljj;
         let inv = 1.0 / ljj;
         for i in j + 1..6 {
-            let mut s = m[(i, j)];
-            for k in 0..j {
-                s -= l[i][k] * l[j][k];
-            }
+            let s = m[(i, j)] - l[i][..j].iter().zip(&l[j][..j]).map(|(a, b)| a * b).sum::<f64>();
             l[i][j] = s * inv;
         }
     }

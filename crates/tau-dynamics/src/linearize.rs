@@ -40,7 +40,7 @@ impl Default for LinearizeOptions {
     /// Steps chosen where the h-versus-h/2 agreement is best at the G0 operating point (a sweep over decades in
     /// the crate tests: truncation error falls as h², rounding grows as 1/h).
     fn default() -> Self {
-        LinearizeOptions { step_m: 1e-5, step_rad: 1e-4, step_m_per_s: 1e-3, step_rad_per_s: 1e-2, step_nm: 1e-2 }
+        LinearizeOptions { step_m: 1e-6, step_rad: 1e-5, step_m_per_s: 1e-4, step_rad_per_s: 1e-3, step_nm: 1e-3 }
     }
 }
 
@@ -69,7 +69,10 @@ impl LinearizeOptions {
         if all.iter().all(|h| h.is_finite() && *h > 0.0) {
             Ok(())
         } else {
-            Err(DynamicsError::InvalidArgument { what: "linearization step", requirement: "every step must be positive and finite" })
+            Err(DynamicsError::InvalidArgument {
+                what: "linearization step",
+                requirement: "every step must be positive and finite",
+            })
         }
     }
 }
@@ -134,25 +137,53 @@ pub struct LinearModel {
 
 /// Names of the internal states.
 pub const STATE_NAMES: [&str; 12] = [
-    "dp_x [m]", "dp_y [m]", "dp_z [m]", "dtheta_x [rad]", "dtheta_y [rad]", "dtheta_z [rad]",
-    "v_x [m/s]", "v_y [m/s]", "v_z [m/s]", "w_x [rad/s]", "w_y [rad/s]", "w_z [rad/s]",
+    "dp_x [m]",
+    "dp_y [m]",
+    "dp_z [m]",
+    "dtheta_x [rad]",
+    "dtheta_y [rad]",
+    "dtheta_z [rad]",
+    "v_x [m/s]",
+    "v_y [m/s]",
+    "v_z [m/s]",
+    "w_x [rad/s]",
+    "w_y [rad/s]",
+    "w_z [rad/s]",
 ];
 /// Names of the inputs.
 pub const INPUT_NAMES: [&str; 6] = ["tau1 [N*m]", "tau2 [N*m]", "tau3 [N*m]", "tau4 [N*m]", "tau5 [N*m]", "tau6 [N*m]"];
 /// Names of the outputs.
 pub const OUTPUT_NAMES: [&str; 12] = [
-    "qd1 [rad/s]", "qd2 [rad/s]", "qd3 [rad/s]", "qd4 [rad/s]", "qd5 [rad/s]", "qd6 [rad/s]",
-    "q1 [rad]", "q2 [rad]", "q3 [rad]", "q4 [rad]", "q5 [rad]", "q6 [rad]",
+    "qd1 [rad/s]",
+    "qd2 [rad/s]",
+    "qd3 [rad/s]",
+    "qd4 [rad/s]",
+    "qd5 [rad/s]",
+    "qd6 [rad/s]",
+    "q1 [rad]",
+    "q2 [rad]",
+    "q3 [rad]",
+    "q4 [rad]",
+    "q5 [rad]",
+    "q6 [rad]",
 ];
 
 /// The change of state to x̃ = y = C x (thesis eq. 10): `(Ã, B̃) = (C A C⁻¹, C B)`. Fails if C is singular.
-pub fn to_joint_coordinates(a: &Matrix12, b: &Matrix12x6, c: &Matrix12) -> Result<(Matrix12, Matrix12x6), DynamicsError> {
+pub fn to_joint_coordinates(
+    a: &Matrix12,
+    b: &Matrix12x6,
+    c: &Matrix12,
+) -> Result<(Matrix12, Matrix12x6), DynamicsError> {
     let c_inv = c.lu().try_inverse().ok_or(DynamicsError::ParallelSingular)?;
     Ok((c * a * c_inv, c * b))
 }
 
 /// Linearizes `model` at the static equilibrium at `operating_point` (a platform-origin pose).
-pub fn linearize(model: &Dynamics, operating_point: &Pose, opts: &LinearizeOptions) -> Result<LinearModel, DynamicsError> {
+pub fn linearize(
+    model: &Dynamics,
+    operating_point: &Pose,
+    opts: &LinearizeOptions,
+) -> Result<LinearModel, DynamicsError> {
     opts.validate()?;
     let u_eq = model.equilibrium_torques(operating_point)?;
     let q0 = model.joints(operating_point)?;

@@ -96,8 +96,7 @@ impl Composite {
         }
         let com_m = (self.com_m * self.mass_kg + other.com_m * other.mass_kg) / mass_kg;
         let shift = |b: &Composite| parallel_axis(b.mass_kg, &(b.com_m - com_m));
-        let inertia_com_kg_m2 =
-            self.inertia_com_kg_m2 + shift(&self) + other.inertia_com_kg_m2 + shift(&other);
+        let inertia_com_kg_m2 = self.inertia_com_kg_m2 + shift(&self) + other.inertia_com_kg_m2 + shift(&other);
         Composite { mass_kg, com_m, inertia_com_kg_m2 }
     }
 
@@ -120,6 +119,8 @@ fn parallel_axis(mass_kg: f64, d: &Vector3<f64>) -> Matrix3<f64> {
 #[derive(Clone, Copy, Debug)]
 struct ChainModel {
     rows: [ConstraintRow; 2],
+    /// Both rows use the same arm and platform points (the elbow link): their point kinematics is shared.
+    rows_share_points: bool,
     /// Height of the arm pivot on the column (m).
     pivot_z_m: f64,
     /// Arm pivot in the revolving frame (m).
@@ -195,7 +196,11 @@ impl EquationsOfMotion {
     }
 
     /// Solves `M ν̇ = J⁻ᵀ (τ − τ_f) + W f − h − G` for the twist rate ν̇ = (a, α) (m/s², rad/s²).
-    pub fn twist_rate(&self, torques_nm: &Vector6<f64>, tcp_force_n: &Vector3<f64>) -> Result<Vector6<f64>, DynamicsError> {
+    pub fn twist_rate(
+        &self,
+        torques_nm: &Vector6<f64>,
+        tcp_force_n: &Vector3<f64>,
+    ) -> Result<Vector6<f64>, DynamicsError> {
         let rhs = self.generalized_force(&(torques_nm - self.friction_nm), tcp_force_n) - self.coriolis - self.gravity;
         let a = cholesky_solve6(&self.mass_matrix, &rhs).ok_or(DynamicsError::MassMatrixNotPositiveDefinite)?;
         if a.iter().all(|x| x.is_finite()) { Ok(a) } else { Err(DynamicsError::NonFinite { what: "acceleration" }) }
@@ -275,6 +280,12 @@ impl<'a> ArmMotion<'a> {
     }
 }
 
+/// World position of a point given in the arm frame (`ArmPlacement::point`, inlined here: it sits on the hot path).
+#[inline(always)]
+fn arm_point(arm: &ArmPlacement, p_in_arm_m: &Vector3<f64>) -> Vector3<f64> {
+    arm.pivot_m + arm.arm_rotation * p_in_arm_m
+}
+
 /// Derivatives of a world point fixed in the arm by (θc, θa).
 #[inline]
 fn point_jacobian(arm: &ArmPlacement, x: &Vector3<f64>) -> Matrix3x2<f64> {
@@ -293,6 +304,7 @@ impl Dynamics {
                 arm_point_m: Vector3::zeros(),
                 platform_point_m: Vector3::zeros(),
             }; 2],
+            rows_share_points: false,
             pivot_z_m: 0.0,
             pivot_in_revolving_m: Vector3::zeros(),
             axis: Vector3::zeros(),
@@ -342,6 +354,7 @@ impl Dynamics {
             let inertia_axis = arm.inertia_com_kg_m2 * axis;
             chains[k] = ChainModel {
                 rows,
+                rows_share_points: matches!(chain.link, Link::Elbow(_)),
                 pivot_z_m: chain.pivot_z_m,
                 pivot_in_revolving_m: chain.pivot_in_revolving_m,
                 axis,
@@ -381,7 +394,10 @@ impl Dynamics {
 
     /// The TCP pose of a platform-origin pose.
     pub fn tcp_pose(&self, platform: &Pose) -> Pose {
-        Pose::new(platform.position_m + platform.orientation * self.kin.geometry().tcp_in_platform_m, platform.orientation)
+        Pose::new(
+            platform.position_m + platform.orientation * self.kin.geometry().tcp_in_platform_m,
+            platform.orientation,
+        )
     }
 
     /// The operating point (thesis Table 3) as a platform-origin pose.
@@ -436,7 +452,12 @@ impl Dynamics {
     }
 
     /// J⁻¹ = −B⁻¹A at a configuration.
-    fn chain_jacobians(&self, p: &Vector3<f64>, rot: &Matrix3<f64>, arms: &[ArmPlacement; 3]) -> Result<Matrix6<f64>, DynamicsError> {
+    fn chain_jacobians(
+        &self,
+        p: &Vector3<f64>,
+        rot: &Matrix3<f64>,
+        arms: &[ArmPlacement; 3],
+    ) -> Result<Matrix6<f64>, DynamicsError> {
         let mut jinv = Matrix6::zeros();
         for (k, (chain, arm)) in self.chains.iter().zip(arms).enumerate() {
             let (a, b, _) = constraint_rows(chain, arm, p, rot);
@@ -472,9 +493,10 @@ impl Dynamics {
             joint_acceleration_bias: Vector6::zeros(),
         };
         for (k, (chain, arm)) in self.chains.iter().zip(&arms).enumerate() {
-            let t = chain_terms(chain, arm, &p, &rot, nu, &v, &w, g).ok_or(DynamicsError::SerialSingular { chain: k + 1 })?;
+            let t = chain_terms(chain, arm, &p, &rot, nu, &v, &w, g)
+                .ok_or(DynamicsError::SerialSingular { chain: k + 1 })?;
             add_congruence_upper(&mut out.mass_matrix, &t.jinv, &t.mass);
-            out.coriolis += t.jinv.tr_mul(&(t.coriolis - t.mass * t.qdd_bias));
+            out.coriolis += t.jinv.tr_mul(&(t.coriolis + t.mass * t.qdd_bias));
             out.gravity += t.jinv.tr_mul(&t.gravity);
             out.inverse_jacobian.fixed_rows_mut::<2>(2 * k).copy_from(&t.jinv);
             out.joint_rates_rad_per_s.fixed_rows_mut::<2>(2 * k).copy_from(&t.qdot);
@@ -526,12 +548,22 @@ impl Dynamics {
     }
 
     /// The twist rate ν̇ = (a, α) (m/s², rad/s²) under motor torques (N·m) and a TCP force (N, world frame).
-    pub fn accelerations(&self, state: &State, torques_nm: &Vector6<f64>, tcp_force_n: &Vector3<f64>) -> Result<Vector6<f64>, DynamicsError> {
+    pub fn accelerations(
+        &self,
+        state: &State,
+        torques_nm: &Vector6<f64>,
+        tcp_force_n: &Vector3<f64>,
+    ) -> Result<Vector6<f64>, DynamicsError> {
         self.equations_of_motion(state)?.twist_rate(torques_nm, tcp_force_n)
     }
 
     /// The joint accelerations q̈ (rad/s²) under motor torques and a TCP force.
-    pub fn joint_accelerations(&self, state: &State, torques_nm: &Vector6<f64>, tcp_force_n: &Vector3<f64>) -> Result<Vector6<f64>, DynamicsError> {
+    pub fn joint_accelerations(
+        &self,
+        state: &State,
+        torques_nm: &Vector6<f64>,
+        tcp_force_n: &Vector3<f64>,
+    ) -> Result<Vector6<f64>, DynamicsError> {
         let eom = self.equations_of_motion(state)?;
         Ok(eom.joint_accelerations(&eom.twist_rate(torques_nm, tcp_force_n)?))
     }
@@ -571,12 +603,11 @@ impl Dynamics {
         let arms = self.arm_placements(&eom.joints_rad);
         let mut potential_j = 0.0;
         for (chain, arm) in self.chains.iter().zip(&arms) {
-            potential_j += g * chain.arm.mass_kg * arm.point(&chain.arm.com_m).z;
+            potential_j += g * chain.arm.mass_kg * arm_point(arm, &chain.arm.com_m).z;
         }
         let pl = &self.platform;
-        potential_j += g
-            * (pl.mass_kg * state.platform.position_m.z
-                + (state.platform.orientation * pl.first_moment_kg_m).z);
+        potential_j +=
+            g * (pl.mass_kg * state.platform.position_m.z + (state.platform.orientation * pl.first_moment_kg_m).z);
         Ok(Energy { kinetic_j, potential_j })
     }
 }
@@ -587,7 +618,7 @@ type RowGeometry = (Vector3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>);
 
 /// The two rows of A and the 2 × 2 block of B of a chain (the formulas of `tau-kinematics`), with the per-row
 /// geometry that γ needs.
-#[inline]
+#[inline(always)]
 fn constraint_rows(
     chain: &ChainModel,
     arm: &ArmPlacement,
@@ -597,11 +628,15 @@ fn constraint_rows(
     let mut a = Matrix2x6::zeros();
     let mut b = Matrix2::zeros();
     let mut geo = [(Vector3::zeros(), Vector3::zeros(), Vector3::zeros(), Vector3::zeros()); 2];
-    for (i, row) in chain.rows.iter().enumerate() {
-        let e = arm.point(&row.arm_point_m);
+    let points = |row: &ConstraintRow| {
+        let e = arm_point(arm, &row.arm_point_m);
         let de = point_jacobian(arm, &e);
         let rho = rot * row.platform_point_m;
-        let r = p + rho - e;
+        (e, de, rho, p + rho - e)
+    };
+    let first = points(&chain.rows[0]);
+    for (i, row) in chain.rows.iter().enumerate() {
+        let (e, de, rho, r) = if i == 0 || chain.rows_share_points { first } else { points(row) };
         match row.kind {
             RowKind::Plane { axis_in_arm } => {
                 let n = arm.arm_rotation * axis_in_arm;
@@ -646,15 +681,12 @@ fn set_row(a: &mut Matrix2x6<f64>, i: usize, lin: &Vector3<f64>, ang: &Vector3<f
 fn invert_block(b: &Matrix2<f64>) -> Option<Matrix2<f64>> {
     let det = b[(0, 0)] * b[(1, 1)] - b[(0, 1)] * b[(1, 0)];
     let size = b.norm_squared();
-    if !(det.abs() > SERIAL_SINGULAR_DET * size) {
-        return None;
-    }
-    Some(Matrix2::new(b[(1, 1)], -b[(0, 1)], -b[(1, 0)], b[(0, 0)]) / det)
+    // Also refuses NaN.
+    (det.abs() > SERIAL_SINGULAR_DET * size).then(|| Matrix2::new(b[(1, 1)], -b[(0, 1)], -b[(1, 0)], b[(0, 0)]) / det)
 }
 
 /// The serial arm and the constraint terms of one chain. `None` at a serial singularity.
-#[allow(clippy::too_many_arguments)]
-#[inline]
+#[inline(always)]
 fn chain_terms(
     chain: &ChainModel,
     arm: &ArmPlacement,
@@ -673,25 +705,29 @@ fn chain_terms(
 
     // γ: the second derivative of the closure equations at zero accelerations.
     let mut gamma = Vector2::zeros();
-    for (i, row) in chain.rows.iter().enumerate() {
-        let (e, rho, r, n) = &geo[i];
+    // Relative velocity ṙ and the bias of r̈ (without the arm's share) of a row's point pair.
+    let point_rates = |e: &Vector3<f64>, rho: &Vector3<f64>| {
         let (e_dot, e_acc) = motion.point(e);
         let w_rho = w.cross(rho);
-        let centripetal = w.cross(&w_rho);
-        let r_dot = v + w_rho - e_dot;
+        (v + w_rho - e_dot, w.cross(&w_rho) - e_acc)
+    };
+    let first = point_rates(&geo[0].0, &geo[0].1);
+    for (i, row) in chain.rows.iter().enumerate() {
+        let (_, rho, r, n) = &geo[i];
+        let (r_dot, r_acc) = if i == 0 || chain.rows_share_points { first } else { point_rates(&geo[i].0, rho) };
         gamma[i] = match row.kind {
             RowKind::Plane { .. } => {
                 let (n_dot, n_acc) = motion.vector(n);
-                n.dot(&(centripetal - e_acc)) + 2.0 * r_dot.dot(&n_dot) + r.dot(&n_acc)
+                n.dot(&r_acc) + 2.0 * r_dot.dot(&n_dot) + r.dot(&n_acc)
             }
-            RowKind::Distance { length_m } => (r_dot.norm_squared() + r.dot(&(centripetal - e_acc))) / length_m,
+            RowKind::Distance { length_m } => (r_dot.norm_squared() + r.dot(&r_acc)) / length_m,
         };
     }
     let qdd_bias = -(b_inv * gamma);
 
     // The serial arm body.
     let body = &chain.arm;
-    let c = arm.point(&body.com_m);
+    let c = arm_point(arm, &body.com_m);
     let jc = point_jacobian(arm, &c);
     // Rotational terms in the arm frame: e_z and the arm axis there are Raᵀ e_z (the third row of Ra) and a.
     let ra = &arm.arm_rotation;
@@ -705,8 +741,7 @@ fn chain_terms(
     let i_omega = i_ez * col_rate + i_a * arm_rate;
     let spin = i * ez_b.cross(a_b) * (col_rate * arm_rate) + omega_b.cross(&i_omega);
     let m_ca = ez_b.dot(i_a);
-    let mut mass = jc.tr_mul(&jc) * body.mass_kg
-        + Matrix2::new(ez_b.dot(&i_ez), m_ca, m_ca, chain.axis_inertia_kg_m2);
+    let mut mass = jc.tr_mul(&jc) * body.mass_kg + Matrix2::new(ez_b.dot(&i_ez), m_ca, m_ca, chain.axis_inertia_kg_m2);
     mass[(0, 0)] += chain.column_inertia_kg_m2;
     mass[(1, 1)] += chain.arm_rotor_kg_m2;
     let (_, c_acc) = motion.point(&c);
@@ -724,7 +759,10 @@ mod tests {
     fn constraint_jacobians_match_the_kinematics_crate() {
         let kin = Kinematics::new(Geometry::g0()).expect("G0");
         let model = Dynamics::new(kin.clone(), DynamicsParams::default()).expect("defaults");
-        let tcp = Pose::from_rpy(kin.geometry().home.position_m + Vector3::new(0.01, -0.02, 0.015), Vector3::new(0.1, -0.05, 0.2));
+        let tcp = Pose::from_rpy(
+            kin.geometry().home.position_m + Vector3::new(0.01, -0.02, 0.015),
+            Vector3::new(0.1, -0.05, 0.2),
+        );
         let q = kin.inverse(&tcp, &kin.home_joints()).expect("reachable");
         let jac = kin.jacobians(&tcp, &q);
         let rot = *tcp.orientation.to_rotation_matrix().matrix();

@@ -35,11 +35,7 @@ const SERIES_BELOW_THETA_SQ: f64 = 1e-4;
 /// `c(θ) = (1 − (θ/2)cot(θ/2))/θ²` from θ².
 #[inline]
 fn dexp_inv_coefficient(theta_sq: f64) -> f64 {
-    if theta_sq < SERIES_BELOW_THETA_SQ {
-        coefficient_series(theta_sq)
-    } else {
-        coefficient_closed(theta_sq)
-    }
+    if theta_sq < SERIES_BELOW_THETA_SQ { coefficient_series(theta_sq) } else { coefficient_closed(theta_sq) }
 }
 
 /// `c(θ) = 1/12 + θ²/720 + θ⁴/30240 + …`

@@ -73,7 +73,7 @@ pub fn validate_linear(model: &Dynamics, lin: &LinearModel, pulse: &Pulse) -> Re
     if !(pulse.horizon_s.is_finite() && pulse.horizon_s >= pulse.dt_s) {
         return bad("pulse.horizon_s", "must be finite and at least one step");
     }
-    if !(pulse.duration_s.is_finite() && pulse.duration_s >= 0.0) || !pulse.torque_nm.iter().all(|x| x.is_finite()) {
+    if !(pulse.duration_s.is_finite() && pulse.duration_s >= 0.0 && pulse.torque_nm.iter().all(|x| x.is_finite())) {
         return bad("pulse", "duration and torques must be finite, duration >= 0");
     }
     const MAX_STEPS: f64 = 1e7;
