@@ -5,12 +5,14 @@
 //! documents every key.
 
 mod error;
+pub mod gains;
 mod lower;
 pub mod raw;
 
 use std::path::{Path, PathBuf};
 
 pub use error::ConfigError;
+pub use gains::{GainFile, OperatingPoint, model_hash};
 use tau_kinematics::Kinematics;
 
 /// The default configuration file, relative to the repository root (or the working directory).

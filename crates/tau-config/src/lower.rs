@@ -256,12 +256,10 @@ fn params_key(field: &str) -> String {
     let mut out = String::from("dynamics.");
     let mut rest = field;
     for (model, file) in [("chains[", "chain["), ("joints[", "joint[")] {
-        if let Some(tail) = rest.strip_prefix(model) {
-            if let Some((idx, tail)) = tail.split_once(']') {
-                let i = idx.parse::<usize>().map_or(idx.to_string(), |i| (i + 1).to_string());
-                out.push_str(&format!("{file}{i}]"));
-                rest = tail;
-            }
+        if let Some((idx, tail)) = rest.strip_prefix(model).and_then(|t| t.split_once(']')) {
+            let i = idx.parse::<usize>().map_or(idx.to_string(), |i| (i + 1).to_string());
+            out.push_str(&format!("{file}{i}]"));
+            rest = tail;
         }
     }
     out.push_str(rest);

@@ -38,7 +38,10 @@ use nalgebra::Vector6;
 use tau_kinematics::{FkError, IkError, Pose};
 
 pub use equilibrium::{TABLE4_NMM, Table4Row};
-pub use linearize::{LinearModel, LinearizeOptions, StepAgreement, linearize, to_joint_coordinates};
+pub use linearize::{
+    INPUT_NAMES, LinearModel, LinearizeOptions, Matrix12, Matrix12x6, OUTPUT_NAMES, STATE_NAMES, StepAgreement,
+    linearize, to_joint_coordinates,
+};
 pub use model::{Dynamics, Energy, EquationsOfMotion};
 pub use params::{BodyParams, ChainParams, DynamicsParams, JointParams, ParamsError};
 pub use validate::{Pulse, ValidationReport, validate_linear};

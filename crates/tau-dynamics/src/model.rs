@@ -413,8 +413,13 @@ impl Dynamics {
 
     /// Joint angles and rates (q, q̇) of a state.
     pub fn joint_state(&self, state: &State) -> Result<(Joints, Vector6<f64>), DynamicsError> {
-        let eom = self.equations_of_motion(state)?;
-        Ok((eom.joints_rad, eom.joint_rates_rad_per_s))
+        if !state.twist.iter().all(|x| x.is_finite()) {
+            return Err(DynamicsError::NonFinite { what: "state" });
+        }
+        let q = self.joints(&state.platform)?;
+        let rot = *state.platform.orientation.to_rotation_matrix().matrix();
+        let jinv = self.chain_jacobians(&state.platform.position_m, &rot, &self.arm_placements(&q))?;
+        Ok((q, jinv * state.twist))
     }
 
     /// The state with joint angles `q` and rates `qdot`, by forward kinematics seeded at the TCP pose `seed`

@@ -235,7 +235,8 @@ proptest! {
     fn workspace_identities(pose in workspace_pose(), twist in prop::array::uniform6(-0.5..0.5f64)) {
         let model = model();
         let pose: Pose = pose_near_home(&model, pose.0, pose.1);
-        let eom = model.equations_of_motion(&State { platform: pose, twist: Vector6::from_column_slice(&twist) }).expect("inside the workspace");
+        let state = State { platform: pose, twist: Vector6::from_column_slice(&twist) };
+        let eom = model.equations_of_motion(&state).expect("inside the workspace");
         let m = eom.mass_matrix;
         prop_assert!((m - m.transpose()).amax() == 0.0);
         prop_assert!(m.symmetric_eigenvalues().min() > 0.0);

@@ -4,6 +4,7 @@
 //! Not here: anything real-time (that is `taud`); the tools only read configuration and write files.
 
 mod kin;
+mod model;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -23,6 +24,8 @@ enum Command {
     /// Kinematics: forward, inverse, workspace scan.
     #[command(subcommand)]
     Kin(kin::KinCommand),
+    #[command(flatten)]
+    Model(model::ModelCommand),
 }
 
 /// Options shared by every subcommand that reads the device configuration.
@@ -75,6 +78,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Kin(cmd) => kin::run(cmd),
+        Command::Model(cmd) => model::run(cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,152 @@
+//! The gain file written by `tau design` and read by the co-simulator and the daemon: the LQR-with-integral-action
+//! gains and everything needed to audit them, tied to the configuration they were designed for by `model_hash`.
+//!
+//! Not here: the design itself (`tau-control`, driven by `tau design`).
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::{Config, ConfigError};
+
+/// Version of the gain-file format.
+pub const GAIN_FILE_VERSION: u32 = 1;
+
+/// The operating point the gains were designed at.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OperatingPoint {
+    /// TCP position (m).
+    pub tcp_position_m: [f64; 3],
+    /// Roll, pitch, yaw (rad).
+    pub rpy_rad: [f64; 3],
+    /// Joint angles (rad), thesis order.
+    pub joints_rad: [f64; 6],
+}
+
+/// The gain file (`config/gains.json`). Matrices are arrays of rows. State order x̃ = [q̇₁…q̇₆, q₁…q₆], the
+/// integral state i = ∫(r − q) dt; the law is `u = u_eq − L x̃ − l_i i` on deviations from the reference.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GainFile {
+    /// Format version ([`GAIN_FILE_VERSION`]).
+    pub version: u32,
+    /// Hash of the configuration the gains belong to ([`model_hash`]).
+    pub model_hash: String,
+    /// State feedback gain (6 × 12), N·m per (rad/s, rad).
+    #[serde(rename = "L")]
+    pub l: Vec<Vec<f64>>,
+    /// Integral gain (6 × 6), N·m per (rad·s).
+    pub l_i: Vec<Vec<f64>>,
+    /// Equilibrium (gravity-holding) torques at the operating point (N·m).
+    pub u_eq_nm: [f64; 6],
+    /// Control period (s).
+    pub period_s: f64,
+    /// LQR state weight (18 × 18).
+    #[serde(rename = "Q")]
+    pub q: Vec<Vec<f64>>,
+    /// LQR input weight (6 × 6).
+    #[serde(rename = "R")]
+    pub r: Vec<Vec<f64>>,
+    /// Discrete plant Φ (12 × 12).
+    #[serde(rename = "Phi")]
+    pub phi: Vec<Vec<f64>>,
+    /// Discrete plant Γ (12 × 6).
+    #[serde(rename = "Gamma")]
+    pub gamma: Vec<Vec<f64>>,
+    /// Riccati solution of the augmented problem (18 × 18).
+    #[serde(rename = "P")]
+    pub p: Vec<Vec<f64>>,
+    /// Largest closed-loop eigenvalue modulus of the augmented linear system.
+    pub spectral_radius: f64,
+    /// Closed-loop eigenvalues as [re, im].
+    pub closed_loop_eigenvalues: Vec<[f64; 2]>,
+    /// Relative residual of the Riccati equation.
+    pub riccati_residual_rel: f64,
+    /// The operating point.
+    pub operating_point: OperatingPoint,
+}
+
+/// FNV-1a (64 bit): small, stable, dependency-free.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325_u64, |h, b| (h ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01b3))
+}
+
+/// Hash of everything the gains depend on: geometry and solver settings, mass properties, control period and
+/// weights. Any change there makes a gain file stale.
+pub fn model_hash(config: &Config) -> String {
+    let c = &config.control;
+    let text = format!(
+        "v{GAIN_FILE_VERSION}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
+        config.kinematics.geometry(),
+        config.dynamics,
+        c.period_s,
+        c.q_velocity,
+        c.q_angle,
+        c.q_integral,
+        c.r_torque
+    );
+    format!("fnv1a64:{:016x}", fnv1a(text.as_bytes()))
+}
+
+impl GainFile {
+    /// Reads a gain file and checks it belongs to `config` (hash, version, shapes, finite numbers).
+    pub fn load(path: &Path, config: &Config) -> Result<GainFile, ConfigError> {
+        let err = |key: &str, message: String| ConfigError {
+            file: path.to_path_buf(),
+            position: None,
+            key: key.to_string(),
+            message,
+        };
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            err("", format!("cannot read the gain file: {e}; write it with `tau design --out {}`", path.display()))
+        })?;
+        let g: GainFile = serde_json::from_str(&text).map_err(|e| ConfigError {
+            file: path.to_path_buf(),
+            position: Some((e.line(), e.column())),
+            key: String::new(),
+            message: format!("not a valid gain file: {e}"),
+        })?;
+        if g.version != GAIN_FILE_VERSION {
+            return Err(err("version", format!("is {}, this program reads version {GAIN_FILE_VERSION}", g.version)));
+        }
+        let expected = model_hash(config);
+        if g.model_hash != expected {
+            return Err(err(
+                "model_hash",
+                format!(
+                    "is {} but the configuration {} hashes to {expected}: the gains were designed for another \
+                     geometry, mass model or weights; run `tau design --config {} --out {}`",
+                    g.model_hash,
+                    config.source.display(),
+                    config.source.display(),
+                    path.display()
+                ),
+            ));
+        }
+        let shape = |key: &str, m: &Vec<Vec<f64>>, rows: usize, cols: usize| {
+            if m.len() == rows && m.iter().all(|r| r.len() == cols && r.iter().all(|x| x.is_finite())) {
+                Ok(())
+            } else {
+                Err(err(key, format!("must be a {rows} x {cols} matrix of finite numbers (array of rows)")))
+            }
+        };
+        shape("L", &g.l, 6, 12)?;
+        shape("l_i", &g.l_i, 6, 6)?;
+        shape("Q", &g.q, 18, 18)?;
+        shape("R", &g.r, 6, 6)?;
+        shape("Phi", &g.phi, 12, 12)?;
+        shape("Gamma", &g.gamma, 12, 6)?;
+        shape("P", &g.p, 18, 18)?;
+        if (g.period_s - config.control.period_s).abs() > 1e-15 {
+            return Err(err(
+                "period_s",
+                format!("is {} s, the configuration's period is {} s", g.period_s, config.control.period_s),
+            ));
+        }
+        if !(g.spectral_radius < 1.0) {
+            return Err(err("spectral_radius", format!("is {}: the design is not stable", g.spectral_radius)));
+        }
+        Ok(g)
+    }
+}

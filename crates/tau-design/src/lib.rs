@@ -1,0 +1,157 @@
+//! The thesis's design chain (sections 3.3–3.4) as one function, replacing ADAMS/Linear and MATLAB:
+//! the nonlinear model of `tau-dynamics` is linearized at the operating point (inputs: the six motor torques in
+//! N·m; outputs y = [q̇, q]), changed to the state x̃ = y (Ã = C A C⁻¹, B̃ = C B), discretized by zero-order hold at
+//! the control period, and a discrete LQR with integral action is designed on it (`tau-control`). The result
+//! converts to the gain file the co-simulator and the daemon load.
+//!
+//! Not here: file I/O (the `tau` tool writes the files), the runtime control law.
+
+use nalgebra::{DMatrix, SMatrix};
+use tau_config::{Config, GainFile, OperatingPoint, gains::GAIN_FILE_VERSION, model_hash};
+use tau_control::{ControlError, Discrete, LqiDesign};
+use tau_dynamics::{Dynamics, DynamicsError, LinearModel, LinearizeOptions};
+use tau_kinematics::Pose;
+
+/// Why the design failed.
+#[derive(Debug, thiserror::Error)]
+pub enum DesignError {
+    /// The model could not be built or linearized.
+    #[error("model: {0}")]
+    Model(#[from] DynamicsError),
+    /// The parameters were rejected.
+    #[error("dynamics parameters: {0}")]
+    Params(#[from] tau_dynamics::ParamsError),
+    /// Discretization or LQR design failed.
+    #[error("controller design: {0}")]
+    Control(#[from] ControlError),
+}
+
+/// LQR weights and period, overriding the configuration's (for sweeps).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Weights {
+    /// Control period (s).
+    pub period_s: f64,
+    /// Weight per joint velocity.
+    pub q_velocity: f64,
+    /// Weight per joint angle.
+    pub q_angle: f64,
+    /// Weight per integral state.
+    pub q_integral: f64,
+    /// Weight per torque.
+    pub r_torque: f64,
+}
+
+impl Weights {
+    /// The configuration's weights.
+    pub fn of(config: &Config) -> Weights {
+        let c = &config.control;
+        Weights {
+            period_s: c.period_s,
+            q_velocity: c.q_velocity,
+            q_angle: c.q_angle,
+            q_integral: c.q_integral,
+            r_torque: c.r_torque,
+        }
+    }
+
+    /// Q = blockdiag(q_velocity·I₆, q_angle·I₆, q_integral·I₆).
+    pub fn q(&self) -> DMatrix<f64> {
+        DMatrix::from_fn(18, 18, |i, j| {
+            if i != j {
+                0.0
+            } else if i < 6 {
+                self.q_velocity
+            } else if i < 12 {
+                self.q_angle
+            } else {
+                self.q_integral
+            }
+        })
+    }
+
+    /// R = r_torque·I₆.
+    pub fn r(&self) -> DMatrix<f64> {
+        DMatrix::identity(6, 6) * self.r_torque
+    }
+}
+
+/// Everything the chain produced.
+#[derive(Clone, Debug)]
+pub struct Design {
+    /// The continuous linear model (A, B, C, D and Ã, B̃).
+    pub linear: LinearModel,
+    /// Φ, Γ.
+    pub discrete: Discrete,
+    /// The LQR-with-integral-action design.
+    pub lqi: LqiDesign,
+    /// Weights used.
+    pub weights: Weights,
+}
+
+/// Converts a fixed-size matrix to a dynamic one.
+pub fn dyn_matrix<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> DMatrix<f64> {
+    DMatrix::from_column_slice(R, C, m.as_slice())
+}
+
+/// Rows of a dynamic matrix, for JSON.
+pub fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows()).map(|i| m.row(i).iter().copied().collect()).collect()
+}
+
+/// The nonlinear model of a configuration.
+pub fn model(config: &Config) -> Result<Dynamics, DesignError> {
+    Ok(Dynamics::new(config.kinematics.clone(), config.dynamics.clone())?)
+}
+
+/// Runs the chain at a platform pose with the given weights.
+pub fn design_at(model: &Dynamics, platform: &Pose, weights: &Weights) -> Result<Design, DesignError> {
+    let linear = tau_dynamics::linearize(model, platform, &LinearizeOptions::default())?;
+    design_from_linear(linear, weights)
+}
+
+/// ZOH and LQR-I on an existing linear model (the sweep reuses one linearization for many weights and periods).
+pub fn design_from_linear(linear: LinearModel, weights: &Weights) -> Result<Design, DesignError> {
+    let discrete = tau_control::zoh(&dyn_matrix(&linear.a_tilde), &dyn_matrix(&linear.b_tilde), weights.period_s)?;
+    // The controlled outputs are the joint angles: the second half of x̃ = [q̇, q].
+    let c_q = DMatrix::from_fn(6, 12, |i, j| if j == i + 6 { 1.0 } else { 0.0 });
+    let lqi =
+        tau_control::design_lqi(&discrete.phi, &discrete.gamma, &c_q, weights.period_s, &weights.q(), &weights.r())?;
+    Ok(Design { linear, discrete, lqi, weights: *weights })
+}
+
+/// Runs the chain at the configuration's operating point with its weights.
+pub fn design(config: &Config) -> Result<Design, DesignError> {
+    let model = model(config)?;
+    let home = model.platform_pose(&config.kinematics.geometry().home);
+    design_at(&model, &home, &Weights::of(config))
+}
+
+impl Design {
+    /// The gain file of this design for `config`.
+    pub fn gain_file(&self, config: &Config) -> GainFile {
+        let tcp = config.kinematics.geometry().home;
+        let rpy = tcp.rpy_rad();
+        let q = self.linear.joints_rad;
+        GainFile {
+            version: GAIN_FILE_VERSION,
+            model_hash: model_hash(config),
+            l: rows(&self.lqi.l),
+            l_i: rows(&self.lqi.l_i),
+            u_eq_nm: std::array::from_fn(|i| self.linear.equilibrium_torques_nm[i]),
+            period_s: self.weights.period_s,
+            q: rows(&self.weights.q()),
+            r: rows(&self.weights.r()),
+            phi: rows(&self.discrete.phi),
+            gamma: rows(&self.discrete.gamma),
+            p: rows(&self.lqi.p_riccati),
+            spectral_radius: self.lqi.spectral_radius,
+            closed_loop_eigenvalues: self.lqi.closed_loop_eigenvalues.iter().map(|z| [z.re, z.im]).collect(),
+            riccati_residual_rel: self.lqi.residual_rel,
+            operating_point: OperatingPoint {
+                tcp_position_m: [tcp.position_m.x, tcp.position_m.y, tcp.position_m.z],
+                rpy_rad: [rpy.x, rpy.y, rpy.z],
+                joints_rad: std::array::from_fn(|i| q[i]),
+            },
+        }
+    }
+}
