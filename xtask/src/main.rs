@@ -10,6 +10,9 @@
 //!
 //! Not here: anything the daemon or the tools do at run time.
 
+// A command-line tool: printing to stdout is its job.
+#![allow(clippy::print_stdout)]
+
 mod hil;
 
 use std::process::{Command, ExitCode};
@@ -52,13 +55,50 @@ fn cargo(args: &[&str]) -> Result<()> {
     run(&cargo, args)
 }
 
+/// Runs `cargo test …`, echoing its output, and adds up the `test result:` lines of every test binary.
+fn cargo_test_counted(args: &[&str]) -> Result<(usize, usize)> {
+    use std::io::{BufRead, BufReader};
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    eprintln!("xtask: $ {cargo} {}", args.join(" "));
+    let mut child = Command::new(&cargo)
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .with_context(|| format!("cannot start {cargo}"))?;
+    let (mut passed, mut failed) = (0, 0);
+    if let Some(out) = child.stdout.take() {
+        for line in BufReader::new(out).lines() {
+            let line = line?;
+            println!("{line}");
+            if let Some(rest) = line.strip_prefix("test result: ") {
+                let count = |word: &str| {
+                    rest.split(';').find_map(|part| {
+                        part.trim().strip_suffix(word).and_then(|n| n.trim().rsplit(' ').next()?.parse::<usize>().ok())
+                    })
+                };
+                passed += count(" passed").unwrap_or(0);
+                failed += count(" failed").unwrap_or(0);
+            }
+        }
+    }
+    let status = child.wait()?;
+    if !status.success() && failed == 0 {
+        bail!("`cargo {}` failed with {status}", args.join(" "));
+    }
+    Ok((passed, failed))
+}
+
 fn test() -> Result<()> {
     cargo(&["fmt", "--all", "--", "--check"])?;
     cargo(&["build", "--workspace", "--all-targets", "--locked"])?;
     cargo(&["clippy", "--workspace", "--all-targets", "--locked", "--", "-D", "warnings"])?;
-    cargo(&["test", "--workspace", "--locked"])?;
     // The HIL guest: installs qemu and Debian's kernel (cached), boots it, checks vcan and the job contract.
     hil::smoke::main(&[])?;
+    let (passed, failed) = cargo_test_counted(&["test", "--workspace", "--locked"])?;
+    println!("{passed} passed, {failed} failed");
+    if failed > 0 {
+        bail!("{failed} tests failed");
+    }
     Ok(())
 }
 
@@ -80,7 +120,6 @@ fn demo() -> Result<()> {
 
 /// Runs every criterion bench (`crates/<package>/benches/<name>.rs`, optionally filtered), then prints the median
 /// of each from criterion's estimates.
-#[allow(clippy::print_stdout)]
 fn bench(filter: Option<&str>) -> Result<()> {
     let crates = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../crates");
     let mut targets = Vec::new();

@@ -14,8 +14,9 @@
 //! G = Σ_k J⁻¹_kᵀ G_k + G_P,        W f = (f, (R t) × f)
 //! ```
 //!
-//! with, per chain k, the serial 2-DOF arm in (θc, θa): revolving platform, upper arm and the elbow share of the
-//! lower arm as one rigid body (mass m, COM C, inertia I about C), plus the reflected rotor inertias:
+//! with, per chain k, the serial 2-DOF arm in (θc, θa): the upper arm and the elbow share of the lower arm as one
+//! rigid body (mass m, COM C, inertia I about C), plus the revolving platform's inertia about the column and the
+//! reflected rotor inertias (O the arm pivot, w the arm axis, Ω = θ̇c e_z + θ̇a w):
 //!
 //! ```text
 //! M_k = m J_Cᵀ J_C + J_Ωᵀ I_w J_Ω + diag(I_rev + J_rc, J_ra),  J_C = [e_z × C, w × (C − O)], J_Ω = [e_z, w]
@@ -35,6 +36,10 @@
 //! r = S − E, ρ = R s and ṙ = v + ω × ρ − Ė:
 //! plane rows `γ = n·(ω×(ω×ρ)) − n·Ë_b + 2 ṙ·ṅ + r·n̈_b`; distance rows (scaled by 1/L as in `tau-kinematics`)
 //! `γ = (ṙ·ṙ + r·(ω×(ω×ρ)) − r·Ë_b)/L`.
+//!
+//! The kinetic energy is `T = ½ νᵀ M ν` and the potential `V = g Σ m_b z_b`; virtual power with the body
+//! Jacobians gives the same equations as Lagrange's eq. 4 written in joint coordinates, which the tests check
+//! (h against the Christoffel symbols of `M_q = Jᵀ M J`, M against kinetic energy by finite differences).
 //!
 //! Not here: time integration (`integrate.rs`), equilibrium (`equilibrium.rs`), linearization (`linearize.rs`).
 
@@ -472,7 +477,7 @@ impl Dynamics {
         Ok(jinv)
     }
 
-    /// Evaluates the equations of motion at `state` (M, h, G, friction, maps). About half a microsecond.
+    /// Evaluates the equations of motion at `state` (M, h, G, friction, maps). About 1 µs (see the bench).
     pub fn equations_of_motion(&self, state: &State) -> Result<EquationsOfMotion, DynamicsError> {
         let nu = &state.twist;
         if !nu.iter().all(|x| x.is_finite()) || !state.platform.position_m.iter().all(|x| x.is_finite()) {

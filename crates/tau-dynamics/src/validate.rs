@@ -29,7 +29,7 @@ pub struct Pulse {
 }
 
 impl Pulse {
-    /// A pulse of `magnitude_nm` on one joint (1-based).
+    /// A pulse of `magnitude_nm` on one joint (1-based; a number outside 1..=6 gives no pulse).
     pub fn on_joint(joint: usize, magnitude_nm: f64, duration_s: f64, horizon_s: f64, dt_s: f64) -> Pulse {
         let mut torque_nm = Vector6::zeros();
         if (1..=6).contains(&joint) {

@@ -162,7 +162,9 @@ fn coriolis_matches_christoffel_symbols_of_the_mass_matrix() {
 
 #[test]
 fn energy_rate_equals_the_power_of_torques_force_and_friction() {
-    let model = model();
+    // With a TCP lever, so that the force's power v_tcp·f differs from v·f.
+    let model =
+        tau_dynamics::Dynamics::new(kin_with_tcp_offset(), tau_dynamics::DynamicsParams::default()).expect("valid");
     let pose = pose_near_home(&model, [0.01, 0.005, -0.01], [0.05, 0.1, -0.1]);
     let state = State { platform: pose, twist: Vector6::new(0.05, -0.02, 0.03, 0.4, -0.7, 0.5) };
     let tau = Vector6::new(0.1, -0.2, 0.05, 0.3, -0.1, 0.4);
@@ -176,8 +178,9 @@ fn energy_rate_equals_the_power_of_torques_force_and_friction() {
     let e0 = model.energy(&state).expect("regular").total_j();
     let rate =
         |h: f64| (model.energy(&model.step(&state, &tau, &f, h).expect("step")).expect("regular").total_j() - e0) / h;
-    let h = 1e-5;
+    let h = 2e-6;
     let de_dt = 2.0 * rate(h) - rate(2.0 * h);
+    eprintln!("dE/dt {de_dt:.12e} W, power {power:.12e} W");
     assert!((de_dt - power).abs() < 1e-7 * power.abs().max(1e-3), "dE/dt {de_dt} vs power {power}");
 }
 
@@ -244,4 +247,53 @@ proptest! {
         let qdd = model.joint_accelerations(&State::at_rest(pose), &tau, &Vector3::zeros()).expect("regular");
         prop_assert!(qdd.amax() < 1e-9, "q̈ {:e}", qdd.amax());
     }
+}
+
+#[test]
+fn a_tcp_offset_enters_the_force_map_and_the_statics() {
+    let model =
+        tau_dynamics::Dynamics::new(kin_with_tcp_offset(), tau_dynamics::DynamicsParams::default()).expect("valid");
+    let pose = pose_near_home(&model, [0.01, 0.0, -0.01], [0.1, 0.15, -0.05]);
+    let f = Vector3::new(2.0, -1.0, -5.0);
+    let tau = model.holding_torques(&pose, &f).expect("reachable");
+    let q = model.joints(&pose).expect("reachable");
+    // The kinematics crate's TCP Jacobian: τ = τ_g − J_vᵀ f.
+    let j = model.kinematics().forward_jacobian(&model.tcp_pose(&pose), &q).expect("regular");
+    let expected = model.gravity_torques(&pose).expect("reachable") - j.fixed_rows::<3>(0).transpose() * f;
+    assert!((tau - expected).amax() < 1e-12, "{:e}", (tau - expected).amax());
+    let nudd = model.accelerations(&State::at_rest(pose), &tau, &f).expect("regular");
+    assert!(nudd.amax() < 1e-9);
+}
+
+#[test]
+fn two_rod_chains_satisfy_the_same_identities() {
+    let model = tau_dynamics::Dynamics::new(kin_with_two_rods(), frictionless()).expect("valid");
+    let pose = pose_near_home(&model, [0.004, -0.003, 0.005], [0.02, -0.03, 0.04]);
+    // Static equilibrium.
+    let tau = model.equilibrium_torques(&pose).expect("reachable");
+    let qdd = model.joint_accelerations(&State::at_rest(pose), &tau, &Vector3::zeros()).expect("regular");
+    assert!(qdd.amax() < 1e-9, "{:e}", qdd.amax());
+    // Coriolis against Christoffel symbols.
+    let q = model.joints(&pose).expect("reachable");
+    let qdot = Vector6::new(0.5, -1.0, 0.8, 0.3, -0.6, 1.2);
+    let state = state_at(&model, &q, &qdot);
+    let tau_g = model.gravity_torques(&state.platform).expect("reachable");
+    let qdd = model.joint_accelerations(&state, &tau_g, &Vector3::zeros()).expect("regular");
+    let ours = -(model.joint_mass_matrix(&state.platform).expect("regular") * qdd);
+    let reference = christoffel(&model, &q, &qdot);
+    let rel = (ours - reference).amax() / reference.amax();
+    assert!(rel < 1e-5, "relative difference {rel:e}\nours {ours}\nchristoffel {reference}");
+}
+
+#[test]
+fn coulomb_friction_is_smoothed_and_opposes_motion() {
+    let mut p = tau_dynamics::DynamicsParams::default();
+    p.joints[2].coulomb_nm = 0.01;
+    p.coulomb_smoothing_rad_per_s = 0.02;
+    let model = model_with(p);
+    let qdot = Vector6::new(0.0, 0.0, 0.02, 0.0, 0.0, 0.0);
+    let f = model.friction(&qdot);
+    let expected = 1e-3 * 0.02 + 0.01 * 1.0_f64.tanh();
+    assert!((f[2] - expected).abs() < 1e-15 && f[0] == 0.0);
+    assert!((model.friction(&(-qdot))[2] + expected).abs() < 1e-15);
 }

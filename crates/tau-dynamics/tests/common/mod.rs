@@ -135,3 +135,35 @@ pub fn joint_mass_matrix_fd(model: &Dynamics, q: &Joints) -> Matrix6<f64> {
 pub fn gravity_torques_at_joints(model: &Dynamics, q: &Joints) -> Vector6<f64> {
     model.gravity_torques(&platform_at(model, q)).expect("reachable")
 }
+
+/// G0 with the tool centre point 50 mm above the platform origin (exercises the TCP lever).
+pub fn kin_with_tcp_offset() -> Kinematics {
+    let mut g = Geometry::g0();
+    g.tcp_in_platform_m = Vector3::new(0.0, 0.0, 0.05);
+    g.home.position_m += Vector3::new(0.0, 0.0, 0.05);
+    Kinematics::new(g).expect("valid")
+}
+
+/// G0 with chain 1 replaced by two rods (variant V2 of the note): one from the elbow centre to the spherical
+/// joint, one from a point 40 mm back along the arm to a point 20 mm above the spherical joint, both with the
+/// lengths they have at home. Kinematically different from the elbow, assembled at the Table-3 angles.
+pub fn kin_with_two_rods() -> Kinematics {
+    use tau_kinematics::{Link, Rod};
+    let g0 = Geometry::g0();
+    let k0 = Kinematics::new(g0.clone()).expect("G0");
+    let q = k0.home_joints();
+    let arm = k0.arm_placements(&q)[0];
+    let Link::Elbow(e) = &g0.chains[0].link else { unreachable!("G0 chains are elbows") };
+    let home = g0.home;
+    let rot = *home.orientation.to_rotation_matrix().matrix();
+    let rod = |u_in_arm_m: Vector3<f64>, s_in_platform_m: Vector3<f64>| {
+        let length_m = (home.position_m + rot * s_in_platform_m - arm.point(&u_in_arm_m)).norm();
+        Rod { u_in_arm_m, s_in_platform_m, length_m }
+    };
+    let mut g = g0.clone();
+    g.chains[0].link = Link::TwoRods([
+        rod(e.elbow_in_arm_m, e.s_in_platform_m),
+        rod(e.elbow_in_arm_m - Vector3::new(0.04, 0.0, 0.0), e.s_in_platform_m + Vector3::new(0.0, 0.0, 0.02)),
+    ]);
+    Kinematics::with_home_hint(g, Some(q)).expect("two-rod variant assembles at home")
+}
