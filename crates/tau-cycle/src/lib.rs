@@ -1,0 +1,291 @@
+//! The control cycle, exactly as the daemon runs it and the co-simulator verifies it: from six measured joint
+//! angles to six clamped motor torques.
+//!
+//! One [`Cycle::step`]: velocity estimate from the encoder angles (a per-joint α–β tracker) → forward kinematics
+//! warm-started from the previous cycle's pose → rendering (collision with the walls and the workspace box,
+//! contact/release, reference by projection and inverse kinematics: `tau-haptics`) → gravity compensation at the
+//! measured pose (`tau-dynamics`) → the LQR-with-integral-action law and its one clamp (`tau-law`).
+//! In free space the torques only compensate gravity; in contact the law holds the contact point.
+//!
+//! Allocation-free, lock-free, bounded: every step of it is (FK and projection have iteration bounds). Numerical
+//! failure is reported in [`CycleOutput::fault`] and the torques are then zero.
+//!
+//! Not here: time, devices, modes and faults of the daemon's safety chain (`tau-loop`), I/O.
+
+use nalgebra::Vector6;
+use tau_dynamics::Dynamics;
+use tau_haptics::{Measurement, Mode, RenderOutput, Renderer};
+use tau_kinematics::{FkError, FkSolution, Joints, Kinematics, Pose};
+use tau_law::{ControlLaw, JointReference, JointState, Torques};
+
+/// A per-joint α–β tracker: the velocity estimate of a constant-velocity model with steady-state gains,
+/// parameterised by its bandwidth (critically damped: α = 1 − ζ², β = (1 − ζ)², ζ = exp(−2π f h)).
+#[derive(Clone, Copy, Debug)]
+pub struct VelocityEstimator {
+    alpha: f64,
+    beta_per_s: f64,
+    period_s: f64,
+    position_rad: Joints,
+    velocity_rad_per_s: Vector6<f64>,
+    primed: bool,
+}
+
+impl VelocityEstimator {
+    /// An estimator of bandwidth `bandwidth_hz` sampled every `period_s`.
+    pub fn new(bandwidth_hz: f64, period_s: f64) -> VelocityEstimator {
+        let zeta = (-std::f64::consts::TAU * bandwidth_hz * period_s).exp();
+        VelocityEstimator {
+            alpha: 1.0 - zeta * zeta,
+            beta_per_s: (1.0 - zeta) * (1.0 - zeta) / period_s,
+            period_s,
+            position_rad: Joints::zeros(),
+            velocity_rad_per_s: Vector6::zeros(),
+            primed: false,
+        }
+    }
+
+    /// Starts again from `q` at rest (at start-up and when the loop is re-enabled).
+    pub fn reset(&mut self, q: &Joints) {
+        self.position_rad = *q;
+        self.velocity_rad_per_s = Vector6::zeros();
+        self.primed = true;
+    }
+
+    /// Feeds one measurement; returns the filtered angles and the velocity estimate.
+    pub fn update(&mut self, q: &Joints) -> (Joints, Vector6<f64>) {
+        if !self.primed {
+            self.reset(q);
+        }
+        let predicted = self.position_rad + self.velocity_rad_per_s * self.period_s;
+        let residual = q - predicted;
+        self.position_rad = predicted + residual * self.alpha;
+        self.velocity_rad_per_s += residual * self.beta_per_s;
+        (self.position_rad, self.velocity_rad_per_s)
+    }
+}
+
+/// Why a cycle produced zero torques.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CycleFault {
+    /// Forward kinematics refused the measured angles.
+    Kinematics(FkError),
+    /// Gravity compensation could not be evaluated at the measured pose.
+    Gravity,
+    /// The control law refused its inputs.
+    Law(tau_law::LawFault),
+}
+
+impl std::fmt::Display for CycleFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            CycleFault::Kinematics(e) => write!(f, "{e}"),
+            CycleFault::Gravity => f.write_str("gravity compensation failed at the measured pose"),
+            CycleFault::Law(e) => write!(f, "control law: {e}"),
+        }
+    }
+}
+
+/// Everything one cycle computed (fixed size, `Copy`: it goes to telemetry as is).
+#[derive(Clone, Copy, Debug)]
+pub struct CycleOutput {
+    /// The motor torques to send (N·m); zero on a fault.
+    pub torques_nm: Vector6<f64>,
+    /// Gravity compensation at the measured pose (N·m).
+    pub gravity_nm: Vector6<f64>,
+    /// Joint velocity estimate (rad/s).
+    pub q_dot_rad_s: Vector6<f64>,
+    /// Forward kinematics of the measured angles.
+    pub fk: Option<FkSolution>,
+    /// The rendering (collision, contact, reference, force).
+    pub render: Option<RenderOutput>,
+    /// The law's output before it was sent.
+    pub law: Option<Torques>,
+    /// Set when the cycle could not compute torques.
+    pub fault: Option<CycleFault>,
+}
+
+impl CycleOutput {
+    /// Free or in contact.
+    pub fn mode(&self) -> Mode {
+        self.render.map_or(Mode::Free, |r| r.mode)
+    }
+
+    /// Deepest penetration into any plane (m, ≥ 0).
+    pub fn penetration_m(&self) -> f64 {
+        self.render.map_or(0.0, |r| r.collision.penetration_m().iter().fold(0.0_f64, |a, b| a.max(*b)))
+    }
+}
+
+/// The cycle's state: everything carried from one cycle to the next.
+#[derive(Clone, Debug)]
+pub struct Cycle {
+    kinematics: Kinematics,
+    model: Dynamics,
+    renderer: Renderer,
+    law: ControlLaw,
+    estimator: VelocityEstimator,
+    last_pose: Pose,
+    last_interaction_nm: Vector6<f64>,
+}
+
+impl Cycle {
+    /// A cycle from its parts (all validated by their constructors).
+    pub fn new(model: Dynamics, renderer: Renderer, law: ControlLaw, estimator: VelocityEstimator) -> Cycle {
+        let kinematics = model.kinematics().clone();
+        let last_pose = kinematics.geometry().home;
+        Cycle { kinematics, model, renderer, law, estimator, last_pose, last_interaction_nm: Vector6::zeros() }
+    }
+
+    /// Starts again from the present pose: integrator, reference, estimator and contact states reset (the bumpless
+    /// re-enable after a fault, and the start).
+    pub fn reset(&mut self, q: &Joints, pose: &Pose) {
+        self.law.reset();
+        self.renderer.reset();
+        self.estimator.reset(q);
+        self.last_pose = *pose;
+        self.last_interaction_nm = Vector6::zeros();
+    }
+
+    /// The renderer (walls, thresholds), e.g. to move a wall at a cycle boundary.
+    pub fn renderer_mut(&mut self) -> &mut Renderer {
+        &mut self.renderer
+    }
+
+    /// The kinematic model.
+    pub fn kinematics(&self) -> &Kinematics {
+        &self.kinematics
+    }
+
+    /// One servo cycle: hold the joint reference `reference` (no walls; the thesis's Table 2 case of a
+    /// reference step at the operating point), with the same estimator, FK, gravity compensation and law.
+    pub fn step_servo(&mut self, q_measured: &Joints, reference: &JointReference, limit_scale: f64) -> CycleOutput {
+        let (_, q_dot) = self.estimator.update(q_measured);
+        let mut out = CycleOutput {
+            torques_nm: Vector6::zeros(),
+            gravity_nm: Vector6::zeros(),
+            q_dot_rad_s: q_dot,
+            fk: None,
+            render: None,
+            law: None,
+            fault: None,
+        };
+        let fk = match self.kinematics.forward(q_measured, &self.last_pose) {
+            Ok(fk) => fk,
+            Err(e) => {
+                out.fault = Some(CycleFault::Kinematics(e));
+                return out;
+            }
+        };
+        self.last_pose = fk.tcp;
+        out.fk = Some(fk);
+        let Ok(gravity) = self.model.equilibrium_torques(&self.model.platform_pose(&fk.tcp)) else {
+            out.fault = Some(CycleFault::Gravity);
+            return out;
+        };
+        out.gravity_nm = gravity;
+        let torques = self.law.update(
+            &JointState { q_rad: *q_measured, q_dot_rad_s: q_dot },
+            Some(reference),
+            &gravity,
+            limit_scale,
+        );
+        out.law = Some(torques);
+        match torques.fault {
+            Some(f) => out.fault = Some(CycleFault::Law(f)),
+            None => out.torques_nm = torques.command_nm,
+        }
+        out
+    }
+
+    /// One cycle from measured joint angles; `limit_scale` ∈ [0, 1] scales the torque limits (soft start).
+    pub fn step(&mut self, q_measured: &Joints, limit_scale: f64) -> CycleOutput {
+        let (_, q_dot) = self.estimator.update(q_measured);
+        let mut out = CycleOutput {
+            torques_nm: Vector6::zeros(),
+            gravity_nm: Vector6::zeros(),
+            q_dot_rad_s: q_dot,
+            fk: None,
+            render: None,
+            law: None,
+            fault: None,
+        };
+        let fk = match self.kinematics.forward(q_measured, &self.last_pose) {
+            Ok(fk) => fk,
+            Err(e) => {
+                out.fault = Some(CycleFault::Kinematics(e));
+                self.last_interaction_nm = Vector6::zeros();
+                return out;
+            }
+        };
+        self.last_pose = fk.tcp;
+        out.fk = Some(fk);
+        let render = self.renderer.step(
+            &self.kinematics,
+            &Measurement::from_fk(&fk, *q_measured, q_dot),
+            &self.last_interaction_nm,
+        );
+        out.render = Some(render);
+        if let Some(Err(e)) = render.integral_projector.map(|map| self.law.remap_integral(&map)) {
+            out.fault = Some(CycleFault::Law(e));
+            return out;
+        }
+        let platform = self.model.platform_pose(&fk.tcp);
+        let gravity = match self.model.equilibrium_torques(&platform) {
+            Ok(g) => g,
+            Err(_) => {
+                out.fault = Some(CycleFault::Gravity);
+                return out;
+            }
+        };
+        out.gravity_nm = gravity;
+        let reference = render.reference.map(|r| JointReference { q_rad: r.q_rad, q_dot_rad_s: r.q_dot_rad_s });
+        let torques = self.law.update(
+            &JointState { q_rad: *q_measured, q_dot_rad_s: q_dot },
+            reference.as_ref(),
+            &gravity,
+            limit_scale,
+        );
+        out.law = Some(torques);
+        if let Some(f) = torques.fault {
+            out.fault = Some(CycleFault::Law(f));
+            self.last_interaction_nm = Vector6::zeros();
+            return out;
+        }
+        self.last_interaction_nm = torques.interaction_nm;
+        out.torques_nm = torques.command_nm;
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn estimator_tracks_a_ramp_without_lag_in_steady_state() {
+        let mut e = VelocityEstimator::new(100.0, 1e-3);
+        let mut v = Vector6::zeros();
+        for k in 0..2000 {
+            let q = Joints::repeat(0.5 * k as f64 * 1e-3);
+            v = e.update(&q).1;
+        }
+        assert!((v - Vector6::repeat(0.5)).amax() < 1e-9, "{v:?}");
+    }
+
+    #[test]
+    fn estimator_smooths_quantization() {
+        // Quantized ramp: raw differences jump by a whole count per ms; the estimate stays near the true speed.
+        let count = 2.0 * std::f64::consts::PI / 81_920.0;
+        let mut e = VelocityEstimator::new(50.0, 1e-3);
+        let mut worst: f64 = 0.0;
+        for k in 0..3000 {
+            let q = Joints::repeat(((0.01 * k as f64 * 1e-3) / count).floor() * count);
+            let v = e.update(&q).1[0];
+            if k > 500 {
+                worst = worst.max((v - 0.01).abs());
+            }
+        }
+        let raw_quantum = count / 1e-3;
+        assert!(worst < 0.25 * raw_quantum, "ripple {worst} vs raw {raw_quantum}");
+    }
+}

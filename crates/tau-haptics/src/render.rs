@@ -1,0 +1,290 @@
+//! One rendering cycle: collision of the measured TCP with every plane, the per-wall contact state machines,
+//! and, in contact, the reference the position controller holds.
+//!
+//! Per cycle ([`Renderer::step`]):
+//! 1. penetration of the TCP against every plane;
+//! 2. if any wall held the tool, the interaction force at the TCP from last cycle's controller torque,
+//!    `w = J⁻ᵀ τ` (J the forward TCP Jacobian, `τ = Jᵀ w`), force = first three components;
+//! 3. each wall's event (penetration, force · normal) and transition;
+//! 4. with any wall in contact: the contact point, the closest point to the TCP on every wall in contact and
+//!    outside every other plane ([`crate::project_onto`]), with the measured orientation; its inverse kinematics;
+//!    the reference velocity: the measured TCP twist with the components along the active normals removed
+//!    (sliding is not damped), through the inverse Jacobian at the reference.
+//!
+//! Walls in contact are *equalities*: the reference stays on their surface even when the user pulls the tool
+//! slightly off it, so the controller pulls back and that pull is what releases the wall. Other planes are
+//! half-spaces: the reference never enters a wall or leaves the workspace box, so a second wall met while in
+//! contact acts at once, and its later entry into contact changes nothing (no step).
+//!
+//! When a wall leaves the contact set while others stay, the output carries a joint-torque projector for the
+//! control law's integral (`tau_law::ControlLaw::remap_integral`): it keeps only the part of the integral
+//! torque whose TCP wrench is a force along the remaining active normals, so the integrator does not keep
+//! pushing along a wall that was let go.
+//!
+//! Not here: the control law (`tau-law`), FK (the caller measures), time.
+
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+use tau_kinematics::{FkSolution, IkError, Joints, Kinematics, Pose};
+
+use crate::contact::{ContactConfig, ContactConfigError, ContactState, classify, transition};
+use crate::environment::{Collision, Environment, MAX_PLANES};
+use crate::projection::{Projection, ProjectionError};
+use crate::wall::WallSet;
+
+/// What the renderer needs from a cycle's measurement.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Measurement {
+    /// TCP pose from forward kinematics.
+    pub tcp: Pose,
+    /// Forward TCP Jacobian at that pose (q̇ → (v_tcp, ω)), e.g. [`FkSolution::jacobian`].
+    pub forward_jacobian: Matrix6<f64>,
+    /// Joint angles (rad).
+    pub q_rad: Joints,
+    /// Joint velocities (rad/s).
+    pub q_dot_rad_s: Joints,
+}
+
+impl Measurement {
+    /// The measurement from an FK solution and the encoder readings it was computed from.
+    pub fn from_fk(fk: &FkSolution, q_rad: Joints, q_dot_rad_s: Joints) -> Measurement {
+        Measurement { tcp: fk.tcp, forward_jacobian: fk.jacobian, q_rad, q_dot_rad_s }
+    }
+}
+
+/// The position controller's reference while in contact.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reference {
+    /// Contact pose: the contact point with the measured orientation.
+    pub tcp: Pose,
+    /// Its inverse kinematics (rad).
+    pub q_rad: Joints,
+    /// Reference joint velocity (rad/s): the sliding part of the measured twist, through the inverse Jacobian.
+    pub q_dot_rad_s: Joints,
+    /// Planes whose constraint is active at the contact point.
+    pub active: WallSet,
+}
+
+/// Whether any wall holds the tool.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// No wall in contact: the controller compensates gravity only.
+    Free,
+    /// At least one wall in contact: the controller holds [`Reference`].
+    Contact,
+}
+
+/// Why a cycle could not compute a fresh reference (the previous one is held, with zero velocity).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RenderError {
+    /// The measured pose, Jacobian or joint state has a NaN or infinity; the contact states were not updated.
+    NonFiniteMeasurement,
+    /// The forward Jacobian or the inverse Jacobian at the reference is singular.
+    SingularJacobian,
+    /// No contact point (see [`ProjectionError`]).
+    Projection(ProjectionError),
+    /// The contact pose has no inverse kinematics.
+    Ik(IkError),
+}
+
+impl std::fmt::Display for RenderError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RenderError::NonFiniteMeasurement => {
+                f.write_str("haptic rendering: the measurement is not finite; contact states kept, reference held")
+            }
+            RenderError::SingularJacobian => {
+                f.write_str("haptic rendering: singular Jacobian; interaction force or reference velocity unknown")
+            }
+            RenderError::Projection(e) => write!(f, "haptic rendering: {e}; reference held"),
+            RenderError::Ik(e) => write!(f, "haptic rendering: contact point: {e}; reference held"),
+        }
+    }
+}
+
+impl std::error::Error for RenderError {}
+
+/// One cycle's result.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderOutput {
+    /// Free or contact.
+    pub mode: Mode,
+    /// The reference for the position controller (`None` in free space).
+    pub reference: Option<Reference>,
+    /// Penetration against every plane.
+    pub collision: Collision,
+    /// Walls in contact after this cycle.
+    pub contact: WallSet,
+    /// Walls that entered contact this cycle.
+    pub entered: WallSet,
+    /// Walls that were released this cycle.
+    pub released: WallSet,
+    /// Interaction force at the TCP estimated from the controller torque (N); zero when no wall held the tool.
+    pub force_n: Vector3<f64>,
+    /// When walls were released while others stay in contact: apply to the control law's integral torque
+    /// before this cycle's update (`ControlLaw::remap_integral`).
+    pub integral_projector: Option<Matrix6<f64>>,
+    /// Set when the reference could not be computed fresh.
+    pub error: Option<RenderError>,
+}
+
+/// The haptic renderer: environment, thresholds and one contact state per plane. Allocation-free per cycle.
+#[derive(Clone, Debug)]
+pub struct Renderer {
+    environment: Environment,
+    config: ContactConfig,
+    states: [ContactState; MAX_PLANES],
+    last: Option<Reference>,
+}
+
+impl Renderer {
+    /// A renderer with every wall free.
+    ///
+    /// # Errors
+    /// As [`ContactConfig::validate`].
+    pub fn new(environment: Environment, config: ContactConfig) -> Result<Renderer, ContactConfigError> {
+        config.validate()?;
+        Ok(Renderer { environment, config, states: [ContactState::Free; MAX_PLANES], last: None })
+    }
+
+    /// The environment.
+    pub fn environment(&self) -> &Environment {
+        &self.environment
+    }
+
+    /// The thresholds.
+    pub fn config(&self) -> &ContactConfig {
+        &self.config
+    }
+
+    /// Contact state of every plane, in [`Environment::planes`] order.
+    pub fn states(&self) -> &[ContactState] {
+        &self.states[..self.environment.planes().len()]
+    }
+
+    /// Walls currently in contact.
+    pub fn contact(&self) -> WallSet {
+        self.states().iter().enumerate().filter(|(_, s)| s.is_contact()).fold(WallSet::EMPTY, |set, (i, _)| set.with(i))
+    }
+
+    /// Every wall free, no reference held.
+    pub fn reset(&mut self) {
+        self.states = [ContactState::Free; MAX_PLANES];
+        self.last = None;
+    }
+
+    /// One cycle. `interaction_nm` is the torque the controller added to gravity compensation in the previous
+    /// cycle (`tau_law::Torques::interaction_nm`; zero in free space).
+    pub fn step(&mut self, kin: &Kinematics, m: &Measurement, interaction_nm: &Vector6<f64>) -> RenderOutput {
+        let collision = self.environment.collide(&m.tcp.position_m);
+        let previous = self.contact();
+        let mut out = RenderOutput {
+            mode: if previous.is_empty() { Mode::Free } else { Mode::Contact },
+            reference: None,
+            collision,
+            contact: previous,
+            entered: WallSet::EMPTY,
+            released: WallSet::EMPTY,
+            force_n: Vector3::zeros(),
+            integral_projector: None,
+            error: None,
+        };
+        if !measurement_is_finite(m, interaction_nm) {
+            out.reference = self.held(previous);
+            out.error = Some(RenderError::NonFiniteMeasurement);
+            return out;
+        }
+
+        // The force only matters to walls in contact; free space skips the 6 × 6 solve.
+        if !previous.is_empty() {
+            match m.forward_jacobian.transpose().lu().solve(interaction_nm) {
+                Some(w) => out.force_n = Vector3::new(w[0], w[1], w[2]),
+                None => out.error = Some(RenderError::SingularJacobian),
+            }
+        }
+        let planes = self.environment.planes();
+        for (i, wall) in planes.iter().enumerate() {
+            let event = classify(collision.penetration_m()[i], wall.normal().dot(&out.force_n), &self.config);
+            self.states[i] = transition(self.states[i], event, &self.config);
+        }
+        let contact = self.contact();
+        out.contact = contact;
+        out.entered = contact.difference(previous);
+        out.released = previous.difference(contact);
+        if contact.is_empty() {
+            out.mode = Mode::Free;
+            self.last = None;
+            return out;
+        }
+        out.mode = Mode::Contact;
+
+        match self.reference(kin, m, contact) {
+            Ok((reference, projection)) => {
+                if !out.released.is_empty() {
+                    out.integral_projector = integral_projector(&m.forward_jacobian, &projection.tangent_projector);
+                }
+                self.last = Some(reference);
+                out.reference = Some(reference);
+            }
+            Err(e) => {
+                out.reference = self.held(contact);
+                out.error = Some(e);
+            }
+        }
+        out
+    }
+
+    /// The contact reference for the walls in `contact`.
+    fn reference(
+        &self,
+        kin: &Kinematics,
+        m: &Measurement,
+        contact: WallSet,
+    ) -> Result<(Reference, Projection), RenderError> {
+        let x = m.tcp.position_m;
+        let projection = match self.environment.project(&x, contact) {
+            // Held surfaces that cannot all be met (redundant or contradictory walls): the closest free point.
+            Err(ProjectionError::Infeasible) => self.environment.project(&x, WallSet::EMPTY),
+            other => other,
+        }
+        .map_err(RenderError::Projection)?;
+        let tcp = Pose::new(projection.point_m, m.tcp.orientation);
+        let q_rad = kin.inverse(&tcp, &m.q_rad).map_err(RenderError::Ik)?;
+        let twist = m.forward_jacobian * m.q_dot_rad_s;
+        let v_ref = projection.tangent_projector * Vector3::new(twist[0], twist[1], twist[2]);
+        let twist_ref = Vector6::new(v_ref.x, v_ref.y, v_ref.z, twist[3], twist[4], twist[5]);
+        let inverse = kin.inverse_jacobian(&tcp, &q_rad).ok_or(RenderError::SingularJacobian)?;
+        let q_dot_rad_s = inverse * twist_ref;
+        if !(q_rad.iter().chain(q_dot_rad_s.iter()).all(|v| v.is_finite())) {
+            return Err(RenderError::SingularJacobian);
+        }
+        Ok((Reference { tcp, q_rad, q_dot_rad_s, active: projection.active }, projection))
+    }
+
+    /// The last reference with zero velocity, while some wall is in contact.
+    fn held(&self, contact: WallSet) -> Option<Reference> {
+        if contact.is_empty() {
+            return None;
+        }
+        self.last.map(|r| Reference { q_dot_rad_s: Joints::zeros(), ..r })
+    }
+}
+
+/// `Jᵀ · diag(I − Z, 0) · J⁻ᵀ`: a joint torque's TCP wrench reduced to its force along the constrained
+/// directions (`I − Z` with `Z` the tangent projector), back to joint torque. `None` if J is singular.
+fn integral_projector(forward_jacobian: &Matrix6<f64>, tangent_projector: &Matrix3<f64>) -> Option<Matrix6<f64>> {
+    let inverse_transpose = forward_jacobian.transpose().try_inverse()?;
+    let mut keep = Matrix6::zeros();
+    keep.fixed_view_mut::<3, 3>(0, 0).copy_from(&(Matrix3::identity() - tangent_projector));
+    let map = forward_jacobian.transpose() * keep * inverse_transpose;
+    map.iter().all(|v| v.is_finite()).then_some(map)
+}
+
+fn measurement_is_finite(m: &Measurement, interaction_nm: &Vector6<f64>) -> bool {
+    let finite = |s: &[f64]| s.iter().all(|v| v.is_finite());
+    finite(m.tcp.position_m.as_slice())
+        && finite(m.tcp.orientation.as_vector().as_slice())
+        && finite(m.forward_jacobian.as_slice())
+        && finite(m.q_rad.as_slice())
+        && finite(m.q_dot_rad_s.as_slice())
+        && finite(interaction_nm.as_slice())
+}

@@ -1,0 +1,16 @@
+//! The simulated TAU device: the nonlinear plant of `tau-dynamics` integrated at a fine step with the motor
+//! torques held constant over each control period (zero-order hold, as the thesis's ADAMS–Simulink
+//! co-simulation did), and the imperfections of a real rig, each switchable: encoders that quantize the joint
+//! angles, drives that saturate the torque, and one control period of transport delay. A scripted hand pushes on
+//! the tool centre point.
+//!
+//! Deterministic: no clock, no randomness; the same inputs give the same numbers, bit for bit.
+//!
+//! Not here: the controller (the co-simulator closes the loop with the daemon's own cycle code), sockets and real
+//! time (the vcan device wraps this plant in `tau-simdev`).
+
+mod hand;
+mod plant;
+
+pub use hand::{ForceProfile, Hand, SpringHand, Trajectory};
+pub use plant::{Plant, PlantSettings, Realism};
