@@ -48,8 +48,20 @@ const BUSYBOX: &str = "/bin/busybox";
 const RESOLVED_FILE: &str = "resolved-kernel";
 /// Marks a complete kernel folder in the cache; holds what it was made from.
 const READY_FILE: &str = "READY";
-/// Host folders that the guest covers with tmpfs inside the chroot.
-const GUEST_TMPFS: [&str; 4] = ["/tmp", "/var/tmp", "/run", "/dev/shm"];
+/// Host folders that the guest covers with a fresh tmpfs inside the chroot (besides /dev/shm), unless the job's
+/// working folder lies in one of them: then that one stays the host's (read-only) folder, so that a workspace
+/// cloned under /tmp (as CI may do) still works.
+const GUEST_TMPFS: [&str; 3] = ["/tmp", "/var/tmp", "/run"];
+
+/// The scratch folders covered by tmpfs for a job working in `workdir`.
+fn scratch_dirs(workdir: &Path) -> Vec<&'static str> {
+    GUEST_TMPFS.iter().copied().filter(|d| !workdir.starts_with(d)).collect()
+}
+
+/// The writable temporary folder of a job (HOME and TMPDIR).
+fn temp_dir(workdir: &Path) -> &'static str {
+    scratch_dirs(workdir).into_iter().find(|d| *d != "/run").unwrap_or("/dev/shm")
+}
 /// Host folders that make no sense as a job's working or results folder.
 const GUEST_SPECIAL: [&str; 3] = ["/proc", "/sys", "/dev"];
 /// `PATH` inside the chroot.
@@ -344,7 +356,7 @@ pub fn run(image: &GuestImage, job: GuestJob) -> Result<GuestOutcome> {
     fs::create_dir_all(&harness)?;
     let job_path = harness.join("job.sh");
     fs::write(&job_path, job_script(&results_dir, &workdir, &job.env, &job.script))?;
-    fs::write(harness.join("guest.conf"), guest_conf(&results_dir, &job_path, &job.vcan))?;
+    fs::write(harness.join("guest.conf"), guest_conf(&results_dir, &job_path, &job.vcan, &workdir))?;
     let console_path = results_dir.join("console.log");
     if console_path.exists() {
         fs::remove_file(&console_path)?;
@@ -416,10 +428,10 @@ fn check_guest_paths(results_dir: &Path, workdir: &Path) -> Result<()> {
     if let Some(special) = GUEST_SPECIAL.iter().find(|p| results_dir.starts_with(p)) {
         bail!("the results folder {} lies under {special}, which the guest replaces", results_dir.display());
     }
-    if let Some(hidden) = GUEST_TMPFS.iter().chain(&GUEST_SPECIAL).find(|p| workdir.starts_with(p)) {
+    if let Some(hidden) = GUEST_SPECIAL.iter().find(|p| workdir.starts_with(p)) {
         bail!(
-            "the job's working folder {} lies under {hidden}, which is a fresh tmpfs (or kernel filesystem) \
-             in the guest; use a folder elsewhere (e.g. in the workspace)",
+            "the job's working folder {} lies under {hidden}, a kernel filesystem in the guest; use a folder \
+             elsewhere (e.g. in the workspace)",
             workdir.display()
         );
     }
@@ -446,12 +458,13 @@ fn check_env_key(key: &str) -> Result<()> {
 }
 
 /// `.hil/guest.conf`, sourced by `/init` (busybox sh) from the results share.
-fn guest_conf(results_dir: &Path, job_path: &Path, vcan: &[String]) -> String {
+fn guest_conf(results_dir: &Path, job_path: &Path, vcan: &[String], workdir: &Path) -> String {
     format!(
-        "# Read by the guest's /init (xtask/src/hil/initramfs.rs).\nTAU_HIL_RESULTS={}\nTAU_HIL_JOB={}\nTAU_HIL_VCAN={}\n",
+        "# Read by the guest's /init (xtask/src/hil/initramfs.rs).\nTAU_HIL_RESULTS={}\nTAU_HIL_JOB={}\nTAU_HIL_VCAN={}\nTAU_HIL_TMPFS={}\n",
         shell_quote(&results_dir.to_string_lossy()),
         shell_quote(&job_path.to_string_lossy()),
         shell_quote(&vcan.join(" ")),
+        shell_quote(&scratch_dirs(workdir).join(" ")),
     )
 }
 
@@ -461,8 +474,8 @@ fn job_script(results_dir: &Path, workdir: &Path, env: &[(String, String)], scri
         String::from("#!/bin/sh\n# Job wrapper written by xtask/src/hil/guest.rs; runs in the guest's chroot.\n");
     let base = [
         ("PATH", GUEST_PATH.to_owned()),
-        ("HOME", "/tmp".to_owned()),
-        ("TMPDIR", "/tmp".to_owned()),
+        ("HOME", temp_dir(workdir).to_owned()),
+        ("TMPDIR", temp_dir(workdir).to_owned()),
         ("LANG", "C.UTF-8".to_owned()),
         ("TAU_HIL", "1".to_owned()),
         ("TAU_HIL_RESULTS", results_dir.to_string_lossy().into_owned()),
@@ -511,7 +524,13 @@ candump -L vcan0
             Path::new("/work/my results"),
             Path::new("/work/my results/.hil/job.sh"),
             &["vcan0".to_owned(), "vcan1".to_owned()],
+            Path::new("/work/main"),
         );
+        assert!(conf.contains("\nTAU_HIL_TMPFS='/tmp /var/tmp /run'\n"), "{conf}");
+        let in_tmp = guest_conf(Path::new("/work/r"), Path::new("/work/r/.hil/job.sh"), &[], Path::new("/tmp/clone"));
+        assert!(in_tmp.contains("\nTAU_HIL_TMPFS='/var/tmp /run'\n"), "{in_tmp}");
+        assert_eq!(temp_dir(Path::new("/tmp/clone")), "/var/tmp");
+        assert_eq!(temp_dir(Path::new("/work/main")), "/tmp");
         assert!(conf.contains("\nTAU_HIL_RESULTS='/work/my results'\n"), "{conf}");
         assert!(conf.contains("\nTAU_HIL_JOB='/work/my results/.hil/job.sh'\n"), "{conf}");
         assert!(conf.contains("\nTAU_HIL_VCAN='vcan0 vcan1'\n"), "{conf}");
@@ -532,8 +551,8 @@ candump -L vcan0
         check_paths("/tmp/results", "/work/main", None);
         check_paths("/", "/work/main", Some("must not be /"));
         check_paths("/dev/shm/x", "/work/main", Some("under /dev"));
-        check_paths("/work/r", "/tmp/build", Some("under /tmp"));
-        check_paths("/work/r", "/run/user/0", Some("under /run"));
+        check_paths("/work/r", "/tmp/build", None);
+        check_paths("/work/r", "/proc/1", Some("under /proc"));
         check_paths("/work/r", "/tmpfoo", None);
     }
 

@@ -219,10 +219,9 @@ mount -o bind /dev /mnt/dev || die "cannot bind /dev into the chroot"
 mkdir -p /mnt/dev/pts /mnt/dev/shm
 mount -t devpts devpts /mnt/dev/pts || die "cannot mount /dev/pts"
 mount -t tmpfs -o mode=1777 tmpfs /mnt/dev/shm || die "cannot mount /dev/shm"
-for d in /tmp /var/tmp; do
+for d in $TAU_HIL_TMPFS; do
     if [ -d "/mnt$d" ]; then mount -t tmpfs -o mode=1777 tmpfs "/mnt$d" || die "cannot mount $d"; fi
 done
-if [ -d /mnt/run ]; then mount -t tmpfs -o mode=0755 tmpfs /mnt/run || die "cannot mount /run"; fi
 mkdir -p "/mnt$TAU_HIL_RESULTS" 2>/dev/null
 mount -o bind /results "/mnt$TAU_HIL_RESULTS" || die "cannot bind the results share at $TAU_HIL_RESULTS"
 ip link set lo up || die "cannot bring up lo"
