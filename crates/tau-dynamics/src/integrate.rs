@@ -50,6 +50,16 @@ impl Dynamics {
     where
         F: FnMut(&Joints, &Vector6<f64>) -> Vector6<f64>,
     {
+        self.step_with_inputs(state, |_, q, qdot| (torque_law(q, qdot), *tcp_force_n), dt_s)
+    }
+
+    /// The general step: `inputs(stage_state, q, q̇)` returns the motor torques (N·m) and the world-frame TCP
+    /// force (N) at every stage, e.g. a stiff spring between the TCP and a user's hand or a wall, which a
+    /// constant force over the step would integrate only to first order.
+    pub fn step_with_inputs<F>(&self, state: &State, mut inputs: F, dt_s: f64) -> Result<State, DynamicsError>
+    where
+        F: FnMut(&State, &Joints, &Vector6<f64>) -> (Vector6<f64>, Vector3<f64>),
+    {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return Err(DynamicsError::InvalidArgument {
                 what: "step dt_s",
@@ -62,12 +72,12 @@ impl Dynamics {
         let mut rates = |xi: &Vector3<f64>, p: Vector3<f64>, nu: Vector6<f64>| -> Result<Rates, DynamicsError> {
             let stage = State { platform: Pose::new(p, exp(xi) * r0), twist: nu };
             let eom = self.equations_of_motion(&stage)?;
-            let tau = torque_law(&eom.joints_rad, &eom.joint_rates_rad_per_s);
+            let (tau, force) = inputs(&stage, &eom.joints_rad, &eom.joint_rates_rad_per_s);
             let omega = nu.fixed_rows::<3>(3).into_owned();
             Ok(Rates {
                 position: nu.fixed_rows::<3>(0).into_owned(),
                 rotation: dexp_inv(xi, &omega),
-                twist: eom.twist_rate(&tau, tcp_force_n)?,
+                twist: eom.twist_rate(&tau, &force)?,
             })
         };
         let h = dt_s;

@@ -134,3 +134,40 @@ fn step_at_equilibrium_stays_still_and_on_so3() {
     );
     assert!((s.platform.orientation.into_inner().norm() - 1.0).abs() < 1e-15);
 }
+
+#[test]
+fn a_stiff_tcp_spring_evaluated_at_every_stage_conserves_energy() {
+    // A 1e4 N/m spring from the TCP to its home position (a hand or a wall) plus the joint spring of the test
+    // above; both conservative, both evaluated at every RK4 stage through `step_with_inputs`.
+    let model = model_with(frictionless());
+    let home = model.home();
+    let anchor = model.tcp_pose(&home).position_m;
+    let q0 = model.joints(&home).expect("home");
+    let tau_eq = model.equilibrium_torques(&home).expect("home");
+    let (k_joint, k_tcp) = (2.0, 1e4);
+    let tcp = |s: &State| model.tcp_pose(&s.platform).position_m;
+    let total = |s: &State| {
+        let (q, _) = model.joint_state(s).expect("reachable");
+        model.energy(s).expect("regular").total_j() - tau_eq.dot(&(q - q0))
+            + 0.5 * k_joint * (q - q0).norm_squared()
+            + 0.5 * k_tcp * (tcp(s) - anchor).norm_squared()
+    };
+    let mut state = State { platform: home, twist: Vector6::new(0.05, -0.04, 0.03, 0.2, -0.1, 0.15) };
+    let e0 = total(&state);
+    let e_rest = total(&State::at_rest(home));
+    let mut drift = 0.0_f64;
+    for _ in 0..10_000 {
+        state = model
+            .step_with_inputs(
+                &state,
+                |s, q, _| (tau_eq - (q - q0) * k_joint, (anchor - model.tcp_pose(&s.platform).position_m) * k_tcp),
+                1e-4,
+            )
+            .expect("stays in the workspace");
+        drift = drift.max((total(&state) - e0).abs());
+    }
+    let rel = drift / (e0 - e_rest);
+    eprintln!("TCP spring 1e4 N/m + joint spring, 1 s at 10 kHz: max |ΔE|/E_osc = {rel:.3e}");
+    // Stated bound: 1e-8 of the oscillation energy.
+    assert!(rel < 1e-8, "relative drift {rel:e}");
+}

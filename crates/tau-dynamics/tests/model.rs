@@ -98,6 +98,7 @@ fn joint_mass_matrix_matches_kinetic_energy_by_finite_differences() {
         let ours = model.joint_mass_matrix(&pose).expect("regular");
         let fd = joint_mass_matrix_fd(&model, &q);
         let rel = (ours - fd).amax() / ours.amax();
+        eprintln!("M_q vs kinetic energy by FD at {dp:?}: relative difference {rel:.2e}");
         // FD with h = 1e-6 s through FK (1e-14 m): relative accuracy ≈ 1e-8.
         assert!(rel < 1e-6, "{dp:?}: relative difference {rel:e}\n{ours}\n{fd}");
     }
@@ -155,6 +156,7 @@ fn coriolis_matches_christoffel_symbols_of_the_mass_matrix() {
         let ours = -(m * qdd);
         let reference = christoffel(&model, &q, &qdot);
         let rel = (ours - reference).amax() / reference.amax();
+        eprintln!("Coriolis vs Christoffel at {dp:?}: relative difference {rel:.2e}");
         // Second derivatives by nested FD (h = 1e-6): about 1e-7 relative.
         assert!(rel < 1e-5, "{dp:?}: relative difference {rel:e}\nours {ours}\nchristoffel {reference}");
     }
