@@ -1,0 +1,96 @@
+//! [`Driver`]: the loop's outer shell, generic over the clock: sleep until the deadline, measure the wake-up
+//! latency, take requests from the [`Link`], run one [`LoopCore`] cycle, hand its record to the ring, publish
+//! the heartbeat, and apply the overrun policy of the [`Scheduler`]. `taud` runs it on the real-time thread
+//! with `clock_nanosleep`; tests run it with a [`crate::ManualClock`].
+//!
+//! Not here: thread setup (priority, memory locking, affinity, signal masks: `taud::rt`).
+
+use tau_device::Device;
+
+use crate::ring::Producer;
+use crate::{Clock, CycleFn, CycleInput, CycleRecord, Link, LoopCore, Mode, Scheduler};
+
+/// How a step (or a run) ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StepEnd {
+    /// The loop goes on.
+    Running,
+    /// The loop reached `SafeStop` (shutdown requested): torque zero, device disabled.
+    Stopped,
+    /// A forced stop: torque zeroed and device disabled at once, without a cycle.
+    Forced,
+}
+
+/// The deadline loop around a [`LoopCore`].
+pub struct Driver {
+    sched: Scheduler,
+    overran: bool,
+}
+
+impl Driver {
+    /// A driver whose first deadline is one period after `start_ns`.
+    pub fn new(period_ns: u64, start_ns: u64) -> Driver {
+        Driver { sched: Scheduler::new(period_ns, start_ns), overran: false }
+    }
+
+    /// The scheduler (deadline, overrun and skip counts).
+    pub fn scheduler(&self) -> &Scheduler {
+        &self.sched
+    }
+
+    /// One cycle: sleep, run, publish. No allocation, no lock, no logging.
+    pub fn step<D: Device, F: CycleFn, C: Clock>(
+        &mut self,
+        core: &mut LoopCore,
+        dev: &mut D,
+        f: &mut F,
+        clock: &C,
+        link: &Link,
+        tx: &mut Producer<CycleRecord>,
+    ) -> StepEnd {
+        let deadline_ns = self.sched.deadline_ns();
+        clock.sleep_until_ns(deadline_ns);
+        let wakeup_ns = self.sched.wakeup_latency_ns(clock.now_ns());
+        let commands = link.take_commands();
+        if commands.force {
+            core.emergency_stop(dev);
+            link.publish(core.record(), self.sched.overruns());
+            link.mark_zeroed();
+            return StepEnd::Forced;
+        }
+        let input =
+            CycleInput { deadline_ns, wakeup_ns, overran: self.overran, overruns: self.sched.overruns(), commands };
+        let rec = core.cycle(dev, f, clock, &input);
+        tx.push(*rec);
+        link.publish(rec, self.sched.overruns());
+        self.overran = self.sched.finish(clock.now_ns()).overrun;
+        if core.mode() == Mode::SafeStop {
+            link.mark_zeroed();
+            return StepEnd::Stopped;
+        }
+        StepEnd::Running
+    }
+
+    /// Steps until the loop stops; after `max_cycles` cycles (if given) it requests its own shutdown, so the
+    /// last cycle still goes through `SafeStop`.
+    pub fn run<D: Device, F: CycleFn, C: Clock>(
+        &mut self,
+        core: &mut LoopCore,
+        dev: &mut D,
+        f: &mut F,
+        clock: &C,
+        link: &Link,
+        tx: &mut Producer<CycleRecord>,
+        max_cycles: Option<u64>,
+    ) -> StepEnd {
+        loop {
+            if max_cycles.is_some_and(|n| core.cycles() >= n) {
+                link.request_shutdown();
+            }
+            match self.step(core, dev, f, clock, link, tx) {
+                StepEnd::Running => {}
+                end => return end,
+            }
+        }
+    }
+}

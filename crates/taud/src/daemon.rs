@@ -1,0 +1,159 @@
+//! The daemon's run, wired: loopback device + stand-in cycle function → `tau_loop::Driver` on the real-time
+//! thread; supervisor thread on the other end of the ring; the real-time report logged once; a summary at
+//! the end. `main` and the tests call [`run`].
+//!
+//! Not here: argument parsing and exit codes (`main.rs`), signal installation (`shutdown.rs`, from `main`).
+
+use std::sync::Arc;
+
+use tau_device::{Device, DisableOnPanic, JOINTS, LoopbackDevice, LoopbackParams};
+use tau_loop::{Clock, Driver, Link, LoopCore, Mode, Phase, StepEnd, Timing};
+
+use crate::clock::MonotonicClock;
+use crate::config::DaemonConfig;
+use crate::demo::DemoCycle;
+use crate::rt::{self, RtError, RtReport};
+use crate::supervisor::{self, SupervisorConfig, SupervisorReport, us};
+
+/// Options of one run.
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// Stop by itself after this long (s); `None`: until a signal.
+    pub run_seconds: Option<f64>,
+    /// Override `safety.auto_arm`.
+    pub auto_arm: Option<bool>,
+    /// Supervisor settings (`None`: defaults).
+    pub supervisor: Option<SupervisorConfig>,
+}
+
+/// What a run did.
+#[derive(Debug)]
+pub struct RunOutcome {
+    /// How the loop ended.
+    pub end: StepEnd,
+    /// The real-time set-up report.
+    pub report: RtReport,
+    /// The loop's own per-phase histograms (every cycle).
+    pub timing: Timing,
+    /// Cycles run.
+    pub cycles: u64,
+    /// Deadline overruns and periods skipped.
+    pub overruns: u64,
+    /// Periods skipped by the overrun policy.
+    pub skipped: u64,
+    /// The mode at the end.
+    pub mode: Mode,
+    /// Torques the device commanded at the end (zero after a stop).
+    pub final_torques_nm: [f64; JOINTS],
+    /// Whether the device was enabled at the end.
+    pub device_enabled: bool,
+    /// What the supervisor saw.
+    pub supervisor: SupervisorReport,
+}
+
+/// Why a run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The real-time set-up was refused or the thread could not be spawned.
+    #[error(transparent)]
+    Rt(#[from] RtError),
+    /// A thread could not be spawned or panicked.
+    #[error("{0}")]
+    Thread(String),
+}
+
+struct LoopResult {
+    end: StepEnd,
+    core: LoopCore,
+    dev: LoopbackDevice,
+    overruns: u64,
+    skipped: u64,
+}
+
+/// Runs the daemon against the loopback device until `link` asks it to stop (or `run_seconds` pass).
+pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<RunOutcome, RunError> {
+    let s = &cfg.settings;
+    let mut loop_settings = cfg.loop_settings();
+    if let Some(a) = opts.auto_arm {
+        loop_settings.auto_arm = a;
+    }
+    let period_ns = cfg.period_ns;
+    let period_s = period_ns as f64 * 1e-9;
+    let kin = cfg.tau.kinematics.clone();
+    let mut dev =
+        LoopbackDevice::new(LoopbackParams { period_s, q0_rad: kin.home_joints().into(), ..LoopbackParams::default() });
+    let mut law = DemoCycle::new(kin, period_s);
+    let max_cycles = opts.run_seconds.map(|t| (t / period_s).round() as u64);
+    let (mut tx, rx) = tau_loop::ring::ring(s.rt.ring_capacity);
+    let sup = supervisor::spawn(rx, Arc::clone(&link), opts.supervisor.clone().unwrap_or_default())
+        .map_err(|e| RunError::Thread(format!("cannot spawn the supervisor: {e}")))?;
+
+    let rt_link = Arc::clone(&link);
+    let started = rt::start(&s.rt, move || {
+        let clock = MonotonicClock;
+        let mut core = LoopCore::new(loop_settings);
+        let mut driver = Driver::new(period_ns, clock.now_ns());
+        let mut guarded = DisableOnPanic::new(&mut dev);
+        let end = driver.run(&mut core, &mut *guarded, &mut law, &clock, &rt_link, &mut tx, max_cycles);
+        drop(guarded);
+        let (overruns, skipped) = (driver.scheduler().overruns(), driver.scheduler().skipped());
+        LoopResult { end, core, dev, overruns, skipped }
+    });
+    let thread = match started {
+        Ok(t) => t,
+        Err(e) => {
+            link.mark_zeroed(); // nothing ran: let the supervisor go
+            let _ = sup.join();
+            return Err(e.into());
+        }
+    };
+    let report = thread.report.clone();
+    if report.complete() {
+        tracing::info!("real-time: {report}");
+    } else {
+        tracing::warn!("real-time set-up incomplete, running degraded (rt.required = false): {}", report.problems());
+    }
+    let joined = thread.join();
+    link.mark_zeroed();
+    let supervisor = sup.join().map_err(|_| RunError::Thread("the supervisor panicked".into()))?;
+    let r = joined.map_err(RunError::Thread)?;
+    let outcome = RunOutcome {
+        end: r.end,
+        report,
+        timing: r.core.timing().clone(),
+        cycles: r.core.cycles(),
+        overruns: r.overruns,
+        skipped: r.skipped,
+        mode: r.core.mode(),
+        final_torques_nm: r.dev.commanded_torques_nm(),
+        device_enabled: r.dev.is_enabled(),
+        supervisor,
+    };
+    log_summary(&outcome);
+    Ok(outcome)
+}
+
+/// The exit summary (info): counts and per-phase quantiles from the loop's own histograms.
+pub fn log_summary(o: &RunOutcome) {
+    tracing::info!(
+        "stopped ({:?}) in {} after {} cycles: {} overruns ({} periods skipped), {} records to the supervisor, {} dropped",
+        o.end,
+        o.mode,
+        o.cycles,
+        o.overruns,
+        o.skipped,
+        o.supervisor.records,
+        o.supervisor.dropped
+    );
+    for p in Phase::ALL {
+        let s = o.timing.phase(p).summary();
+        tracing::info!(
+            "  {:<8} p50 {:>9} p99 {:>9} p99.9 {:>9} max {:>9}",
+            p.name(),
+            us(s.p50_ns),
+            us(s.p99_ns),
+            us(s.p999_ns),
+            us(s.max_ns)
+        );
+    }
+}

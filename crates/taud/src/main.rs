@@ -1,0 +1,113 @@
+//! The `taud` binary: parses arguments, loads and validates the configuration (`--check` stops there), installs
+//! the signal handler, then runs the daemon (or the benchmark) and maps the outcome to an exit code
+//! (`taud::exit`).
+//!
+//! Not here: anything the daemon does (the `taud` library).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use clap::Parser;
+use taud::config::DaemonConfig;
+use taud::daemon::{RunError, RunOptions};
+use taud::{exit, logging, notify, shutdown};
+
+/// The TAU's real-time 1 kHz daemon (today against the in-process loopback device).
+#[derive(Debug, Parser)]
+#[command(name = "taud", version)]
+struct Args {
+    /// Configuration file (tau-config's sections, plus the daemon's [rt] and [safety] tables).
+    #[arg(long, default_value = tau_config::DEFAULT_PATH)]
+    config: PathBuf,
+    /// Validate the configuration and exit (0 valid, 2 rejected).
+    #[arg(long)]
+    check: bool,
+    /// Stop by itself after this many seconds (default: run until SIGINT/SIGTERM).
+    #[arg(long, value_name = "S")]
+    run_seconds: Option<f64>,
+    /// Pin the loop thread to this CPU, overriding `rt.cpu`.
+    #[arg(long, value_name = "N")]
+    cpu: Option<usize>,
+    /// SCHED_FIFO priority of the loop thread (1..=98), overriding `rt.priority`.
+    #[arg(long, value_name = "P", value_parser = clap::value_parser!(u8).range(1..=98))]
+    priority: Option<u8>,
+    /// Arm by itself, overriding `safety.auto_arm`.
+    #[arg(long)]
+    auto_arm: bool,
+    /// Benchmark: run the loop for S seconds, print per-phase histograms, then run cyclictest alike.
+    #[arg(long, value_name = "S")]
+    bench_seconds: Option<u64>,
+    /// With --bench-seconds: skip cyclictest.
+    #[arg(long)]
+    no_cyclictest: bool,
+}
+
+fn code(c: i32) -> ExitCode {
+    ExitCode::from(c as u8)
+}
+
+fn main() -> ExitCode {
+    let args = match Args::try_parse() {
+        Ok(a) => a,
+        Err(e) => {
+            let _ = e.print();
+            return code(if e.use_stderr() { exit::CONFIG } else { exit::OK });
+        }
+    };
+    logging::init(logging::Output::detect());
+    let mut cfg = match DaemonConfig::load(&args.config) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("taud: {e}");
+            return code(exit::CONFIG);
+        }
+    };
+    if let Some(cpu) = args.cpu {
+        cfg.settings.rt.cpu = Some(cpu);
+    }
+    if let Some(p) = args.priority {
+        cfg.settings.rt.priority = p;
+    }
+    if args.check {
+        let rt = &cfg.settings.rt;
+        eprintln!(
+            "taud: {} is valid (period {} ns, SCHED_FIFO {}, rt.required = {}, auto_arm = {})",
+            args.config.display(),
+            cfg.period_ns,
+            rt.priority,
+            rt.required,
+            cfg.settings.safety.auto_arm
+        );
+        return code(exit::OK);
+    }
+    let link = Arc::new(tau_loop::Link::new());
+    if let Err(e) = shutdown::install(Arc::clone(&link)) {
+        eprintln!("taud: cannot install the signal handler: {e}");
+        return code(exit::FAILURE);
+    }
+    if let Some(seconds) = args.bench_seconds {
+        return match taud::bench::bench(&cfg, seconds, !args.no_cyclictest, link) {
+            Ok(_) => code(exit::OK),
+            Err(e) => {
+                tracing::error!("{e}");
+                code(exit::FAILURE)
+            }
+        };
+    }
+    let opts = RunOptions { run_seconds: args.run_seconds, auto_arm: args.auto_arm.then_some(true), supervisor: None };
+    match taud::daemon::run(&cfg, &opts, link) {
+        Ok(o) => {
+            notify::stopping(&format!("stopped in {} after {} cycles", o.mode, o.cycles));
+            code(exit::OK)
+        }
+        Err(RunError::Rt(e @ taud::rt::RtError::Refused(_))) => {
+            tracing::error!("{e}");
+            code(exit::RT_REFUSED)
+        }
+        Err(e) => {
+            tracing::error!("{e}");
+            code(exit::FAILURE)
+        }
+    }
+}

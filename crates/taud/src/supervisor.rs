@@ -1,0 +1,138 @@
+//! The supervisor thread (non-real-time): drains the loop's [`CycleRecord`]s from the SPSC ring, logs mode
+//! changes as they happen and the loop's statistics once per second (debug), tells systemd `READY=1` once the
+//! loop runs, keeps `STATUS=` current and feeds the watchdog through the [`WatchdogGate`]. It stops when the
+//! loop has zeroed the torque and the ring is empty, and returns what it saw.
+//!
+//! Not here: the loop's own histograms (exact, returned by the loop thread), signals (`shutdown.rs`).
+
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use tau_loop::ring::Consumer;
+use tau_loop::{CycleRecord, Link, Mode, Phase, Timing};
+
+use crate::notify::{self, WatchdogGate};
+
+/// How the supervisor runs.
+#[derive(Clone, Debug)]
+pub struct SupervisorConfig {
+    /// Sleep between ring drains.
+    pub poll: Duration,
+    /// Statistics period.
+    pub stats_every: Duration,
+    /// Watchdog feeding interval (`None`: systemd's watchdog is off).
+    pub watchdog_every: Option<Duration>,
+}
+
+impl Default for SupervisorConfig {
+    fn default() -> Self {
+        SupervisorConfig {
+            poll: Duration::from_millis(10),
+            stats_every: Duration::from_secs(1),
+            watchdog_every: notify::watchdog_interval(),
+        }
+    }
+}
+
+/// What the supervisor saw over the whole run.
+#[derive(Debug)]
+pub struct SupervisorReport {
+    /// Records received.
+    pub records: u64,
+    /// Records the loop dropped because the ring was full.
+    pub dropped: u64,
+    /// Mode changes seen (cycle, new mode), in order.
+    pub transitions: Vec<(u64, Mode)>,
+    /// Watchdog notifications sent.
+    pub watchdog_feeds: u64,
+    /// Per-phase histograms of the records received.
+    pub timing: Timing,
+}
+
+/// Formats ns as µs with one decimal.
+pub fn us(ns: u64) -> String {
+    format!("{:.1} µs", ns as f64 / 1e3)
+}
+
+fn log_transition(cycle: u64, from: Option<Mode>, to: Mode) {
+    let from = from.map_or("start".to_string(), |m| m.to_string());
+    match to {
+        Mode::Fault(_) => tracing::error!("cycle {cycle}: {from} → {to}: torque zero, device disabled"),
+        Mode::Free | Mode::Contact if matches!(from.as_str(), "free" | "contact") => {
+            tracing::debug!("cycle {cycle}: {from} → {to}")
+        }
+        _ => tracing::info!("cycle {cycle}: {from} → {to}"),
+    }
+}
+
+/// Starts the supervisor thread.
+pub fn spawn(
+    mut rx: Consumer<CycleRecord>,
+    link: Arc<Link>,
+    cfg: SupervisorConfig,
+) -> std::io::Result<JoinHandle<SupervisorReport>> {
+    std::thread::Builder::new().name("taud-supervisor".into()).spawn(move || {
+        let mut report =
+            SupervisorReport { records: 0, dropped: 0, transitions: Vec::new(), watchdog_feeds: 0, timing: Timing::new() };
+        let mut window = Timing::new();
+        let mut gate = WatchdogGate::new();
+        let mut mode: Option<Mode> = None;
+        let mut ready_sent = false;
+        let (mut last_stats, mut last_feed) = (Instant::now(), Instant::now());
+        let mut cycles_at_stats = 0;
+        let mut overruns_at_stats = 0;
+        loop {
+            std::thread::sleep(cfg.poll);
+            let snap = link.snapshot();
+            while let Some(r) = rx.pop() {
+                report.records += 1;
+                window.record_cycle(&r.phase_ns, r.cycle_fn_ran);
+                let m = Mode::from_codes(r.mode, (r.fault, r.fault_detail));
+                if m.is_some() && m != mode {
+                    if let Some(m) = m {
+                        log_transition(r.cycle, mode, m);
+                        report.transitions.push((r.cycle, m));
+                    }
+                    mode = m;
+                }
+            }
+            if !ready_sent && snap.cycle > 0 {
+                ready_sent = true;
+                let status = notify::status_text(&snap, 0.0);
+                notify::ready(&status);
+                tracing::info!("loop running: {status}");
+            }
+            if let Some(every) = cfg.watchdog_every
+                && last_feed.elapsed() >= every
+            {
+                last_feed = Instant::now();
+                if gate.should_feed(&snap) {
+                    notify::watchdog();
+                    report.watchdog_feeds += 1;
+                }
+            }
+            let elapsed = last_stats.elapsed();
+            if elapsed >= cfg.stats_every {
+                let rate_hz = (snap.cycle - cycles_at_stats) as f64 / elapsed.as_secs_f64();
+                let (c, w) = (window.phase(Phase::Cycle).summary(), window.phase(Phase::Wakeup).summary());
+                tracing::debug!(
+                    "loop: {rate_hz:.1} Hz, {}, cycle p50 {} p99 {} max {}, wake-up p50 {} p99 {} max {}, overruns {} (+{}), ring drops {}",
+                    snap.mode.map_or("starting", Mode::name),
+                    us(c.p50_ns), us(c.p99_ns), us(c.max_ns), us(w.p50_ns), us(w.p99_ns), us(w.max_ns),
+                    snap.overruns, snap.overruns - overruns_at_stats, rx.dropped(),
+                );
+                notify::status(&notify::status_text(&snap, rate_hz));
+                report.timing.merge(&window);
+                window.clear();
+                (last_stats, cycles_at_stats, overruns_at_stats) = (Instant::now(), snap.cycle, snap.overruns);
+            }
+            if snap.zeroed && rx.is_empty() {
+                break;
+            }
+        }
+        report.timing.merge(&window);
+        report.dropped = rx.dropped();
+        report
+    })
+}

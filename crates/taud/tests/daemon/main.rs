@@ -1,0 +1,31 @@
+//! taud's integration tests, one binary: the zero-allocation proof on the real-time thread (`alloc`), the
+//! binary as a user and systemd run it (`cli`), and the unit file (`systemd`).
+//!
+//! Not here: unit tests of the modules (next to them), the loop's logic (`tau-loop`'s tests).
+
+mod alloc;
+mod cli;
+mod systemd;
+
+use std::path::PathBuf;
+
+/// The repository's configuration file.
+pub fn repo_config() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../config/tau.toml")
+}
+
+/// A temporary directory for one test, removed and re-created.
+pub fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("taud-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+/// The repository configuration with `extra` appended, written to a temp file.
+pub fn config_with(name: &str, extra: &str) -> PathBuf {
+    let text = std::fs::read_to_string(repo_config()).expect("config/tau.toml");
+    let path = temp_dir(name).join("tau.toml");
+    std::fs::write(&path, format!("{text}\n{extra}")).expect("write config");
+    path
+}

@@ -1,0 +1,56 @@
+//! The unit file `systemd/taud.service`: `systemd-analyze verify` accepts it (with the built binary put in
+//! place of `/usr/local/bin/taud`), and `systemd-analyze security --offline=true` rates its exposure at or
+//! below [`EXPOSURE_MAX`] (the value in docs/realtime.md).
+//!
+//! Not here: installing the unit (README, docs/realtime.md).
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use crate::temp_dir;
+
+/// The exposure reached with RT scheduling, CAN and iceoryx2's shared memory still working (docs/realtime.md).
+const EXPOSURE_MAX: f64 = 1.8;
+
+fn unit_text() -> String {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../systemd/taud.service");
+    std::fs::read_to_string(&path).expect("systemd/taud.service")
+}
+
+/// The unit with the built binary in place of the installed one, in a temp dir.
+fn unit_for_test(name: &str) -> Option<PathBuf> {
+    if Command::new("systemd-analyze").arg("--version").output().is_err() {
+        eprintln!("systemd-analyze not installed: the unit file is not checked here");
+        return None;
+    }
+    let text = unit_text();
+    assert!(text.contains("ExecStart=/usr/local/bin/taud "), "ExecStart points at the installed binary");
+    let unit = temp_dir(name).join("taud.service");
+    std::fs::write(&unit, text.replace("/usr/local/bin/taud", env!("CARGO_BIN_EXE_taud"))).unwrap();
+    Some(unit)
+}
+
+#[test]
+fn the_unit_verifies() {
+    let Some(unit) = unit_for_test("verify") else { return };
+    let o = Command::new("systemd-analyze").args(["verify", "--man=no"]).arg(&unit).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    let complaints: Vec<&str> = err.lines().filter(|l| l.contains("taud.service")).collect();
+    assert!(o.status.success() && complaints.is_empty(), "systemd-analyze verify: {err}");
+}
+
+#[test]
+fn the_exposure_stays_at_or_below_the_documented_value() {
+    let Some(unit) = unit_for_test("security") else { return };
+    let o =
+        Command::new("systemd-analyze").args(["security", "--offline=true", "--no-pager"]).arg(&unit).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    let line =
+        out.lines().find(|l| l.contains("Overall exposure level")).unwrap_or_else(|| panic!("no exposure in: {out}"));
+    let value: f64 =
+        line.split_whitespace().find_map(|w| w.parse().ok()).unwrap_or_else(|| panic!("no number in {line:?}"));
+    assert!(value <= EXPOSURE_MAX, "exposure {value} > {EXPOSURE_MAX}: {line}");
+    let docs =
+        std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../docs/realtime.md")).unwrap();
+    assert!(docs.contains(&format!("exposure {EXPOSURE_MAX:.1}")), "docs/realtime.md states the ceiling");
+}
