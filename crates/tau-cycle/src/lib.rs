@@ -156,9 +156,10 @@ impl Cycle {
         &self.kinematics
     }
 
-    /// One servo cycle: hold the joint reference `reference` (no walls; the thesis's Table 2 case of a
-    /// reference step at the operating point), with the same estimator, FK, gravity compensation and law.
-    pub fn step_servo(&mut self, q_measured: &Joints, reference: &JointReference, limit_scale: f64) -> CycleOutput {
+    /// The common start of a cycle: velocity estimate and forward kinematics warm-started from the last pose.
+    /// On an FK refusal the returned output already carries the fault and zero torques.
+    #[allow(clippy::result_large_err)] // returned by value on purpose: the cycle must not allocate (no Box)
+    fn measure(&mut self, q_measured: &Joints) -> Result<(CycleOutput, FkSolution), CycleOutput> {
         let (_, q_dot) = self.estimator.update(q_measured);
         let mut out = CycleOutput {
             torques_nm: Vector6::zeros(),
@@ -169,91 +170,75 @@ impl Cycle {
             law: None,
             fault: None,
         };
-        let fk = match self.kinematics.forward(q_measured, &self.last_pose) {
-            Ok(fk) => fk,
+        match self.kinematics.forward(q_measured, &self.last_pose) {
+            Ok(fk) => {
+                self.last_pose = fk.tcp;
+                out.fk = Some(fk);
+                Ok((out, fk))
+            }
             Err(e) => {
                 out.fault = Some(CycleFault::Kinematics(e));
-                return out;
+                self.last_interaction_nm = Vector6::zeros();
+                Err(out)
             }
-        };
-        self.last_pose = fk.tcp;
-        out.fk = Some(fk);
+        }
+    }
+
+    /// The common end of a cycle: gravity compensation at the measured pose, then the law and its clamp.
+    fn control(
+        &mut self,
+        mut out: CycleOutput,
+        fk: &FkSolution,
+        q_measured: &Joints,
+        reference: Option<&JointReference>,
+        limit_scale: f64,
+    ) -> CycleOutput {
         let Ok(gravity) = self.model.equilibrium_torques(&self.model.platform_pose(&fk.tcp)) else {
             out.fault = Some(CycleFault::Gravity);
+            self.last_interaction_nm = Vector6::zeros();
             return out;
         };
         out.gravity_nm = gravity;
-        let torques = self.law.update(
-            &JointState { q_rad: *q_measured, q_dot_rad_s: q_dot },
-            Some(reference),
-            &gravity,
-            limit_scale,
-        );
+        let state = JointState { q_rad: *q_measured, q_dot_rad_s: out.q_dot_rad_s };
+        let torques = self.law.update(&state, reference, &gravity, limit_scale);
         out.law = Some(torques);
         match torques.fault {
-            Some(f) => out.fault = Some(CycleFault::Law(f)),
-            None => out.torques_nm = torques.command_nm,
+            Some(f) => {
+                out.fault = Some(CycleFault::Law(f));
+                self.last_interaction_nm = Vector6::zeros();
+            }
+            None => {
+                self.last_interaction_nm = torques.interaction_nm;
+                out.torques_nm = torques.command_nm;
+            }
         }
         out
     }
 
+    /// One servo cycle: hold the joint reference `reference` (no walls; the thesis's Table 2 case of a
+    /// reference step at the operating point), with the same estimator, FK, gravity compensation and law.
+    pub fn step_servo(&mut self, q_measured: &Joints, reference: &JointReference, limit_scale: f64) -> CycleOutput {
+        match self.measure(q_measured) {
+            Ok((out, fk)) => self.control(out, &fk, q_measured, Some(reference), limit_scale),
+            Err(out) => out,
+        }
+    }
+
     /// One cycle from measured joint angles; `limit_scale` ∈ [0, 1] scales the torque limits (soft start).
     pub fn step(&mut self, q_measured: &Joints, limit_scale: f64) -> CycleOutput {
-        let (_, q_dot) = self.estimator.update(q_measured);
-        let mut out = CycleOutput {
-            torques_nm: Vector6::zeros(),
-            gravity_nm: Vector6::zeros(),
-            q_dot_rad_s: q_dot,
-            fk: None,
-            render: None,
-            law: None,
-            fault: None,
+        let (mut out, fk) = match self.measure(q_measured) {
+            Ok(m) => m,
+            Err(out) => return out,
         };
-        let fk = match self.kinematics.forward(q_measured, &self.last_pose) {
-            Ok(fk) => fk,
-            Err(e) => {
-                out.fault = Some(CycleFault::Kinematics(e));
-                self.last_interaction_nm = Vector6::zeros();
-                return out;
-            }
-        };
-        self.last_pose = fk.tcp;
-        out.fk = Some(fk);
-        let render = self.renderer.step(
-            &self.kinematics,
-            &Measurement::from_fk(&fk, *q_measured, q_dot),
-            &self.last_interaction_nm,
-        );
+        let measurement = Measurement::from_fk(&fk, *q_measured, out.q_dot_rad_s);
+        let render = self.renderer.step(&self.kinematics, &measurement, &self.last_interaction_nm);
         out.render = Some(render);
         if let Some(Err(e)) = render.integral_projector.map(|map| self.law.remap_integral(&map)) {
             out.fault = Some(CycleFault::Law(e));
             return out;
         }
-        let platform = self.model.platform_pose(&fk.tcp);
-        let gravity = match self.model.equilibrium_torques(&platform) {
-            Ok(g) => g,
-            Err(_) => {
-                out.fault = Some(CycleFault::Gravity);
-                return out;
-            }
-        };
-        out.gravity_nm = gravity;
         let reference = render.reference.map(|r| JointReference { q_rad: r.q_rad, q_dot_rad_s: r.q_dot_rad_s });
-        let torques = self.law.update(
-            &JointState { q_rad: *q_measured, q_dot_rad_s: q_dot },
-            reference.as_ref(),
-            &gravity,
-            limit_scale,
-        );
-        out.law = Some(torques);
-        if let Some(f) = torques.fault {
-            out.fault = Some(CycleFault::Law(f));
-            self.last_interaction_nm = Vector6::zeros();
-            return out;
-        }
-        self.last_interaction_nm = torques.interaction_nm;
-        out.torques_nm = torques.command_nm;
-        out
+        self.control(out, &fk, q_measured, reference.as_ref(), limit_scale)
     }
 }
 

@@ -1,0 +1,68 @@
+//! The whole control cycle (estimator, FK, rendering, gravity compensation, law) allocates nothing: a counting
+//! global allocator watches 10 000 cycles of a tool pushed into a wall and pulled out again.
+//!
+//! Not here: the daemon's loop around the cycle (its own zero-allocation test is in `taud`).
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use nalgebra::Vector3;
+use tau_cycle::{Cycle, VelocityEstimator};
+use tau_dynamics::{Dynamics, DynamicsParams};
+use tau_haptics::{ContactConfig, Environment, Mode, Renderer, Wall};
+use tau_kinematics::{Geometry, Kinematics, Pose};
+use tau_law::{ControlLaw, Gains};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+#[allow(unsafe_code)]
+// SAFETY: forwards to the system allocator; only counts calls.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn ten_thousand_cycles_allocate_nothing() {
+    let kin = Kinematics::new(Geometry::g0()).unwrap();
+    let ws = kin.geometry().workspace.clone();
+    let model = Dynamics::new(kin.clone(), DynamicsParams::default()).unwrap();
+    let wall = Wall::new(ws.center_m + Vector3::new(0.01, 0.0, 0.0), -Vector3::x()).unwrap();
+    let renderer = Renderer::new(Environment::new(&[wall], &ws).unwrap(), ContactConfig::default()).unwrap();
+    let mut gains = Gains { l: [[0.0; 12]; 6], l_i: [[0.0; 6]; 6], period_s: 1e-3, torque_nm_max: [1.5; 6] };
+    for j in 0..6 {
+        (gains.l[j][j], gains.l[j][6 + j], gains.l_i[j][j]) = (2.0, 800.0, -2e4);
+    }
+    let mut cycle = Cycle::new(model, renderer, ControlLaw::new(&gains).unwrap(), VelocityEstimator::new(100.0, 1e-3));
+    let home = kin.geometry().home;
+    let (mut contacts, mut checksum) = (0, 0.0);
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    for i in 0..10_000 {
+        // The tool moves back and forth through the wall plane at x = +10 mm (±4 mm, 1 Hz).
+        let t = i as f64 * 1e-3;
+        let tool = Pose::from_rpy(
+            home.position_m + Vector3::new(0.01 + 0.004 * (std::f64::consts::TAU * t).sin(), 0.002, -0.003),
+            Vector3::zeros(),
+        );
+        let q = kin.inverse(&tool, &kin.home_joints()).unwrap();
+        let out = cycle.step(&q, 1.0);
+        contacts += usize::from(out.mode() == Mode::Contact);
+        checksum += out.torques_nm.sum();
+    }
+    let after = ALLOCATIONS.load(Ordering::Relaxed);
+    assert!(checksum.is_finite());
+    assert!(contacts > 1000 && contacts < 9000, "the run visits both modes: {contacts} contact cycles");
+    assert_eq!(after - before, 0, "the cycle allocated {} times in 10 000 cycles", after - before);
+}
