@@ -3,6 +3,7 @@
 //!
 //! Not here: anything real-time (that is `taud`); the tools only read configuration and write files.
 
+mod cosim;
 mod kin;
 mod model;
 
@@ -26,6 +27,8 @@ enum Command {
     Kin(kin::KinCommand),
     #[command(flatten)]
     Model(model::ModelCommand),
+    /// Co-simulate a scenario (or, with --sweep, the stiffness sweep).
+    Cosim(cosim::CosimArgs),
 }
 
 /// Options shared by every subcommand that reads the device configuration.
@@ -79,6 +82,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Kin(cmd) => kin::run(cmd),
         Command::Model(cmd) => model::run(cmd),
+        Command::Cosim(args) => cosim::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,384 @@
+//! The co-simulation loop: the daemon's own control cycle (`tau-cycle`) sampled once per control period against
+//! the nonlinear plant (`tau-sim`) integrated at the fine step with the torques held (ZOH), with quantizing
+//! encoders, the α–β velocity estimate, one period of transport delay and saturating drives, each switchable.
+//! Every cycle is recorded as a [`Sample`]; penetration and force are measured on the TRUE plant (what the user
+//! feels), while the controller sees only the encoders.
+//!
+//! Deterministic: no clock reaches the numbers (the wall-clock time is reported beside them, never in them).
+//!
+//! Not here: the scenario schema (`scenario.rs`), the metrics (`metrics.rs`), files (`output.rs`).
+
+use std::cell::OnceCell;
+use std::path::Path;
+use std::time::Instant;
+
+use nalgebra::{DMatrix, Vector3, Vector6};
+use tau_config::{Config, GainFile};
+use tau_cycle::{Cycle, VelocityEstimator};
+use tau_design::Weights;
+use tau_dynamics::{Dynamics, LinearModel, LinearizeOptions, State};
+use tau_haptics::{Environment, Mode, Renderer, Wall};
+use tau_kinematics::{Joints, Pose};
+use tau_law::{ControlLaw, Gains, JointReference};
+use tau_sim::{Hand, Plant, PlantSettings, Realism};
+
+use crate::scenario::{Controller, STEP_S_MAX, Scenario};
+use crate::spring_damper::SpringDamper;
+
+/// Why a run could not start (a run that diverges is not an error: it is recorded and reported).
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The configuration or gain file was rejected.
+    #[error("{0}")]
+    Config(#[from] tau_config::ConfigError),
+    /// The model, linearization or a redesign failed.
+    #[error("{0}")]
+    Design(String),
+    /// The scenario's walls, thresholds or start pose are unusable.
+    #[error("scenario {scenario}: {message}")]
+    Scenario {
+        /// Scenario name.
+        scenario: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// Everything shared by the runs of one configuration: the model, the committed gains and (on demand) the
+/// linearization a redesign starts from.
+#[derive(Debug)]
+pub struct Setup {
+    /// The validated configuration.
+    pub config: Config,
+    /// The nonlinear model.
+    pub model: Dynamics,
+    /// The committed gains (config/gains.json, hash-checked).
+    pub gains: Gains,
+    linear: OnceCell<LinearModel>,
+}
+
+impl Setup {
+    /// Loads the configuration and its hash-checked gain file.
+    ///
+    /// # Errors
+    /// [`RunError::Config`] for a rejected file, [`RunError::Design`] for a model that cannot be built.
+    pub fn load(config_path: &Path) -> Result<Setup, RunError> {
+        let config = Config::load(config_path)?;
+        let file = GainFile::load(&config.gain_file(), &config)?;
+        let model = tau_design::model(&config).map_err(|e| RunError::Design(e.to_string()))?;
+        let matrix = |rows: &[Vec<f64>]| {
+            let (r, c) = (rows.len(), rows.first().map_or(0, Vec::len));
+            DMatrix::from_fn(r, c, |i, j| rows[i].get(j).copied().unwrap_or(f64::NAN))
+        };
+        let gains = Gains::from_matrices(&matrix(&file.l), &matrix(&file.l_i), file.period_s, config.torque_nm_max)
+            .map_err(|e| RunError::Design(format!("{}: {e}", config.gain_file().display())))?;
+        Ok(Setup { config, model, gains, linear: OnceCell::new() })
+    }
+
+    /// The gains for a period and joint-angle weight: the committed ones when they match the configuration,
+    /// otherwise a redesign on the (cached) linearization at the operating point.
+    ///
+    /// # Errors
+    /// [`RunError::Design`] when the linearization or the LQR design fails.
+    pub fn gains_for(&self, period_s: f64, overrides: &WeightOverrides) -> Result<Gains, RunError> {
+        let c = &self.config.control;
+        let weights = Weights {
+            period_s,
+            q_angle: overrides.q_angle.unwrap_or(c.q_angle),
+            q_velocity: overrides.q_velocity.unwrap_or(c.q_velocity),
+            q_integral: overrides.q_integral.unwrap_or(c.q_integral),
+            r_torque: c.r_torque,
+        };
+        if weights == Weights::of(&self.config) && period_s == self.gains.period_s {
+            return Ok(self.gains.clone());
+        }
+        let q_angle = weights.q_angle;
+        let linear = match self.linear.get() {
+            Some(l) => l.clone(),
+            None => {
+                let home = self.model.platform_pose(&self.config.kinematics.geometry().home);
+                let l = tau_dynamics::linearize(&self.model, &home, &LinearizeOptions::default())
+                    .map_err(|e| RunError::Design(format!("linearization: {e}")))?;
+                self.linear.get_or_init(|| l).clone()
+            }
+        };
+        let design = tau_design::design_from_linear(linear, &weights)
+            .map_err(|e| RunError::Design(format!("design at h = {period_s} s, q_angle = {q_angle}: {e}")))?;
+        Gains::from_matrices(&design.lqi.l, &design.lqi.l_i, period_s, self.config.torque_nm_max)
+            .map_err(|e| RunError::Design(e.to_string()))
+    }
+
+    /// The operating point (TCP at the workspace centre, platform level).
+    pub fn origin(&self) -> Pose {
+        self.config.kinematics.geometry().home
+    }
+}
+
+/// LQR weights that override the configuration's (`None`: the configuration's).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct WeightOverrides {
+    /// Weight per joint angle.
+    pub q_angle: Option<f64>,
+    /// Weight per joint velocity.
+    pub q_velocity: Option<f64>,
+    /// Weight per integral state.
+    pub q_integral: Option<f64>,
+}
+
+/// One recorded control cycle. Angles and positions are the TRUE plant's at the start of the cycle; torques are
+/// those applied to the plant during the cycle (after delay and saturation).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sample {
+    /// Time (s).
+    pub t_s: f64,
+    /// True joint angles (rad).
+    pub q_rad: [f64; 6],
+    /// True TCP position (m).
+    pub tcp_m: [f64; 3],
+    /// True TCP orientation, roll–pitch–yaw (rad).
+    pub rpy_rad: [f64; 3],
+    /// The controller's joint reference (rad), when it has one.
+    pub reference_q_rad: Option<[f64; 6]>,
+    /// The reference TCP position (m), when there is one.
+    pub reference_tcp_m: Option<[f64; 3]>,
+    /// The torques the controller commanded this cycle (N·m).
+    pub command_nm: [f64; 6],
+    /// Gravity compensation in the command (N·m).
+    pub gravity_nm: [f64; 6],
+    /// Torques acting on the plant during this cycle (N·m).
+    pub applied_nm: [f64; 6],
+    /// The controller's contact state.
+    pub contact: bool,
+    /// True penetration (m, positive inside) into the deepest virtual wall; `None` without walls.
+    pub penetration_m: Option<f64>,
+    /// The hand's force on the TCP (N, world frame): what the user pushes with and feels back.
+    pub force_n: [f64; 3],
+    /// The hand's force into the deepest wall (N, along −normal); `None` without walls.
+    pub force_normal_n: Option<f64>,
+    /// The controller refused the cycle (FK, gravity or law fault).
+    pub fault: bool,
+}
+
+/// A finished run.
+#[derive(Clone, Debug)]
+pub struct Run {
+    /// Every cycle.
+    pub samples: Vec<Sample>,
+    /// Control period (s).
+    pub period_s: f64,
+    /// The plant left its reachable set (or became non-finite) at this time (s): the run diverged.
+    pub diverged_at_s: Option<f64>,
+    /// Wall-clock time of the loop (s).
+    pub wall_clock_s: f64,
+    /// The walls (world frame).
+    pub walls: Vec<Wall>,
+    /// The first controller fault or rendering error, with its time (s), for the report.
+    pub first_fault: Option<(f64, String)>,
+}
+
+/// The Table 2 servo case: the cycle and its stepping reference.
+struct Servo {
+    cycle: Cycle,
+    before: JointReference,
+    after: JointReference,
+    at_s: f64,
+    after_tcp_m: [f64; 3],
+}
+
+enum Brain {
+    Position(Box<Cycle>),
+    Servo(Box<Servo>),
+    SpringDamper(Box<SpringDamper>),
+}
+
+fn arr3(v: &Vector3<f64>) -> [f64; 3] {
+    [v.x, v.y, v.z]
+}
+
+fn arr6(v: &Vector6<f64>) -> [f64; 6] {
+    std::array::from_fn(|i| v[i])
+}
+
+/// Runs a scenario with the given gains (the sweep passes redesigned ones; `None`: as the scenario asks).
+///
+/// # Errors
+/// [`RunError`] when the scenario cannot be set up; a diverging run is returned with `diverged_at_s` set.
+pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Gains>) -> Result<Run, RunError> {
+    let bad = |message: String| RunError::Scenario { scenario: scenario.name.clone(), message };
+    let period_s = scenario.period_s(setup.gains.period_s);
+    let gains = match gains {
+        Some(g) => g.clone(),
+        None => setup.gains_for(
+            period_s,
+            &WeightOverrides {
+                q_angle: scenario.simulation.q_angle,
+                q_velocity: scenario.simulation.q_velocity,
+                q_integral: scenario.simulation.q_integral,
+            },
+        )?,
+    };
+    let sim = &scenario.simulation;
+    // Keep the integration step at 10 kHz or finer whatever the period.
+    let substeps = sim.substeps.max((period_s / STEP_S_MAX - 1e-9).ceil() as u32);
+    let origin = setup.origin();
+    let origin_m = arr3(&origin.position_m);
+    let kin = setup.model.kinematics().clone();
+    let start_tcp = Pose::new(origin.position_m + Vector3::from(scenario.start_offset_m), origin.orientation);
+    let start = State::at_rest(setup.model.platform_pose(&start_tcp));
+    let walls = scenario
+        .wall
+        .iter()
+        .map(|w| Wall::new(origin.position_m + Vector3::from(w.point_offset_m), w.normal.into()))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| bad(format!("wall: {e}")))?;
+    let hand: Hand = scenario.hand.to_world(&origin_m);
+    let settings = PlantSettings {
+        period_s,
+        substeps,
+        counts_per_rev: [sim.counts_per_rev; 6],
+        torque_nm_max: setup.config.torque_nm_max,
+        realism: Realism {
+            quantization: sim.quantization,
+            transport_delay: sim.transport_delay,
+            torque_saturation: sim.torque_saturation,
+        },
+    };
+    let mut plant = Plant::new(setup.model.clone(), settings, start, hand.clone());
+    let q0 = plant.encoders().map_err(|e| bad(format!("start pose: {e}")))?;
+    let estimator = VelocityEstimator::new(sim.velocity_filter_hz, period_s);
+    let contact = scenario.contact.map(|c| c.config()).unwrap_or_default();
+    let workspace = kin.geometry().workspace.clone();
+    let mut brain = match scenario.controller {
+        Controller::SpringDamper => {
+            let sd = scenario.spring_damper.ok_or_else(|| bad("spring_damper missing".into()))?;
+            let mut c = SpringDamper::new(
+                setup.model.clone(),
+                walls.clone(),
+                sd.stiffness_n_per_m,
+                sd.damping_n_s_per_m,
+                setup.config.torque_nm_max,
+                estimator,
+            );
+            c.reset(&q0, &start_tcp);
+            Brain::SpringDamper(Box::new(c))
+        }
+        Controller::Position => {
+            let env = Environment::new(&walls, &workspace).map_err(|e| bad(format!("environment: {e}")))?;
+            let renderer = Renderer::new(env, contact).map_err(|e| bad(format!("contact: {e}")))?;
+            let law = ControlLaw::new(&gains).map_err(|e| bad(format!("gains: {e}")))?;
+            let mut cycle = Cycle::new(setup.model.clone(), renderer, law, estimator);
+            cycle.reset(&q0, &start_tcp);
+            match scenario.servo {
+                None => Brain::Position(Box::new(cycle)),
+                Some(s) => {
+                    let ik = |tcp: &Pose| kin.inverse(tcp, &kin.home_joints()).map_err(|e| bad(format!("servo: {e}")));
+                    let target = Pose::new(start_tcp.position_m + Vector3::from(s.step_m), start_tcp.orientation);
+                    let before = JointReference { q_rad: ik(&start_tcp)?, q_dot_rad_s: Vector6::zeros() };
+                    let after = JointReference { q_rad: ik(&target)?, q_dot_rad_s: Vector6::zeros() };
+                    let after_tcp_m = arr3(&target.position_m);
+                    Brain::Servo(Box::new(Servo { cycle, before, after, at_s: s.at_s, after_tcp_m }))
+                }
+            }
+        }
+    };
+    let cycles = (scenario.duration_s / period_s).round() as usize;
+    let mut samples = Vec::with_capacity(cycles);
+    let mut diverged_at_s = None;
+    let mut first_fault: Option<(f64, String)> = None;
+    let started = Instant::now();
+    for k in 0..cycles {
+        let t_s = k as f64 * period_s;
+        let (q_true, _) = match plant.joints() {
+            Ok(j) => j,
+            Err(_) => {
+                diverged_at_s = Some(t_s);
+                break;
+            }
+        };
+        let q_enc: Joints = match plant.encoders() {
+            Ok(q) => q,
+            Err(_) => {
+                diverged_at_s = Some(t_s);
+                break;
+            }
+        };
+        let tcp = plant.tcp();
+        let force = hand.force(t_s, &tcp.position_m, &plant.tcp_velocity_m_per_s());
+        let mut sample = Sample {
+            t_s,
+            q_rad: arr6(&q_true),
+            tcp_m: arr3(&tcp.position_m),
+            rpy_rad: arr3(&tcp.rpy_rad()),
+            reference_q_rad: None,
+            reference_tcp_m: None,
+            command_nm: [0.0; 6],
+            gravity_nm: [0.0; 6],
+            applied_nm: [0.0; 6],
+            contact: false,
+            penetration_m: None,
+            force_n: arr3(&force),
+            force_normal_n: None,
+            fault: false,
+        };
+        if let Some((i, p)) = walls.iter().map(|w| w.penetration_m(&tcp.position_m)).enumerate().fold(
+            None,
+            |best: Option<(usize, f64)>, (i, p)| match best {
+                Some((_, b)) if b >= p => best,
+                _ => Some((i, p)),
+            },
+        ) {
+            sample.penetration_m = Some(p);
+            sample.force_normal_n = Some(-walls[i].normal().dot(&force));
+        }
+        let command = match &mut brain {
+            Brain::Position(cycle) => {
+                let out = cycle.step(&q_enc, 1.0);
+                sample.contact = out.mode() == Mode::Contact;
+                if let Some(r) = out.render.and_then(|r| r.reference) {
+                    sample.reference_q_rad = Some(arr6(&r.q_rad));
+                    sample.reference_tcp_m = Some(arr3(&r.tcp.position_m));
+                }
+                sample.gravity_nm = arr6(&out.gravity_nm);
+                sample.fault = out.fault.is_some();
+                if first_fault.is_none() {
+                    let render_error = out.render.and_then(|r| r.error).map(|e| e.to_string());
+                    first_fault = out.fault.map(|f| f.to_string()).or(render_error).map(|m| (t_s, m));
+                }
+                out.torques_nm
+            }
+            Brain::Servo(servo) => {
+                let stepped = t_s >= servo.at_s;
+                let r = if stepped { servo.after } else { servo.before };
+                let out = servo.cycle.step_servo(&q_enc, &r, 1.0);
+                sample.reference_q_rad = Some(arr6(&r.q_rad));
+                sample.reference_tcp_m = Some(if stepped { servo.after_tcp_m } else { arr3(&start_tcp.position_m) });
+                sample.gravity_nm = arr6(&out.gravity_nm);
+                sample.fault = out.fault.is_some();
+                if first_fault.is_none() {
+                    first_fault = out.fault.map(|f| (t_s, f.to_string()));
+                }
+                out.torques_nm
+            }
+            Brain::SpringDamper(c) => {
+                let out = c.step(&q_enc);
+                sample.contact = out.contact;
+                sample.gravity_nm = arr6(&out.gravity_nm);
+                sample.fault = out.fault;
+                if out.fault && first_fault.is_none() {
+                    first_fault = Some((t_s, "forward kinematics or gravity compensation failed".into()));
+                }
+                out.torques_nm
+            }
+        };
+        sample.command_nm = arr6(&command);
+        let advanced = plant.advance(&command);
+        sample.applied_nm = arr6(&plant.applied_nm());
+        samples.push(sample);
+        if advanced.is_err() {
+            diverged_at_s = Some(t_s + period_s);
+            break;
+        }
+    }
+    let wall_clock_s = started.elapsed().as_secs_f64();
+    Ok(Run { samples, period_s, diverged_at_s, wall_clock_s, walls, first_fault })
+}

@@ -1,0 +1,64 @@
+//! `tau cosim`: runs a co-simulation scenario (CSV of every cycle, `metrics.json`, SVG plots) or, with `--sweep`,
+//! the stiffness sweep over loop period and LQR weight against the spring–damper wall (table, JSON, plot).
+//!
+//! Not here: the co-simulation itself (`tau-cosim`).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use tau_cosim::{Scenario, Setup};
+
+use crate::{ConfigArg, Failure, print_json};
+
+/// Arguments of `tau cosim`.
+#[derive(clap::Args)]
+pub struct CosimArgs {
+    #[command(flatten)]
+    config: ConfigArg,
+    /// Scenario file (config/scenarios/*.toml); with --sweep, the wall-push scenario the sweep varies.
+    #[arg(default_value = "config/scenarios/wall-push-10n.toml")]
+    scenario: PathBuf,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Run the stiffness sweep instead of one scenario.
+    #[arg(long)]
+    sweep: bool,
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> Result<(), Failure> {
+    let path = dir.join(name);
+    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// Runs `tau cosim`.
+pub fn run(args: CosimArgs) -> Result<(), Failure> {
+    let setup = Setup::load(&args.config.path).map_err(|e| Failure::Input(e.to_string()))?;
+    let scenario = Scenario::load(&args.scenario).map_err(|e| Failure::Input(e.to_string()))?;
+    if let Some(dir) = &args.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    if args.sweep {
+        let points = tau_cosim::sweep::sweep(&setup, &scenario, &tau_cosim::sweep::SweepSettings::default())
+            .map_err(|e| Failure::Other(anyhow::anyhow!("{e}")))?;
+        if let Some(dir) = &args.out {
+            write(dir, "sweep.md", &tau_cosim::sweep::table(&points))?;
+            write(dir, "sweep.svg", &tau_cosim::sweep::plot(&points))?;
+            let json = serde_json::to_string_pretty(&points).map_err(|e| Failure::Other(e.into()))?;
+            write(dir, "sweep.json", &(json + "\n"))?;
+        }
+        return print_json(&serde_json::to_value(&points).map_err(|e| Failure::Other(e.into()))?);
+    }
+    let run = tau_cosim::run(&setup, &scenario, None).map_err(|e| Failure::Input(e.to_string()))?;
+    let origin = setup.origin().position_m;
+    let metrics = tau_cosim::metrics::evaluate(&scenario, &run, &[origin.x, origin.y, origin.z]);
+    let json = tau_cosim::output::metrics_json(&scenario, &run, &metrics);
+    if let Some(dir) = &args.out {
+        write(dir, &format!("{}.csv", scenario.name), &tau_cosim::output::csv(&run))?;
+        write(dir, "metrics.json", &json)?;
+        write(dir, &format!("{}.svg", scenario.name), &tau_cosim::output::plot(&scenario.name, &run))?;
+    }
+    let value: serde_json::Value = serde_json::from_str(&json).map_err(|e| Failure::Other(e.into()))?;
+    print_json(&value)
+}
