@@ -3,9 +3,6 @@
 //!
 //! Not here: the daemon's loop around the cycle (its own zero-allocation test is in `taud`).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use nalgebra::Vector3;
 use tau_cycle::{Cycle, VelocityEstimator};
 use tau_dynamics::{Dynamics, DynamicsParams};
@@ -13,26 +10,8 @@ use tau_haptics::{ContactConfig, Environment, Mode, Renderer, Wall};
 use tau_kinematics::{Geometry, Kinematics, Pose};
 use tau_law::{ControlLaw, Gains};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-#[allow(unsafe_code)]
-// SAFETY: forwards to the system allocator; only counts calls.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: tau_testkit::CountingAllocator = tau_testkit::CountingAllocator;
 
 #[test]
 fn ten_thousand_cycles_allocate_nothing() {
@@ -48,21 +27,21 @@ fn ten_thousand_cycles_allocate_nothing() {
     let mut cycle = Cycle::new(model, renderer, ControlLaw::new(&gains).unwrap(), VelocityEstimator::new(100.0, 1e-3));
     let home = kin.geometry().home;
     let (mut contacts, mut checksum) = (0, 0.0);
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
-    for i in 0..10_000 {
-        // The tool moves back and forth through the wall plane at x = +10 mm (±4 mm, 1 Hz).
-        let t = i as f64 * 1e-3;
-        let tool = Pose::from_rpy(
-            home.position_m + Vector3::new(0.01 + 0.004 * (std::f64::consts::TAU * t).sin(), 0.002, -0.003),
-            Vector3::zeros(),
-        );
-        let q = kin.inverse(&tool, &kin.home_joints()).unwrap();
-        let out = cycle.step(&q, 1.0);
-        contacts += usize::from(out.mode() == Mode::Contact);
-        checksum += out.torques_nm.sum();
-    }
-    let after = ALLOCATIONS.load(Ordering::Relaxed);
+    let ((), allocations) = tau_testkit::count_allocations(|| {
+        for i in 0..10_000 {
+            // The tool moves back and forth through the wall plane at x = +10 mm (±4 mm, 1 Hz).
+            let t = i as f64 * 1e-3;
+            let tool = Pose::from_rpy(
+                home.position_m + Vector3::new(0.01 + 0.004 * (std::f64::consts::TAU * t).sin(), 0.002, -0.003),
+                Vector3::zeros(),
+            );
+            let q = kin.inverse(&tool, &kin.home_joints()).unwrap();
+            let out = cycle.step(&q, 1.0);
+            contacts += usize::from(out.mode() == Mode::Contact);
+            checksum += out.torques_nm.sum();
+        }
+    });
     assert!(checksum.is_finite());
     assert!(contacts > 1000 && contacts < 9000, "the run visits both modes: {contacts} contact cycles");
-    assert_eq!(after - before, 0, "the cycle allocated {} times in 10 000 cycles", after - before);
+    assert_eq!(allocations, 0, "the cycle allocated {allocations} times in 10 000 cycles");
 }

@@ -2,61 +2,16 @@
 //! around 10 000 cycles of measurement → collision → contact logic → reference (projection, IK, inverse
 //! Jacobian) → control law, along a path through free space, a wall, a corner, releases and the boundary.
 //!
-//! The only `unsafe` in the crate's tests is the allocator below, which delegates to the system allocator.
-//!
 //! Not here: what the cycle computes (`tests/haptics`).
 
-#![allow(unsafe_code)]
-
 mod common;
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::Vector6;
 use tau_haptics::{ContactConfig, Mode, Renderer, WallSet};
 use tau_law::{JointReference, JointState};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    static ARMED: Cell<bool> = const { Cell::new(false) };
-}
-
-fn count() {
-    if ARMED.try_with(Cell::get).unwrap_or(false) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: every method forwards its arguments unchanged to `System`, which upholds the `GlobalAlloc` contract.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: forwarded with the caller's guarantees.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: forwarded with the caller's guarantees.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        // SAFETY: forwarded with the caller's guarantees.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded with the caller's guarantees.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: tau_testkit::CountingAllocator = tau_testkit::CountingAllocator;
 
 /// What the path went through, to show the counted cycles covered every branch.
 #[derive(Default, Debug)]
@@ -115,11 +70,9 @@ fn ten_thousand_cycles_allocate_nothing() {
     let mut coverage = Coverage::default();
 
     // The counter works: one armed allocation is seen.
-    ARMED.with(|a| a.set(true));
-    let probe = std::hint::black_box(Box::new(1_u64));
-    ARMED.with(|a| a.set(false));
+    let (probe, seen) = tau_testkit::count_allocations(|| std::hint::black_box(Box::new(1_u64)));
     drop(probe);
-    assert_eq!(ALLOCATIONS.swap(0, Ordering::Relaxed), 1, "the counting allocator missed an allocation");
+    assert_eq!(seen, 1, "the counting allocator missed an allocation");
 
     // Warm-up: free space and the first contact.
     for k in 0..1500 {
@@ -129,12 +82,11 @@ fn ten_thousand_cycles_allocate_nothing() {
     lp.law.reset();
     lp.interaction_nm = Vector6::zeros();
 
-    ARMED.with(|a| a.set(true));
-    for k in 0..10_000 {
-        lp.cycle(k, &mut coverage);
-    }
-    ARMED.with(|a| a.set(false));
-    let allocations = ALLOCATIONS.load(Ordering::Relaxed);
+    let ((), allocations) = tau_testkit::count_allocations(|| {
+        for k in 0..10_000 {
+            lp.cycle(k, &mut coverage);
+        }
+    });
 
     eprintln!("10 000 cycles: {allocations} allocations; {coverage:?}");
     assert_eq!(allocations, 0, "the cycle allocated");

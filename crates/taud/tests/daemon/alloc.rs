@@ -5,10 +5,7 @@
 //! shutdown to SafeStop. Counted: allocations, reallocations and frees, all of which must be zero.
 //!
 //! Not here: the logic of those paths (tau-loop's tests).
-#![allow(unsafe_code)] // the counting allocator is an `unsafe impl GlobalAlloc`; nothing else here is unsafe
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::sync::Arc;
 
 use tau_device::{LoopbackDevice, LoopbackParams};
@@ -17,48 +14,8 @@ use taud::clock::MonotonicClock;
 use taud::config::DaemonConfig;
 use taud::demo::DemoCycle;
 
-struct Counting;
-
-thread_local! {
-    static ARMED: Cell<bool> = const { Cell::new(false) };
-    static EVENTS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count() {
-    let _ = ARMED.try_with(|armed| {
-        if armed.get() {
-            let _ = EVENTS.try_with(|e| e.set(e.get() + 1));
-        }
-    });
-}
-
-// SAFETY: every method forwards to the system allocator with the caller's arguments unchanged; the counting
-// touches only `const`-initialised thread-locals without destructors, which never allocate.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: forwarded as received.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: forwarded as received.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        count();
-        // SAFETY: forwarded as received.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        // SAFETY: forwarded as received.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: tau_testkit::CountingAllocator = tau_testkit::CountingAllocator;
 
 const WARMUP_CYCLES: u64 = 1_000;
 const COUNTED_CYCLES: u64 = 12_000;
@@ -117,7 +74,7 @@ fn the_real_time_cycle_does_not_allocate() {
         }
         let mut modes = 0u32;
         let mut fault = None;
-        ARMED.with(|a| a.set(true));
+        tau_testkit::arm();
         for i in 0..COUNTED_CYCLES {
             match i {
                 2_000 => dev.freeze_encoders(true),
@@ -134,8 +91,8 @@ fn the_real_time_cycle_does_not_allocate() {
         rt_link.request_shutdown();
         let end = driver.step(&mut core, &mut dev, &mut law, &clock, &rt_link, &mut tx);
         modes |= 1 << core.mode().code();
-        ARMED.with(|a| a.set(false));
-        Seen { events: EVENTS.with(Cell::get), modes, fault, end, cycles: core.cycles(), dropped: tx.dropped() }
+        tau_testkit::disarm();
+        Seen { events: tau_testkit::events(), modes, fault, end, cycles: core.cycles(), dropped: tx.dropped() }
     })
     .expect("the real-time thread starts (degraded if not permitted)");
     eprintln!("real-time: {}", thread.report);
