@@ -103,6 +103,7 @@ fn test() -> Result<()> {
 }
 
 fn demo() -> Result<()> {
+    // The operating point: Table 3's angles → the workspace centre.
     cargo(&[
         "run",
         "--release",
@@ -115,6 +116,21 @@ fn demo() -> Result<()> {
         "--joints-deg",
         "-49.6425,0,49.6425,0,0,24",
     ])?;
+    // The daemon's own control cycle against the simulated device (nonlinear plant, quantizing encoders, one period
+    // of delay, saturating drives): the hand brings the tool to a wall and pushes with 10 N.
+    cargo(&[
+        "run",
+        "--release",
+        "--locked",
+        "-p",
+        "tau",
+        "--",
+        "cosim",
+        "config/scenarios/wall-push-10n.toml",
+        "--out",
+        "target/demo/wall-push-10n",
+    ])?;
+    eprintln!("xtask: the cycle-by-cycle CSV, metrics.json and plots are in target/demo/wall-push-10n");
     Ok(())
 }
 
