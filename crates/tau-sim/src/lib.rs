@@ -6,11 +6,15 @@
 //!
 //! Deterministic: no clock, no randomness; the same inputs give the same numbers, bit for bit.
 //!
+//! [`SimDevice`] puts the plant behind the daemon's `Device` boundary, in-process.
+//!
 //! Not here: the controller (the co-simulator closes the loop with the daemon's own cycle code), sockets and real
 //! time (the vcan device wraps this plant in `tau-simdev`).
 
+mod device;
 mod hand;
 mod plant;
 
+pub use device::SimDevice;
 pub use hand::{ForceProfile, Hand, SpringHand, Trajectory};
 pub use plant::{Plant, PlantSettings, Realism};
