@@ -88,7 +88,24 @@ fn cargo_test_counted(args: &[&str]) -> Result<(usize, usize)> {
     Ok((passed, failed))
 }
 
+/// Installs the Debian packages the tests need (only those missing; `apt-get update` once if any is).
+fn ensure_test_packages() -> Result<()> {
+    let missing: Vec<&str> = [("systemd-analyze", "systemd")]
+        .iter()
+        .filter(|(tool, _)| Command::new(tool).arg("--version").output().is_err())
+        .map(|(_, package)| *package)
+        .collect();
+    if missing.is_empty() {
+        return Ok(());
+    }
+    run("apt-get", &["update", "-qq"])?;
+    let mut args = vec!["install", "-y", "-qq", "--no-install-recommends"];
+    args.extend(&missing);
+    run("apt-get", &args)
+}
+
 fn test() -> Result<()> {
+    ensure_test_packages()?;
     cargo(&["fmt", "--all", "--", "--check"])?;
     cargo(&["build", "--workspace", "--all-targets", "--locked"])?;
     cargo(&["clippy", "--workspace", "--all-targets", "--locked", "--", "-D", "warnings"])?;

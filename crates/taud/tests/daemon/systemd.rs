@@ -18,21 +18,21 @@ fn unit_text() -> String {
 }
 
 /// The unit with the built binary in place of the installed one, in a temp dir.
-fn unit_for_test(name: &str) -> Option<PathBuf> {
-    if Command::new("systemd-analyze").arg("--version").output().is_err() {
-        eprintln!("systemd-analyze not installed: the unit file is not checked here");
-        return None;
-    }
+fn unit_for_test(name: &str) -> PathBuf {
+    assert!(
+        Command::new("systemd-analyze").arg("--version").output().is_ok(),
+        "systemd-analyze is needed to check the unit file: install Debian's `systemd` (`cargo xtask test` does)"
+    );
     let text = unit_text();
     assert!(text.contains("ExecStart=/usr/local/bin/taud "), "ExecStart points at the installed binary");
     let unit = temp_dir(name).join("taud.service");
     std::fs::write(&unit, text.replace("/usr/local/bin/taud", env!("CARGO_BIN_EXE_taud"))).unwrap();
-    Some(unit)
+    unit
 }
 
 #[test]
 fn the_unit_verifies() {
-    let Some(unit) = unit_for_test("verify") else { return };
+    let unit = unit_for_test("verify");
     let o = Command::new("systemd-analyze").args(["verify", "--man=no"]).arg(&unit).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     let complaints: Vec<&str> = err.lines().filter(|l| l.contains("taud.service")).collect();
@@ -41,7 +41,7 @@ fn the_unit_verifies() {
 
 #[test]
 fn the_exposure_stays_at_or_below_the_documented_value() {
-    let Some(unit) = unit_for_test("security") else { return };
+    let unit = unit_for_test("security");
     let o =
         Command::new("systemd-analyze").args(["security", "--offline=true", "--no-pager"]).arg(&unit).output().unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
