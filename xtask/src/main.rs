@@ -119,34 +119,19 @@ fn test() -> Result<()> {
     Ok(())
 }
 
+/// `cargo run --release -p tau -- ARGS`.
+fn tau(args: &[&str]) -> Result<()> {
+    let mut all = vec!["run", "--release", "--locked", "-p", "tau", "--"];
+    all.extend_from_slice(args);
+    cargo(&all)
+}
+
 fn demo() -> Result<()> {
     // The operating point: Table 3's angles → the workspace centre.
-    cargo(&[
-        "run",
-        "--release",
-        "--locked",
-        "-p",
-        "tau",
-        "--",
-        "kin",
-        "fk",
-        "--joints-deg",
-        "-49.6425,0,49.6425,0,0,24",
-    ])?;
+    tau(&["kin", "fk", "--joints-deg", "-49.6425,0,49.6425,0,0,24"])?;
     // The daemon's own control cycle against the simulated device (nonlinear plant, quantizing encoders, one period
     // of delay, saturating drives): the hand brings the tool to a wall and pushes with 10 N.
-    cargo(&[
-        "run",
-        "--release",
-        "--locked",
-        "-p",
-        "tau",
-        "--",
-        "cosim",
-        "config/scenarios/wall-push-10n.toml",
-        "--out",
-        "target/demo/wall-push-10n",
-    ])?;
+    tau(&["cosim", "config/scenarios/wall-push-10n.toml", "--out", "target/demo/wall-push-10n"])?;
     eprintln!("xtask: the cycle-by-cycle CSV, metrics.json and plots are in target/demo/wall-push-10n");
     Ok(())
 }

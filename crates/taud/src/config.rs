@@ -37,12 +37,9 @@ pub enum LoadError {
         /// The I/O error.
         source: std::io::Error,
     },
-    /// A kinematic section was rejected.
+    /// A section was rejected (the device's or the daemon's own `[rt]`, `[safety]`).
     #[error(transparent)]
-    Tau(#[from] ConfigError),
-    /// A daemon section was rejected.
-    #[error(transparent)]
-    Settings(#[from] SettingsError),
+    Config(#[from] ConfigError),
 }
 
 impl DaemonConfig {

@@ -32,9 +32,8 @@
 //! Not here: the kinematic, dynamic and control configuration (`tau-config`), which reads the same file with
 //! these tables blanked out ([`strip_own_tables`]) so that its line numbers stay right.
 
-use std::fmt;
 use std::ops::Range;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde::Deserialize;
 use tau_device::JOINTS;
@@ -44,34 +43,8 @@ use toml::Spanned;
 /// The top-level tables this module owns.
 pub const OWN_TABLES: [&str; 2] = ["rt", "safety"];
 
-/// A rejected setting.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SettingsError {
-    /// The file.
-    pub file: PathBuf,
-    /// 1-based line and column, when known.
-    pub position: Option<(usize, usize)>,
-    /// Dotted key, e.g. `rt.priority`.
-    pub key: String,
-    /// What is wrong and what is allowed.
-    pub message: String,
-}
-
-impl fmt::Display for SettingsError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", self.file.display())?;
-        if let Some((line, column)) = self.position {
-            write!(f, ":{line}:{column}")?;
-        }
-        if self.key.is_empty() {
-            write!(f, ": {}", self.message)
-        } else {
-            write!(f, ": `{}`: {}", self.key, self.message)
-        }
-    }
-}
-
-impl std::error::Error for SettingsError {}
+/// A rejected setting: the same error (file, line, column, key, message) as the rest of the configuration.
+pub type SettingsError = tau_config::ConfigError;
 
 /// `[rt]`, validated.
 #[derive(Clone, Debug, PartialEq)]
