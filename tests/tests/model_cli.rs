@@ -24,7 +24,20 @@ fn design_is_stable_with_a_tiny_riccati_residual_and_the_committed_gains_are_cur
     assert!(residual < 1e-9, "Riccati residual {residual}");
     let g: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     for (key, rows, cols) in
-        [("L", 6, 12), ("l_i", 6, 6), ("Q", 18, 18), ("R", 6, 6), ("Phi", 12, 12), ("Gamma", 12, 6), ("P", 18, 18)]
+        // config/tau.toml designs for one period of transport delay: Q and P are over [q̇, q, u_prev, i].
+        [
+            ("L", 6, 12),
+            ("l_i", 6, 6),
+            ("l_u", 6, 6),
+            ("Q", 24, 24),
+            ("R", 6, 6),
+            ("Phi", 12, 12),
+            ("Gamma", 12, 6),
+            ("P", 24, 24),
+            ("observer_phi", 18, 18),
+            ("observer_gamma", 18, 6),
+            ("observer_k", 18, 6),
+        ]
     {
         let m = g[key].as_array().unwrap_or_else(|| panic!("{key} missing"));
         assert_eq!(m.len(), rows, "{key}");

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::{Config, ConfigError};
 
 /// Version of the gain-file format.
-pub const GAIN_FILE_VERSION: u32 = 1;
+pub const GAIN_FILE_VERSION: u32 = 2;
 
 /// The operating point the gains were designed at.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -38,11 +38,22 @@ pub struct GainFile {
     pub l: Vec<Vec<f64>>,
     /// Integral gain (6 × 6), N·m per (rad·s).
     pub l_i: Vec<Vec<f64>>,
+    /// Gain on the previous command's deviation from u_eq (6 × 6, dimensionless); zero without transport delay.
+    pub l_u: Vec<Vec<f64>>,
+    /// Control periods of transport delay the design assumed (0 or 1).
+    pub transport_delay_periods: u32,
+    /// Joint-state observer: ZOH of the gravity-compensated joint model with a constant torque disturbance,
+    /// Φ (18 × 18) over [q̇, q, d].
+    pub observer_phi: Vec<Vec<f64>>,
+    /// Observer Γ (18 × 6), per N·m of torque deviation.
+    pub observer_gamma: Vec<Vec<f64>>,
+    /// Observer Kalman gain K (18 × 6), current-estimator form.
+    pub observer_k: Vec<Vec<f64>>,
     /// Equilibrium (gravity-holding) torques at the operating point (N·m).
     pub u_eq_nm: [f64; 6],
     /// Control period (s).
     pub period_s: f64,
-    /// LQR state weight (18 × 18).
+    /// LQR state weight over [q̇, q, u_prev (with delay only), i] (18 × 18, or 24 × 24 with delay).
     #[serde(rename = "Q")]
     pub q: Vec<Vec<f64>>,
     /// LQR input weight (6 × 6).
@@ -54,7 +65,7 @@ pub struct GainFile {
     /// Discrete plant Γ (12 × 6).
     #[serde(rename = "Gamma")]
     pub gamma: Vec<Vec<f64>>,
-    /// Riccati solution of the augmented problem (18 × 18).
+    /// Riccati solution of the augmented problem (as Q).
     #[serde(rename = "P")]
     pub p: Vec<Vec<f64>>,
     /// Largest closed-loop eigenvalue modulus of the augmented linear system.
@@ -77,14 +88,17 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 pub fn model_hash(config: &Config) -> String {
     let c = &config.control;
     let text = format!(
-        "v{GAIN_FILE_VERSION}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
+        "v{GAIN_FILE_VERSION}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{}|{:?}|{:?}",
         config.kinematics.geometry(),
         config.dynamics,
         c.period_s,
         c.q_velocity,
         c.q_angle,
         c.q_integral,
-        c.r_torque
+        c.r_torque,
+        c.transport_delay_periods,
+        c.observer_process_noise_rad_per_s2,
+        c.observer_measurement_noise_rad
     );
     format!("fnv1a64:{:016x}", fnv1a(text.as_bytes()))
 }
@@ -101,6 +115,23 @@ impl GainFile {
         let text = std::fs::read_to_string(path).map_err(|e| {
             err("", format!("cannot read the gain file: {e}; write it with `tau design --out {}`", path.display()))
         })?;
+        // The version first, so that an old file is told to be regenerated rather than what it lacks.
+        #[derive(Deserialize)]
+        struct Version {
+            version: u32,
+        }
+        if let Ok(Version { version }) = serde_json::from_str::<Version>(&text)
+            && version != GAIN_FILE_VERSION
+        {
+            return Err(err(
+                "version",
+                format!(
+                    "is {version}, this program reads version {GAIN_FILE_VERSION}; regenerate the file with \
+                     `tau design --out {}`",
+                    path.display()
+                ),
+            ));
+        }
         let g: GainFile = serde_json::from_str(&text).map_err(|e| ConfigError {
             file: path.to_path_buf(),
             position: Some((e.line(), e.column())),
@@ -133,11 +164,27 @@ impl GainFile {
         };
         shape("L", &g.l, 6, 12)?;
         shape("l_i", &g.l_i, 6, 6)?;
-        shape("Q", &g.q, 18, 18)?;
+        shape("l_u", &g.l_u, 6, 6)?;
+        shape("observer_phi", &g.observer_phi, 18, 18)?;
+        shape("observer_gamma", &g.observer_gamma, 18, 6)?;
+        shape("observer_k", &g.observer_k, 18, 6)?;
+        if g.transport_delay_periods != config.control.transport_delay_periods {
+            return Err(err(
+                "transport_delay_periods",
+                format!(
+                    "is {} but the configuration's control.transport_delay_periods is {}; run `tau design --out {}`",
+                    g.transport_delay_periods,
+                    config.control.transport_delay_periods,
+                    path.display()
+                ),
+            ));
+        }
+        let augmented = 18 + 6 * g.transport_delay_periods as usize;
+        shape("Q", &g.q, augmented, augmented)?;
         shape("R", &g.r, 6, 6)?;
         shape("Phi", &g.phi, 12, 12)?;
         shape("Gamma", &g.gamma, 12, 6)?;
-        shape("P", &g.p, 18, 18)?;
+        shape("P", &g.p, augmented, augmented)?;
         if (g.period_s - config.control.period_s).abs() > 1e-15 {
             return Err(err(
                 "period_s",

@@ -15,6 +15,11 @@ pub use error::ConfigError;
 pub use gains::{GainFile, OperatingPoint, model_hash};
 use tau_kinematics::Kinematics;
 
+/// Default observer process noise (rad/s², 1σ): see `config/tau.toml`.
+pub const OBSERVER_PROCESS_NOISE_RAD_PER_S2_DEFAULT: f64 = 1000.0;
+/// Default observer measurement noise (rad, 1σ): the quantization of 81 920 counts per revolution, 2π/81920/√12.
+pub const OBSERVER_MEASUREMENT_NOISE_RAD_DEFAULT: f64 = 2.214e-5;
+
 /// The default configuration file, relative to the repository root (or the working directory).
 pub const DEFAULT_PATH: &str = "config/tau.toml";
 
@@ -31,6 +36,15 @@ pub struct ControlSettings {
     pub q_integral: f64,
     /// LQR weight on each torque: R = r_torque·I₆ (torques in N·m).
     pub r_torque: f64,
+    /// Control periods between sampling the encoders and the computed torque acting on the motors (0 or 1).
+    /// 1 for drives that latch the torque at the next SYNC; the design then includes the delay
+    /// (`tau_control::design_lqi_delayed`) and the law feeds back the previous command.
+    pub transport_delay_periods: u32,
+    /// Joint-state observer (steady-state Kalman filter): joint acceleration not explained by the commanded torque
+    /// (the hand, model error; rad/s², 1σ).
+    pub observer_process_noise_rad_per_s2: f64,
+    /// Joint-state observer: encoder angle noise (rad, 1σ; a quantizing encoder of N counts/rev: 2π/N/√12).
+    pub observer_measurement_noise_rad: f64,
     /// Gain file as written in the configuration (relative to the configuration's folder unless absolute).
     pub gain_file: PathBuf,
 }

@@ -232,6 +232,26 @@ impl Lower<'_> {
             q_angle: self.non_negative("control.q_angle", c.q_angle)?,
             q_integral: self.non_negative("control.q_integral", c.q_integral)?,
             r_torque: self.positive("control.r_torque", c.r_torque)?,
+            observer_process_noise_rad_per_s2: self.positive(
+                "control.observer_process_noise_rad_per_s2",
+                c.observer_process_noise_rad_per_s2.unwrap_or(crate::OBSERVER_PROCESS_NOISE_RAD_PER_S2_DEFAULT),
+            )?,
+            observer_measurement_noise_rad: self.positive(
+                "control.observer_measurement_noise_rad",
+                c.observer_measurement_noise_rad.unwrap_or(crate::OBSERVER_MEASUREMENT_NOISE_RAD_DEFAULT),
+            )?,
+            transport_delay_periods: match c.transport_delay_periods.unwrap_or(1) {
+                d @ 0..=1 => d,
+                d => {
+                    return Err(self.map.error(
+                        "control.transport_delay_periods",
+                        format!(
+                            "must be 0 (torque acts within the period it is computed in) or 1 (at the next \
+                                 period, as drives that latch at SYNC do), got {d}"
+                        ),
+                    ));
+                }
+            },
             gain_file: c.gain_file.clone().into(),
         })
     }

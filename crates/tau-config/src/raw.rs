@@ -93,6 +93,15 @@ pub struct RawControl {
     pub q_integral: f64,
     /// LQR weight on each torque.
     pub r_torque: f64,
+    /// Periods between sampling the encoders and the torque acting (0 or 1); absent: 1.
+    #[serde(default)]
+    pub transport_delay_periods: Option<u32>,
+    /// Observer process noise: joint acceleration not explained by the commanded torque (rad/s², 1σ).
+    #[serde(default)]
+    pub observer_process_noise_rad_per_s2: Option<f64>,
+    /// Observer measurement noise: encoder angle noise (rad, 1σ).
+    #[serde(default)]
+    pub observer_measurement_noise_rad: Option<f64>,
     /// Gain file written by `tau design`, relative to the configuration file's folder.
     pub gain_file: String,
 }

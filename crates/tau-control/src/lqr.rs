@@ -82,6 +82,9 @@ pub struct LqiDesign {
     pub l: DMatrix<f64>,
     /// Integral gain `l_i` (m×p).
     pub l_i: DMatrix<f64>,
+    /// Gain on the previous command `u_{t−1}` (m×m): zero unless designed for a transport delay by
+    /// [`design_lqi_delayed`]; then the law is `u_t = −L x_t − l_u u_{t−1} − l_i i_t`.
+    pub l_u: DMatrix<f64>,
     /// Stabilizing DARE solution of the augmented problem ((n+p)×(n+p)).
     pub p_riccati: DMatrix<f64>,
     /// Eigenvalues of `A_aug − B_aug [L, l_i]`, by decreasing magnitude.
@@ -157,13 +160,7 @@ pub fn design_lqi_with(
     if !(period_s.is_finite() && period_s > 0.0) {
         return Err(ControlError::InvalidPeriod { period_s });
     }
-    let n = check::square(phi, "Φ")?;
-    check::non_empty(gamma, "Γ")?;
-    check::shape(gamma, "Γ", n, gamma.ncols(), "one row per state of Φ")?;
-    let m = gamma.ncols();
-    check::non_empty(c_q, "C_q")?;
-    check::shape(c_q, "C_q", c_q.nrows(), n, "one column per state of Φ")?;
-    let p = c_q.nrows();
+    let (n, m, p) = plant_dimensions(phi, gamma, c_q)?;
     check::shape(q, "Q", n + p, n + p, "one row and column per augmented state [x; i] (n + p)")?;
     check::shape(r, "R", m, m, "one row and column per input (column of Γ)")?;
     for (mat, name) in [(phi, "Φ"), (gamma, "Γ"), (c_q, "C_q")] {
@@ -181,6 +178,7 @@ pub fn design_lqi_with(
     Ok(LqiDesign {
         l: lqr.k.view((0, 0), (m, n)).into_owned(),
         l_i: lqr.k.view((0, n), (m, p)).into_owned(),
+        l_u: DMatrix::zeros(m, m),
         p_riccati: lqr.p,
         closed_loop_eigenvalues: lqr.closed_loop_eigenvalues,
         spectral_radius: lqr.spectral_radius,
@@ -191,4 +189,78 @@ pub fn design_lqi_with(
         gamma_aug,
         period_s,
     })
+}
+
+/// `(n, m, p)` of a plant `Φ` (n×n), `Γ` (n×m), `C_q` (p×n), or the first shape error.
+fn plant_dimensions(
+    phi: &DMatrix<f64>,
+    gamma: &DMatrix<f64>,
+    c_q: &DMatrix<f64>,
+) -> Result<(usize, usize, usize), ControlError> {
+    let n = check::square(phi, "Φ")?;
+    check::non_empty(gamma, "Γ")?;
+    check::shape(gamma, "Γ", n, gamma.ncols(), "one row per state of Φ")?;
+    check::non_empty(c_q, "C_q")?;
+    check::shape(c_q, "C_q", c_q.nrows(), n, "one column per state of Φ")?;
+    Ok((n, gamma.ncols(), c_q.nrows()))
+}
+
+/// LQR with integral action for a plant whose input acts one sampling period late (the command computed from
+/// the sample at `t` is applied over `[t + h, t + 2h)`: a drive that latches torques at the next SYNC):
+///
+/// ```text
+/// [x; w; i]_{t+1} = [[Φ, Γ, 0], [0, 0, 0], [−h C_q, 0, I]] [x; w; i]_t + [[0], [I], [0]] u_t,   w_t = u_{t−1}
+/// ```
+///
+/// The law is `u_t = −L x_t − l_u u_{t−1} − l_i i_t`; `q` is ((n+m+p)×(n+m+p)) over `[x; u_{t−1}; i]` (a zero
+/// block on `u_{t−1}` is fine: those modes sit at 0). `phi_aug`, `gamma_aug`, `p_riccati` and the eigenvalues
+/// are those of this (n+m+p)-state system. With the delay in the design the LQR's guarantees hold for the
+/// delayed loop; a delay-free design run behind a delay loses them (for the TAU the thesis's weights go from a
+/// spectral radius of 0.99 to 1.15).
+///
+/// # Errors
+/// As [`design_lqi_with`], with `Q` checked against n + m + p.
+pub fn design_lqi_delayed(
+    phi: &DMatrix<f64>,
+    gamma: &DMatrix<f64>,
+    c_q: &DMatrix<f64>,
+    period_s: f64,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    opts: &DareOptions,
+) -> Result<LqiDesign, ControlError> {
+    let (n, m, _) = plant_dimensions(phi, gamma, c_q)?;
+    let mut phi_d = DMatrix::<f64>::zeros(n + m, n + m);
+    phi_d.view_mut((0, 0), (n, n)).copy_from(phi);
+    phi_d.view_mut((0, n), (n, m)).copy_from(gamma);
+    let mut gamma_d = DMatrix::<f64>::zeros(n + m, m);
+    gamma_d.view_mut((n, 0), (m, m)).fill_with_identity();
+    let mut c_d = DMatrix::<f64>::zeros(c_q.nrows(), n + m);
+    c_d.view_mut((0, 0), (c_q.nrows(), n)).copy_from(c_q);
+    let mut design = design_lqi_with(&phi_d, &gamma_d, &c_d, period_s, q, r, opts)?;
+    design.l_u = design.l.columns(n, m).into_owned();
+    design.l = design.l.columns(0, n).into_owned();
+    Ok(design)
+}
+
+/// The steady-state Kalman gain of the current estimator `x̂_k = x̄_k + K (y_k − C x̄_k)`,
+/// `x̄_{k+1} = Φ x̂_k + Γ u_k`, for process noise covariance `w` (n×n, on the state) and measurement noise
+/// covariance `v` (p×p): `K = P Cᵀ (C P Cᵀ + V)⁻¹` with `P` the a-priori covariance, the stabilizing solution of
+/// the dual DARE `P = Φ P Φᵀ − Φ P Cᵀ (C P Cᵀ + V)⁻¹ C P Φᵀ + W`.
+///
+/// # Errors
+/// Every error of [`solve_dare`](crate::solve_dare) for `(Φᵀ, Cᵀ, W, V)` (e.g. an undetectable `(C, Φ)`), and
+/// [`ControlError::Singular`] if `C P Cᵀ + V` cannot be inverted.
+pub fn kalman_gain(
+    phi: &DMatrix<f64>,
+    c: &DMatrix<f64>,
+    w: &DMatrix<f64>,
+    v: &DMatrix<f64>,
+    opts: &DareOptions,
+) -> Result<DMatrix<f64>, ControlError> {
+    let solution = crate::solve_dare(&phi.transpose(), &c.transpose(), w, v, opts)?;
+    let p = solution.p;
+    let innovation = c * &p * c.transpose() + v;
+    let inverse = innovation.try_inverse().ok_or(ControlError::SingularSolve { what: "C P Cᵀ + V" })?;
+    Ok(&p * c.transpose() * inverse)
 }

@@ -21,7 +21,8 @@ pub mod sweep;
 
 pub use run::{Run, RunError, Sample, Setup, WeightOverrides, run};
 pub use scenario::{
-    Analysis, COUNTS_PER_REV_DEFAULT, ContactSpec, Controller, Expectation, HandSpec, STEP_S_MAX, SUBSTEPS_DEFAULT,
-    Scenario, ScenarioError, ServoSpec, Simulation, SpringDamperSpec, VELOCITY_FILTER_HZ_DEFAULT, WallSpec,
+    Analysis, COUNTS_PER_REV_DEFAULT, ContactSpec, Controller, Estimator, Expectation, HandSpec, STEP_S_MAX,
+    SUBSTEPS_DEFAULT, Scenario, ScenarioError, ServoSpec, Simulation, SpringDamperSpec, VELOCITY_FILTER_HZ_DEFAULT,
+    WallSpec,
 };
 pub use spring_damper::{SpringDamper, SpringDamperOutput};

@@ -8,20 +8,22 @@
 
 use nalgebra::DMatrix;
 
-/// Spectral radius of the closed loop `u = −L_v v̂ − L_q q + z`, `z⁺ = z + l_i h q` (the law of `tau-law` about a
-/// fixed reference), with the α–β estimator of bandwidth `velocity_filter_hz` and, if `delay`, the torque acting
-/// one period late. `phi` (12×12), `gamma` (12×6), `l` (6×12), `l_i` (6×6) as in the gain file. `None` for wrong
-/// shapes.
+/// Spectral radius of the closed loop `u = −L_v v̂ − L_q q − l_u u_prev + z`, `z⁺ = z + l_i h q` (the law of
+/// `tau-law` about a fixed reference), with the α–β estimator of bandwidth `velocity_filter_hz` and, if `delay`,
+/// the torque acting one period late. `phi` (12×12), `gamma` (12×6), `l` (6×12), `l_i`, `l_u` (6×6) as in the gain
+/// file. `None` for wrong shapes.
+#[allow(clippy::too_many_arguments)]
 pub fn spectral_radius(
     phi: &DMatrix<f64>,
     gamma: &DMatrix<f64>,
     l: &DMatrix<f64>,
     l_i: &DMatrix<f64>,
+    l_u: &DMatrix<f64>,
     period_s: f64,
     velocity_filter_hz: f64,
     delay: bool,
 ) -> Option<f64> {
-    let shapes = [(phi, 12, 12), (gamma, 12, 6), (l, 6, 12), (l_i, 6, 6)];
+    let shapes = [(phi, 12, 12), (gamma, 12, 6), (l, 6, 12), (l_i, 6, 6), (l_u, 6, 6)];
     if shapes.iter().any(|(m, r, c)| m.nrows() != *r || m.ncols() != *c) {
         return None;
     }
@@ -58,16 +60,16 @@ pub fn spectral_radius(
     });
     let l_v = l.columns(0, 6).into_owned();
     let l_q = l.columns(6, 6).into_owned();
-    let u = -(&l_v * &v_next) - &l_q * &q + &z;
+    let u = -(&l_v * &v_next) - &l_q * &q - l_u * pick(ds) + &z;
     let mut m = DMatrix::<f64>::zeros(N, N);
     let mut x_next = DMatrix::<f64>::zeros(12, N);
     x_next.view_mut((0, 0), (12, 12)).copy_from(phi);
     if delay {
         x_next.view_mut((0, ds), (12, 6)).copy_from(gamma);
-        m.view_mut((ds, 0), (6, N)).copy_from(&u);
     } else {
         x_next += gamma * &u;
     }
+    m.view_mut((ds, 0), (6, N)).copy_from(&u);
     m.view_mut((xs, 0), (12, N)).copy_from(&x_next);
     m.view_mut((zs, 0), (6, N)).copy_from(&(&z + (l_i * h) * &q));
     m.view_mut((ps, 0), (6, N)).copy_from(&p_next);
@@ -84,24 +86,32 @@ mod tests {
         let lin = tau_dynamics::linearize(&setup.model, &home, &tau_dynamics::LinearizeOptions::default())
             .expect("linearizes");
         let d = tau_design::design_from_linear(lin, weights).expect("designs");
-        spectral_radius(&d.discrete.phi, &d.discrete.gamma, &d.lqi.l, &d.lqi.l_i, weights.period_s, filter_hz, delay)
+        let (phi, gamma) = (&d.discrete.phi, &d.discrete.gamma);
+        spectral_radius(phi, gamma, &d.lqi.l, &d.lqi.l_i, &d.lqi.l_u, weights.period_s, filter_hz, delay)
             .expect("shapes")
     }
 
     #[test]
-    fn thesis_weights_are_unstable_with_one_period_of_delay_and_the_retuned_ones_are_not() {
+    fn thesis_weights_designed_without_the_delay_are_unstable_behind_it_and_stable_when_designed_with_it() {
         let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/tau.toml");
         let setup = crate::Setup::load(&root).expect("setup");
-        let thesis =
-            tau_design::Weights { period_s: 1e-3, q_velocity: 1.0, q_angle: 1e6, q_integral: 1e8, r_torque: 1.0 };
+        let thesis = tau_design::Weights {
+            period_s: 1e-3,
+            q_velocity: 1.0,
+            q_angle: 1e6,
+            q_integral: 1e8,
+            r_torque: 1.0,
+            transport_delay_periods: 1,
+            observer_process_noise_rad_per_s2: tau_config::OBSERVER_PROCESS_NOISE_RAD_PER_S2_DEFAULT,
+            observer_measurement_noise_rad: tau_config::OBSERVER_MEASUREMENT_NOISE_RAD_DEFAULT,
+        };
         let filter = crate::VELOCITY_FILTER_HZ_DEFAULT;
         assert_eq!(tau_design::Weights::of(&setup.config), thesis, "config/tau.toml has the thesis's weights");
-        assert!(radius(&setup, &thesis, filter, false) < 1.0);
-        let delayed = radius(&setup, &thesis, filter, true);
+        let unaware = thesis.with_delay(0);
+        assert!(radius(&setup, &unaware, filter, false) < 1.0);
+        let delayed = radius(&setup, &unaware, filter, true);
         assert!(delayed > 1.1, "{delayed}");
-        // The weights of config/scenarios/*.toml.
-        let retuned = tau_design::Weights { q_velocity: 0.1, q_angle: 1e4, q_integral: 1e9, ..thesis };
-        let retuned = radius(&setup, &retuned, filter, true);
-        assert!(retuned < 0.95, "{retuned}");
+        let aware = radius(&setup, &thesis, filter, true);
+        assert!(aware < 1.0, "{aware}");
     }
 }

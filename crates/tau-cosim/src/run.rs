@@ -12,17 +12,17 @@ use std::cell::OnceCell;
 use std::path::Path;
 use std::time::Instant;
 
-use nalgebra::{DMatrix, Vector3, Vector6};
+use nalgebra::{Vector3, Vector6};
 use tau_config::{Config, GainFile};
-use tau_cycle::{Cycle, VelocityEstimator};
+use tau_cycle::{Cycle, DesignMatrices, StateEstimator, Tuning, VelocityEstimator};
 use tau_design::Weights;
 use tau_dynamics::{Dynamics, LinearModel, LinearizeOptions, State};
 use tau_haptics::{Environment, Mode, Renderer, Wall};
 use tau_kinematics::{Joints, Pose};
-use tau_law::{ControlLaw, Gains, JointReference};
+use tau_law::{ControlLaw, JointReference, Observer};
 use tau_sim::{Hand, Plant, PlantSettings, Realism};
 
-use crate::scenario::{Controller, STEP_S_MAX, Scenario};
+use crate::scenario::{Controller, Estimator, STEP_S_MAX, Scenario};
 use crate::spring_damper::SpringDamper;
 
 /// Why a run could not start (a run that diverges is not an error: it is recorded and reported).
@@ -52,8 +52,8 @@ pub struct Setup {
     pub config: Config,
     /// The nonlinear model.
     pub model: Dynamics,
-    /// The committed gains (config/gains.json, hash-checked).
-    pub gains: Gains,
+    /// The committed gains (config/gains.json, hash-checked): law and observer.
+    pub gains: Tuning,
     linear: OnceCell<LinearModel>,
 }
 
@@ -66,11 +66,7 @@ impl Setup {
         let config = Config::load(config_path)?;
         let file = GainFile::load(&config.gain_file(), &config)?;
         let model = tau_design::model(&config).map_err(|e| RunError::Design(e.to_string()))?;
-        let matrix = |rows: &[Vec<f64>]| {
-            let (r, c) = (rows.len(), rows.first().map_or(0, Vec::len));
-            DMatrix::from_fn(r, c, |i, j| rows[i].get(j).copied().unwrap_or(f64::NAN))
-        };
-        let gains = Gains::from_matrices(&matrix(&file.l), &matrix(&file.l_i), file.period_s, config.torque_nm_max)
+        let gains = Tuning::from_gain_file(&file, config.torque_nm_max)
             .map_err(|e| RunError::Design(format!("{}: {e}", config.gain_file().display())))?;
         Ok(Setup { config, model, gains, linear: OnceCell::new() })
     }
@@ -80,7 +76,7 @@ impl Setup {
     ///
     /// # Errors
     /// [`RunError::Design`] when the linearization or the LQR design fails.
-    pub fn gains_for(&self, period_s: f64, overrides: &WeightOverrides) -> Result<Gains, RunError> {
+    pub fn gains_for(&self, period_s: f64, overrides: &WeightOverrides) -> Result<Tuning, RunError> {
         let c = &self.config.control;
         let weights = Weights {
             period_s,
@@ -88,8 +84,13 @@ impl Setup {
             q_velocity: overrides.q_velocity.unwrap_or(c.q_velocity),
             q_integral: overrides.q_integral.unwrap_or(c.q_integral),
             r_torque: c.r_torque,
+            transport_delay_periods: c.transport_delay_periods,
+            observer_process_noise_rad_per_s2: overrides
+                .observer_process_noise_rad_per_s2
+                .unwrap_or(c.observer_process_noise_rad_per_s2),
+            observer_measurement_noise_rad: c.observer_measurement_noise_rad,
         };
-        if weights == Weights::of(&self.config) && period_s == self.gains.period_s {
+        if weights == Weights::of(&self.config) && period_s == self.gains.law.period_s {
             return Ok(self.gains.clone());
         }
         let q_angle = weights.q_angle;
@@ -104,8 +105,17 @@ impl Setup {
         };
         let design = tau_design::design_from_linear(linear, &weights)
             .map_err(|e| RunError::Design(format!("design at h = {period_s} s, q_angle = {q_angle}: {e}")))?;
-        Gains::from_matrices(&design.lqi.l, &design.lqi.l_i, period_s, self.config.torque_nm_max)
-            .map_err(|e| RunError::Design(e.to_string()))
+        let matrices = DesignMatrices {
+            l: &design.lqi.l,
+            l_i: &design.lqi.l_i,
+            l_u: &design.lqi.l_u,
+            observer_phi: &design.observer.phi,
+            observer_gamma: &design.observer.gamma,
+            observer_k: &design.observer.k,
+            period_s,
+            delay_periods: weights.transport_delay_periods,
+        };
+        Tuning::from_matrices(&matrices, self.config.torque_nm_max).map_err(|e| RunError::Design(e.to_string()))
     }
 
     /// The operating point (TCP at the workspace centre, platform level).
@@ -123,6 +133,8 @@ pub struct WeightOverrides {
     pub q_velocity: Option<f64>,
     /// Weight per integral state.
     pub q_integral: Option<f64>,
+    /// Observer process noise (rad/s²).
+    pub observer_process_noise_rad_per_s2: Option<f64>,
 }
 
 /// One recorded control cycle. Angles and positions are the TRUE plant's at the start of the cycle; torques are
@@ -203,9 +215,9 @@ fn arr6(v: &Vector6<f64>) -> [f64; 6] {
 ///
 /// # Errors
 /// [`RunError`] when the scenario cannot be set up; a diverging run is returned with `diverged_at_s` set.
-pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Gains>) -> Result<Run, RunError> {
+pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result<Run, RunError> {
     let bad = |message: String| RunError::Scenario { scenario: scenario.name.clone(), message };
-    let period_s = scenario.period_s(setup.gains.period_s);
+    let period_s = scenario.period_s(setup.gains.law.period_s);
     let gains = match gains {
         Some(g) => g.clone(),
         None => setup.gains_for(
@@ -214,6 +226,7 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Gains>) -> Result<
                 q_angle: scenario.simulation.q_angle,
                 q_velocity: scenario.simulation.q_velocity,
                 q_integral: scenario.simulation.q_integral,
+                observer_process_noise_rad_per_s2: scenario.simulation.observer_process_noise_rad_per_s2,
             },
         )?,
     };
@@ -265,7 +278,13 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Gains>) -> Result<
         Controller::Position => {
             let env = Environment::new(&walls, &workspace).map_err(|e| bad(format!("environment: {e}")))?;
             let renderer = Renderer::new(env, contact).map_err(|e| bad(format!("contact: {e}")))?;
-            let law = ControlLaw::new(&gains).map_err(|e| bad(format!("gains: {e}")))?;
+            let law = ControlLaw::new(&gains.law).map_err(|e| bad(format!("gains: {e}")))?;
+            let estimator: StateEstimator = match sim.estimator {
+                Estimator::Observer => {
+                    Observer::new(&gains.observer).map_err(|e| bad(format!("observer: {e}")))?.into()
+                }
+                Estimator::AlphaBeta => estimator.into(),
+            };
             let mut cycle = Cycle::new(setup.model.clone(), renderer, law, estimator);
             cycle.reset(&q0, &start_tcp);
             match scenario.servo {

@@ -36,6 +36,17 @@ pub enum Controller {
     SpringDamper,
 }
 
+/// Where the law's joint state comes from (`[simulation] estimator`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Estimator {
+    /// The Kalman observer of the gain file (encoders and commanded torques).
+    #[default]
+    Observer,
+    /// Measured angles and the α–β velocity estimate (`velocity_filter_hz`).
+    AlphaBeta,
+}
+
 /// How the plant is simulated (`[simulation]`); every key optional.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -46,8 +57,13 @@ pub struct Simulation {
     pub substeps: u32,
     /// Encoder counts per joint revolution (all joints).
     pub counts_per_rev: f64,
-    /// Bandwidth of the α–β velocity estimator (Hz).
+    /// Bandwidth of the α–β velocity estimator (Hz): the spring–damper controller's, and the position
+    /// controller's with `estimator = "alpha-beta"`.
     pub velocity_filter_hz: f64,
+    /// The position controller's state estimate.
+    pub estimator: Estimator,
+    /// Observer process noise (rad/s²), overriding the configuration's (redesign).
+    pub observer_process_noise_rad_per_s2: Option<f64>,
     /// Encoders report whole counts.
     pub quantization: bool,
     /// One control period of transport delay.
@@ -69,6 +85,8 @@ impl Default for Simulation {
             substeps: SUBSTEPS_DEFAULT,
             counts_per_rev: COUNTS_PER_REV_DEFAULT,
             velocity_filter_hz: VELOCITY_FILTER_HZ_DEFAULT,
+            estimator: Estimator::Observer,
+            observer_process_noise_rad_per_s2: None,
             quantization: true,
             transport_delay: true,
             torque_saturation: true,
@@ -300,7 +318,12 @@ impl Scenario {
         }
         positive("simulation.counts_per_rev", sim.counts_per_rev)?;
         positive("simulation.velocity_filter_hz", sim.velocity_filter_hz)?;
-        for (key, v) in [("q_angle", sim.q_angle), ("q_velocity", sim.q_velocity), ("q_integral", sim.q_integral)] {
+        for (key, v) in [
+            ("q_angle", sim.q_angle),
+            ("q_velocity", sim.q_velocity),
+            ("q_integral", sim.q_integral),
+            ("observer_process_noise_rad_per_s2", sim.observer_process_noise_rad_per_s2),
+        ] {
             if let Some(q) = v {
                 positive(&format!("simulation.{key}"), q)?;
             }

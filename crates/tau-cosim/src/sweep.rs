@@ -90,7 +90,7 @@ fn flag(m: &Metrics, key: &str) -> Option<bool> {
 fn point(
     setup: &Setup,
     scenario: &Scenario,
-    gains: Option<&tau_law::Gains>,
+    gains: Option<&tau_cycle::Tuning>,
 ) -> Result<(bool, Option<f64>, Metrics), RunError> {
     let r = run(setup, scenario, gains)?;
     let origin = setup.origin().position_m;
@@ -119,6 +119,7 @@ pub fn sweep(setup: &Setup, base: &Scenario, settings: &SweepSettings) -> Result
                 q_angle: Some(q_angle),
                 q_velocity: base.simulation.q_velocity,
                 q_integral: base.simulation.q_integral,
+                observer_process_noise_rad_per_s2: base.simulation.observer_process_noise_rad_per_s2,
             };
             let gains = setup.gains_for(period_s, &overrides)?;
             let mut sc = base.clone();

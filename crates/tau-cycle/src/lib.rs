@@ -12,11 +12,15 @@
 //!
 //! Not here: time, devices, modes and faults of the daemon's safety chain (`tau-loop`), I/O.
 
+mod tuning;
+
+pub use tuning::{DesignMatrices, Tuning};
+
 use nalgebra::Vector6;
 use tau_dynamics::Dynamics;
 use tau_haptics::{Measurement, Mode, RenderOutput, Renderer};
 use tau_kinematics::{FkError, FkSolution, Joints, Kinematics, Pose};
-use tau_law::{ControlLaw, JointReference, JointState, Torques};
+use tau_law::{ControlLaw, JointReference, JointState, Observer, Torques};
 
 /// A per-joint α–β tracker: the velocity estimate of a constant-velocity model with steady-state gains,
 /// parameterised by its bandwidth (critically damped: α = 1 − ζ², β = (1 − ζ)², ζ = exp(−2π f h)).
@@ -64,6 +68,51 @@ impl VelocityEstimator {
     }
 }
 
+/// Where the law's joint state comes from.
+#[derive(Clone, Debug)]
+#[allow(clippy::large_enum_variant)] // one per cycle, held inline on purpose: nothing in the cycle is boxed
+pub enum StateEstimator {
+    /// Measured angles and an α–β velocity (model-free; lags half a period and passes quantization noise).
+    AlphaBeta(VelocityEstimator),
+    /// The Kalman observer of `tau-law`: angles and velocity from the encoders and the commanded torques.
+    Observer(Observer),
+}
+
+impl From<VelocityEstimator> for StateEstimator {
+    fn from(e: VelocityEstimator) -> StateEstimator {
+        StateEstimator::AlphaBeta(e)
+    }
+}
+
+impl From<Observer> for StateEstimator {
+    fn from(o: Observer) -> StateEstimator {
+        StateEstimator::Observer(o)
+    }
+}
+
+impl StateEstimator {
+    fn reset(&mut self, q: &Joints) {
+        match self {
+            StateEstimator::AlphaBeta(e) => e.reset(q),
+            StateEstimator::Observer(o) => o.reset(q),
+        }
+    }
+
+    /// `(q, q̇)` for the law from the measured angles.
+    fn update(&mut self, q: &Joints) -> (Joints, Vector6<f64>) {
+        match self {
+            StateEstimator::AlphaBeta(e) => (*q, e.update(q).1),
+            StateEstimator::Observer(o) => o.update(q),
+        }
+    }
+
+    fn commanded(&mut self, deviation_nm: &Vector6<f64>) {
+        if let StateEstimator::Observer(o) = self {
+            o.commanded(deviation_nm);
+        }
+    }
+}
+
 /// Why a cycle produced zero torques.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum CycleFault {
@@ -94,6 +143,8 @@ pub struct CycleOutput {
     pub gravity_nm: Vector6<f64>,
     /// Joint velocity estimate (rad/s).
     pub q_dot_rad_s: Vector6<f64>,
+    /// The joint angles the law used (rad): the measured ones, or the observer's estimate.
+    pub q_law_rad: Vector6<f64>,
     /// Forward kinematics of the measured angles.
     pub fk: Option<FkSolution>,
     /// The rendering (collision, contact, reference, force).
@@ -123,16 +174,17 @@ pub struct Cycle {
     model: Dynamics,
     renderer: Renderer,
     law: ControlLaw,
-    estimator: VelocityEstimator,
+    estimator: StateEstimator,
     last_pose: Pose,
     last_interaction_nm: Vector6<f64>,
 }
 
 impl Cycle {
     /// A cycle from its parts (all validated by their constructors).
-    pub fn new(model: Dynamics, renderer: Renderer, law: ControlLaw, estimator: VelocityEstimator) -> Cycle {
+    pub fn new(model: Dynamics, renderer: Renderer, law: ControlLaw, estimator: impl Into<StateEstimator>) -> Cycle {
         let kinematics = model.kinematics().clone();
         let last_pose = kinematics.geometry().home;
+        let estimator = estimator.into();
         Cycle { kinematics, model, renderer, law, estimator, last_pose, last_interaction_nm: Vector6::zeros() }
     }
 
@@ -160,11 +212,12 @@ impl Cycle {
     /// On an FK refusal the returned output already carries the fault and zero torques.
     #[allow(clippy::result_large_err)] // returned by value on purpose: the cycle must not allocate (no Box)
     fn measure(&mut self, q_measured: &Joints) -> Result<(CycleOutput, FkSolution), CycleOutput> {
-        let (_, q_dot) = self.estimator.update(q_measured);
+        let (q_law, q_dot) = self.estimator.update(q_measured);
         let mut out = CycleOutput {
             torques_nm: Vector6::zeros(),
             gravity_nm: Vector6::zeros(),
             q_dot_rad_s: q_dot,
+            q_law_rad: q_law,
             fk: None,
             render: None,
             law: None,
@@ -179,6 +232,7 @@ impl Cycle {
             Err(e) => {
                 out.fault = Some(CycleFault::Kinematics(e));
                 self.last_interaction_nm = Vector6::zeros();
+                self.estimator.commanded(&Vector6::zeros());
                 Err(out)
             }
         }
@@ -189,26 +243,28 @@ impl Cycle {
         &mut self,
         mut out: CycleOutput,
         fk: &FkSolution,
-        q_measured: &Joints,
         reference: Option<&JointReference>,
         limit_scale: f64,
     ) -> CycleOutput {
         let Ok(gravity) = self.model.equilibrium_torques(&self.model.platform_pose(&fk.tcp)) else {
             out.fault = Some(CycleFault::Gravity);
             self.last_interaction_nm = Vector6::zeros();
+            self.estimator.commanded(&Vector6::zeros());
             return out;
         };
         out.gravity_nm = gravity;
-        let state = JointState { q_rad: *q_measured, q_dot_rad_s: out.q_dot_rad_s };
+        let state = JointState { q_rad: out.q_law_rad, q_dot_rad_s: out.q_dot_rad_s };
         let torques = self.law.update(&state, reference, &gravity, limit_scale);
         out.law = Some(torques);
         match torques.fault {
             Some(f) => {
                 out.fault = Some(CycleFault::Law(f));
                 self.last_interaction_nm = Vector6::zeros();
+                self.estimator.commanded(&Vector6::zeros());
             }
             None => {
                 self.last_interaction_nm = torques.interaction_nm;
+                self.estimator.commanded(&torques.interaction_nm);
                 out.torques_nm = torques.command_nm;
             }
         }
@@ -219,7 +275,7 @@ impl Cycle {
     /// reference step at the operating point), with the same estimator, FK, gravity compensation and law.
     pub fn step_servo(&mut self, q_measured: &Joints, reference: &JointReference, limit_scale: f64) -> CycleOutput {
         match self.measure(q_measured) {
-            Ok((out, fk)) => self.control(out, &fk, q_measured, Some(reference), limit_scale),
+            Ok((out, fk)) => self.control(out, &fk, Some(reference), limit_scale),
             Err(out) => out,
         }
     }
@@ -238,7 +294,7 @@ impl Cycle {
             return out;
         }
         let reference = render.reference.map(|r| JointReference { q_rad: r.q_rad, q_dot_rad_s: r.q_dot_rad_s });
-        self.control(out, &fk, q_measured, reference.as_ref(), limit_scale)
+        self.control(out, &fk, reference.as_ref(), limit_scale)
     }
 }
 

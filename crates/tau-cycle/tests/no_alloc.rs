@@ -20,7 +20,8 @@ fn ten_thousand_cycles_allocate_nothing() {
     let model = Dynamics::new(kin.clone(), DynamicsParams::default()).unwrap();
     let wall = Wall::new(ws.center_m + Vector3::new(0.01, 0.0, 0.0), -Vector3::x()).unwrap();
     let renderer = Renderer::new(Environment::new(&[wall], &ws).unwrap(), ContactConfig::default()).unwrap();
-    let mut gains = Gains { l: [[0.0; 12]; 6], l_i: [[0.0; 6]; 6], period_s: 1e-3, torque_nm_max: [1.5; 6] };
+    let mut gains =
+        Gains { l: [[0.0; 12]; 6], l_i: [[0.0; 6]; 6], l_u: [[0.0; 6]; 6], period_s: 1e-3, torque_nm_max: [1.5; 6] };
     for j in 0..6 {
         (gains.l[j][j], gains.l[j][6 + j], gains.l_i[j][j]) = (2.0, 800.0, -2e4);
     }

@@ -8,7 +8,7 @@
 
 use nalgebra::{DMatrix, SMatrix};
 use tau_config::{Config, GainFile, OperatingPoint, gains::GAIN_FILE_VERSION, model_hash};
-use tau_control::{ControlError, Discrete, LqiDesign};
+use tau_control::{ControlError, DareOptions, Discrete, LqiDesign};
 use tau_dynamics::{Dynamics, DynamicsError, LinearModel, LinearizeOptions};
 use tau_kinematics::Pose;
 
@@ -39,6 +39,12 @@ pub struct Weights {
     pub q_integral: f64,
     /// Weight per torque.
     pub r_torque: f64,
+    /// Control periods of transport delay designed for (0 or 1).
+    pub transport_delay_periods: u32,
+    /// Observer process noise (rad/s², 1σ).
+    pub observer_process_noise_rad_per_s2: f64,
+    /// Observer measurement noise (rad, 1σ).
+    pub observer_measurement_noise_rad: f64,
 }
 
 impl Weights {
@@ -51,18 +57,31 @@ impl Weights {
             q_angle: c.q_angle,
             q_integral: c.q_integral,
             r_torque: c.r_torque,
+            transport_delay_periods: c.transport_delay_periods,
+            observer_process_noise_rad_per_s2: c.observer_process_noise_rad_per_s2,
+            observer_measurement_noise_rad: c.observer_measurement_noise_rad,
         }
     }
 
-    /// Q = blockdiag(q_velocity·I₆, q_angle·I₆, q_integral·I₆).
+    /// The same weights designed for `transport_delay_periods` periods of delay.
+    pub fn with_delay(self, transport_delay_periods: u32) -> Weights {
+        Weights { transport_delay_periods, ..self }
+    }
+
+    /// Q = blockdiag(q_velocity·I₆, q_angle·I₆, q_integral·I₆) over `[q̇, q, i]`; with a transport delay
+    /// blockdiag(q_velocity·I₆, q_angle·I₆, 0₆, q_integral·I₆) over `[q̇, q, u_prev, i]`.
     pub fn q(&self) -> DMatrix<f64> {
-        DMatrix::from_fn(18, 18, |i, j| {
+        let delay = 6 * self.transport_delay_periods.min(1) as usize;
+        let n = 18 + delay;
+        DMatrix::from_fn(n, n, |i, j| {
             if i != j {
                 0.0
             } else if i < 6 {
                 self.q_velocity
             } else if i < 12 {
                 self.q_angle
+            } else if i < 12 + delay {
+                0.0
             } else {
                 self.q_integral
             }
@@ -84,8 +103,59 @@ pub struct Design {
     pub discrete: Discrete,
     /// The LQR-with-integral-action design.
     pub lqi: LqiDesign,
+    /// The joint-state observer.
+    pub observer: ObserverDesign,
     /// Weights used.
     pub weights: Weights,
+}
+
+/// The joint-state observer: the gravity-compensated joint model (Ã with its position stiffness removed, because
+/// the cycle compensates gravity at the measured pose) sampled by ZOH, and its steady-state Kalman gain for
+/// process noise on the joint accelerations and measurement noise on the angles.
+#[derive(Clone, Debug)]
+pub struct ObserverDesign {
+    /// Φ (18 × 18) over [q̇, q, d].
+    pub phi: DMatrix<f64>,
+    /// Γ (18 × 6).
+    pub gamma: DMatrix<f64>,
+    /// K (18 × 6).
+    pub k: DMatrix<f64>,
+}
+
+/// Designs the observer for `linear` at `weights`' period and noise levels.
+///
+/// # Errors
+/// [`DesignError::Control`] when the ZOH or the Kalman DARE fails.
+pub fn design_observer(linear: &LinearModel, weights: &Weights) -> Result<ObserverDesign, DesignError> {
+    let mut a = dyn_matrix(&linear.a_tilde);
+    a.view_mut((0, 6), (6, 6)).fill(0.0);
+    let plant = tau_control::zoh(&a, &dyn_matrix(&linear.b_tilde), weights.period_s)?;
+    // The disturbance d acts as the torque does and is constant between samples: Φ_a = [[Φ, Γ], [0, I]].
+    let mut phi = DMatrix::<f64>::identity(18, 18);
+    phi.view_mut((0, 0), (12, 12)).copy_from(&plant.phi);
+    phi.view_mut((0, 12), (12, 6)).copy_from(&plant.gamma);
+    let mut gamma = DMatrix::<f64>::zeros(18, 6);
+    gamma.view_mut((0, 0), (12, 6)).copy_from(&plant.gamma);
+    let c = DMatrix::from_fn(6, 18, |i, j| if j == i + 6 { 1.0 } else { 0.0 });
+    // Acceleration noise σ_a enters the velocities as σ_a h per period; the disturbance walks by the torque that
+    // σ_a represents through the joint inertia (B̃'s velocity rows are M⁻¹).
+    let h = weights.period_s;
+    let sigma_v = weights.observer_process_noise_rad_per_s2 * h;
+    let inertia = dyn_matrix(&linear.b_tilde).view((0, 0), (6, 6)).diagonal().map(|m_inv| 1.0 / m_inv.abs());
+    let w = DMatrix::from_fn(18, 18, |i, j| {
+        if i != j {
+            0.0
+        } else if i < 6 {
+            (0.1 * sigma_v).powi(2)
+        } else if i < 12 {
+            0.0
+        } else {
+            (weights.observer_process_noise_rad_per_s2 * inertia[i - 12] * h.sqrt()).powi(2)
+        }
+    });
+    let v = DMatrix::identity(6, 6) * weights.observer_measurement_noise_rad.powi(2);
+    let k = tau_control::kalman_gain(&phi, &c, &w, &v, &DareOptions::default())?;
+    Ok(ObserverDesign { phi, gamma, k })
 }
 
 /// Converts a fixed-size matrix to a dynamic one.
@@ -114,9 +184,14 @@ pub fn design_from_linear(linear: LinearModel, weights: &Weights) -> Result<Desi
     let discrete = tau_control::zoh(&dyn_matrix(&linear.a_tilde), &dyn_matrix(&linear.b_tilde), weights.period_s)?;
     // The controlled outputs are the joint angles: the second half of x̃ = [q̇, q].
     let c_q = DMatrix::from_fn(6, 12, |i, j| if j == i + 6 { 1.0 } else { 0.0 });
-    let lqi =
-        tau_control::design_lqi(&discrete.phi, &discrete.gamma, &c_q, weights.period_s, &weights.q(), &weights.r())?;
-    Ok(Design { linear, discrete, lqi, weights: *weights })
+    let (phi, gamma, h) = (&discrete.phi, &discrete.gamma, weights.period_s);
+    let lqi = if weights.transport_delay_periods == 0 {
+        tau_control::design_lqi(phi, gamma, &c_q, h, &weights.q(), &weights.r())?
+    } else {
+        tau_control::design_lqi_delayed(phi, gamma, &c_q, h, &weights.q(), &weights.r(), &DareOptions::default())?
+    };
+    let observer = design_observer(&linear, weights)?;
+    Ok(Design { linear, discrete, lqi, observer, weights: *weights })
 }
 
 /// Runs the chain at the configuration's operating point with its weights.
@@ -137,6 +212,11 @@ impl Design {
             model_hash: model_hash(config),
             l: rows(&self.lqi.l),
             l_i: rows(&self.lqi.l_i),
+            l_u: rows(&self.lqi.l_u),
+            transport_delay_periods: self.weights.transport_delay_periods,
+            observer_phi: rows(&self.observer.phi),
+            observer_gamma: rows(&self.observer.gamma),
+            observer_k: rows(&self.observer.k),
             u_eq_nm: std::array::from_fn(|i| self.linear.equilibrium_torques_nm[i]),
             period_s: self.weights.period_s,
             q: rows(&self.weights.q()),

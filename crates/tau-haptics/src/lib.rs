@@ -29,7 +29,7 @@
 //! // A floor 10 mm below the workspace centre, free space above it.
 //! let floor = Wall::new(ws.center_m - Vector3::new(0.0, 0.0, 0.01), Vector3::z())?;
 //! let mut renderer = Renderer::new(Environment::new(&[floor], &ws)?, ContactConfig::default())?;
-//! let mut gains = Gains { l: [[0.0; 12]; 6], l_i: [[0.0; 6]; 6], period_s: 1e-3, torque_nm_max: [1.5; 6] };
+//! let mut gains = Gains { l: [[0.0; 12]; 6], l_i: [[0.0; 6]; 6], l_u: [[0.0; 6]; 6], period_s: 1e-3, torque_nm_max: [1.5; 6] };
 //! for j in 0..6 {
 //!     (gains.l[j][j], gains.l[j][6 + j], gains.l_i[j][j]) = (2.0, 800.0, -2e4);
 //! }

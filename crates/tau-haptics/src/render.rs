@@ -7,9 +7,11 @@
 //!    `w = J⁻ᵀ τ` (J the forward TCP Jacobian, `τ = Jᵀ w`), force = first three components;
 //! 3. each wall's event (penetration, force · normal) and transition;
 //! 4. with any wall in contact: the contact point, the closest point to the TCP on every wall in contact and
-//!    outside every other plane ([`crate::project_onto`]), with the measured orientation; its inverse kinematics;
-//!    the reference velocity: the measured TCP twist with the components along the active normals removed
-//!    (sliding is not damped), through the inverse Jacobian at the reference.
+//!    outside every other plane ([`crate::project_onto`]), with the orientation the tool had when the contact
+//!    began (held while any wall is in contact: a rigid tool on a rigid surface does not tip under the controller's
+//!    lag, and the reference never follows an orientation drift); its inverse kinematics;
+//!    the reference velocity: the measured TCP velocity with the components along the active normals removed
+//!    (sliding is not damped) and no angular part, through the inverse Jacobian at the reference.
 //!
 //! Walls in contact are *equalities*: the reference stays on their surface even when the user pulls the tool
 //! slightly off it, so the controller pulls back and that pull is what releases the wall. Other planes are
@@ -23,7 +25,7 @@
 //!
 //! Not here: the control law (`tau-law`), FK (the caller measures), time.
 
-use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6, UnitQuaternion, Vector3, Vector6};
 use tau_kinematics::{FkSolution, IkError, Joints, Kinematics, Pose};
 
 use crate::contact::{ContactConfig, ContactConfigError, ContactState, classify, transition};
@@ -134,6 +136,8 @@ pub struct Renderer {
     config: ContactConfig,
     states: [ContactState; MAX_PLANES],
     last: Option<Reference>,
+    /// The tool's orientation when the contact began, held for as long as any wall is in contact.
+    held_orientation: Option<UnitQuaternion<f64>>,
 }
 
 impl Renderer {
@@ -143,7 +147,13 @@ impl Renderer {
     /// As [`ContactConfig::validate`].
     pub fn new(environment: Environment, config: ContactConfig) -> Result<Renderer, ContactConfigError> {
         config.validate()?;
-        Ok(Renderer { environment, config, states: [ContactState::Free; MAX_PLANES], last: None })
+        Ok(Renderer {
+            environment,
+            config,
+            states: [ContactState::Free; MAX_PLANES],
+            last: None,
+            held_orientation: None,
+        })
     }
 
     /// The environment.
@@ -170,6 +180,7 @@ impl Renderer {
     pub fn reset(&mut self) {
         self.states = [ContactState::Free; MAX_PLANES];
         self.last = None;
+        self.held_orientation = None;
     }
 
     /// One cycle. `interaction_nm` is the torque the controller added to gravity compensation in the previous
@@ -213,11 +224,13 @@ impl Renderer {
         if contact.is_empty() {
             out.mode = Mode::Free;
             self.last = None;
+            self.held_orientation = None;
             return out;
         }
         out.mode = Mode::Contact;
+        let orientation = *self.held_orientation.get_or_insert(m.tcp.orientation);
 
-        match self.reference(kin, m, contact) {
+        match self.reference(kin, m, contact, &orientation) {
             Ok((reference, projection)) => {
                 if !out.released.is_empty() {
                     out.integral_projector = integral_projector(&m.forward_jacobian, &projection.tangent_projector);
@@ -239,6 +252,7 @@ impl Renderer {
         kin: &Kinematics,
         m: &Measurement,
         contact: WallSet,
+        orientation: &UnitQuaternion<f64>,
     ) -> Result<(Reference, Projection), RenderError> {
         let x = m.tcp.position_m;
         let projection = match self.environment.project(&x, contact) {
@@ -247,11 +261,12 @@ impl Renderer {
             other => other,
         }
         .map_err(RenderError::Projection)?;
-        let tcp = Pose::new(projection.point_m, m.tcp.orientation);
+        let tcp = Pose::new(projection.point_m, *orientation);
         let q_rad = kin.inverse(&tcp, &m.q_rad).map_err(RenderError::Ik)?;
         let twist = m.forward_jacobian * m.q_dot_rad_s;
         let v_ref = projection.tangent_projector * Vector3::new(twist[0], twist[1], twist[2]);
-        let twist_ref = Vector6::new(v_ref.x, v_ref.y, v_ref.z, twist[3], twist[4], twist[5]);
+        // The orientation is held: no angular reference velocity.
+        let twist_ref = Vector6::new(v_ref.x, v_ref.y, v_ref.z, 0.0, 0.0, 0.0);
         let inverse = kin.inverse_jacobian(&tcp, &q_rad).ok_or(RenderError::SingularJacobian)?;
         let q_dot_rad_s = inverse * twist_ref;
         if !(q_rad.iter().chain(q_dot_rad_s.iter()).all(|v| v.is_finite())) {

@@ -102,10 +102,14 @@ pub struct Torques {
 pub struct ControlLaw {
     l: SMatrix<f64, JOINTS, STATES>,
     l_i: Matrix6<f64>,
+    l_u: Matrix6<f64>,
     period_s: f64,
     torque_nm_max: Vector6<f64>,
     /// Integral torque `z = −l_i i` (N·m).
     integral_nm: Vector6<f64>,
+    /// The last accepted cycle's `command − feedforward` (N·m): the torque the delayed plant is still receiving,
+    /// as a deviation from the equilibrium.
+    previous_nm: Vector6<f64>,
     in_contact: bool,
 }
 
@@ -119,9 +123,11 @@ impl ControlLaw {
         Ok(ControlLaw {
             l: SMatrix::from_fn(|r, c| gains.l[r][c]),
             l_i: Matrix6::from_fn(|r, c| gains.l_i[r][c]),
+            l_u: Matrix6::from_fn(|r, c| gains.l_u[r][c]),
             period_s: gains.period_s,
             torque_nm_max: Vector6::from_fn(|j, _| gains.torque_nm_max[j]),
             integral_nm: Vector6::zeros(),
+            previous_nm: Vector6::zeros(),
             in_contact: false,
         })
     }
@@ -130,7 +136,9 @@ impl ControlLaw {
     ///
     /// - `reference = None` (free space): `u = u_ff`, integrator reset.
     /// - `reference = Some(r)`: on the first such cycle after free space the integrator starts at zero
-    ///   (bumpless entry); then `u = u_ff − L (x̃ − x̃_ref) + z` with `z = −l_i i`, and after the clamp
+    ///   (bumpless entry); then `u = u_ff − L (x̃ − x̃_ref) − l_u w + z` with `z = −l_i i` and `w` the previous
+    ///   accepted cycle's `command − feedforward` (what a one-period transport delay still applies; `l_u = 0`
+    ///   without delay), and after the clamp
     ///   `z ← z − l_i h (q_ref − q)` for every joint whose torque is not saturated in the direction of that
     ///   step, then `z_j` is bounded to `[−limit_j − u_ff,j, limit_j − u_ff,j]`.
     ///
@@ -148,9 +156,12 @@ impl ControlLaw {
         }
         let limit_nm = self.torque_nm_max * limit_scale.clamp(0.0, 1.0);
         let Some(r) = reference else {
+            let Some(out) = emit(feedforward_nm, feedforward_nm, &limit_nm) else {
+                return self.refuse(LawFault::NonFiniteTorque);
+            };
             self.reset();
-            return emit(feedforward_nm, feedforward_nm, &limit_nm)
-                .unwrap_or_else(|| self.refuse(LawFault::NonFiniteTorque));
+            self.previous_nm = out.interaction_nm;
+            return out;
         };
         let entering = !self.in_contact;
         let integral_nm = if entering { Vector6::zeros() } else { self.integral_nm };
@@ -161,7 +172,7 @@ impl ControlLaw {
                 measured.q_rad[k - JOINTS] - r.q_rad[k - JOINTS]
             }
         });
-        let raw_nm = feedforward_nm - self.l * error_x + integral_nm;
+        let raw_nm = feedforward_nm - self.l * error_x - self.l_u * self.previous_nm + integral_nm;
         let Some(out) = emit(&raw_nm, feedforward_nm, &limit_nm) else {
             return self.refuse(LawFault::NonFiniteTorque);
         };
@@ -171,6 +182,7 @@ impl ControlLaw {
         }
         self.in_contact = true;
         self.integral_nm = integral_nm;
+        self.previous_nm = out.interaction_nm;
         self.integrate(&step_nm, &out.saturation, &limit_nm, feedforward_nm);
         out
     }
@@ -212,6 +224,7 @@ impl ControlLaw {
     /// Back to free space: integrator zero, next reference is an entry.
     pub fn reset(&mut self) {
         self.integral_nm = Vector6::zeros();
+        self.previous_nm = Vector6::zeros();
         self.in_contact = false;
     }
 

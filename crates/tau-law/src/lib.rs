@@ -23,7 +23,7 @@
 //!
 //! # fn main() -> Result<(), tau_law::GainsError> {
 //! // Diagonal gains for the example; in use they come from `tau_control::design_lqi` via `Gains::from_matrices`.
-//! let mut gains = Gains { l: [[0.0; 12]; 6], l_i: [[0.0; 6]; 6], period_s: 1e-3, torque_nm_max: [1.5; 6] };
+//! let mut gains = Gains { l: [[0.0; 12]; 6], l_i: [[0.0; 6]; 6], l_u: [[0.0; 6]; 6], period_s: 1e-3, torque_nm_max: [1.5; 6] };
 //! for j in 0..6 {
 //!     (gains.l[j][j], gains.l[j][6 + j], gains.l_i[j][j]) = (2.0, 800.0, -2e4);
 //! }
@@ -43,11 +43,16 @@
 //! # }
 //! ```
 //!
+//! [`Observer`] estimates the joint state for the law from the encoders and the commanded torques (a steady-state
+//! Kalman filter on the gravity-compensated joint model, aware of the transport delay).
+//!
 //! Not here: the design of the gains (`tau-control`), the contact reference (`tau-haptics`), the gravity model
 //! (the feed-forward is an input), reading gains from files, time.
 
 mod gains;
 mod law;
+mod observer;
 
 pub use gains::{Gains, GainsError, JOINTS, STATES};
 pub use law::{ControlLaw, JointReference, JointState, LawFault, Saturation, Signal, Torques};
+pub use observer::{OBSERVER_STATES, Observer, ObserverGains};

@@ -5,6 +5,7 @@
 
 mod coordinates;
 mod dare;
+mod delay;
 mod inputs;
 mod lqi;
 mod support;

@@ -36,7 +36,7 @@ pub fn control_law_with_limit(torque_nm_max: f64) -> ControlLaw {
     c_q.view_mut((0, n), (n, n)).fill_with_identity();
     let design = tau_control::design_lqi(&plant.phi, &plant.gamma, &c_q, PERIOD_S, &q, &DMatrix::identity(n, n))
         .expect("LQI design");
-    let gains = Gains::from_matrices(&design.l, &design.l_i, PERIOD_S, [torque_nm_max; 6]).expect("gains");
+    let gains = Gains::from_matrices(&design.l, &design.l_i, &design.l_u, PERIOD_S, [torque_nm_max; 6]).expect("gains");
     ControlLaw::new(&gains).expect("law")
 }
 

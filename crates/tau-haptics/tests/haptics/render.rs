@@ -45,19 +45,25 @@ fn entry_gives_the_surface_point_and_the_sliding_velocity() {
     assert_eq!((out.mode, out.entered, out.contact), (Mode::Contact, WallSet::of(&[0]), WallSet::of(&[0])));
     assert!(out.error.is_none());
     let reference = out.reference.expect("a reference in contact");
-    // The contact point: the penetration removed along the normal; the measured orientation.
+    // The contact point: the penetration removed along the normal; the orientation at entry (the measured one).
     assert!((reference.tcp.position_m - (tcp.position_m + Vector3::new(0.0, 0.0, 0.00015))).amax() < 1e-15);
     assert_eq!(reference.tcp.orientation, tcp.orientation);
     assert_eq!(reference.active, WallSet::of(&[0]));
     // Its joint angles are its inverse kinematics: FK of them gives the contact pose back.
     let fk = k.forward(&reference.q_rad, &tcp).expect("FK");
     assert!((fk.tcp.position_m - reference.tcp.position_m).amax() < 1e-9 && fk.tcp.angle_to(&reference.tcp) < 1e-9);
-    // The reference velocity is the measured twist without its normal component, exactly, at the contact pose.
+    // The reference velocity is the measured velocity without its normal component and without rotation (the
+    // orientation is held), exactly, at the contact pose.
     let sliding = k.forward_jacobian(&reference.tcp, &reference.q_rad).unwrap() * reference.q_dot_rad_s;
-    assert!((sliding - twist([0.05, 0.02, 0.0], w)).amax() < 1e-12, "{sliding:?}");
+    assert!((sliding - twist([0.05, 0.02, 0.0], [0.0; 3])).amax() < 1e-12, "{sliding:?}");
+    // The next cycle the tool has turned by 10 mrad: the reference keeps the entry orientation.
+    let turned = pose(at([0.0, 0.0025, -0.01015]), [rpy[0] + 0.01, rpy[1], rpy[2]]);
+    let next = r.step(&k, &measure(&k, &turned, &measured), &Vector6::zeros()).reference.expect("still in contact");
+    assert!(next.tcp.orientation.angle_to(&tcp.orientation) < 1e-15, "orientation held");
+    assert!((next.tcp.position_m.y - 0.0025).abs() < 1e-15, "the position follows the slide");
     // With a purely tangential measured velocity, q̇_ref is the measured q̇ up to the 0.15 mm offset of the
     // Jacobian's evaluation point.
-    let tangential = measure(&k, &tcp, &twist([0.05, 0.02, 0.0], w));
+    let tangential = measure(&k, &tcp, &twist([0.05, 0.02, 0.0], [0.0; 3]));
     let mut again = renderer(corner_environment());
     let reference = again.step(&k, &tangential, &Vector6::zeros()).reference.unwrap();
     let relative = (reference.q_dot_rad_s - tangential.q_dot_rad_s).amax() / tangential.q_dot_rad_s.amax();

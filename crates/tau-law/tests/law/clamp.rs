@@ -18,11 +18,13 @@ fn random_gains() -> impl Strategy<Value = Gains> {
     (
         prop::collection::vec(-2e3..=2e3_f64, JOINTS * STATES),
         prop::collection::vec(-2e4..=2e4_f64, JOINTS * JOINTS),
+        prop::collection::vec(-2.0..=2.0_f64, JOINTS * JOINTS),
         prop::array::uniform6(0.01..=5.0_f64),
     )
-        .prop_map(|(l, l_i, limits)| Gains {
+        .prop_map(|(l, l_i, l_u, limits)| Gains {
             l: std::array::from_fn(|r| std::array::from_fn(|c| l[r * STATES + c])),
             l_i: std::array::from_fn(|r| std::array::from_fn(|c| l_i[r * JOINTS + c])),
+            l_u: std::array::from_fn(|r| std::array::from_fn(|c| l_u[r * JOINTS + c])),
             period_s: 1e-3,
             torque_nm_max: limits,
         })

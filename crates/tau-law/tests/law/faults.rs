@@ -99,7 +99,8 @@ fn invalid_gains_are_rejected_with_the_offending_value() {
     g.torque_nm_max[0] = f64::NAN;
     assert!(matches!(ControlLaw::new(&g), Err(GainsError::InvalidTorqueLimit { joint: 0, .. })));
 
-    let wrong = Gains::from_matrices(&DMatrix::zeros(6, 6), &DMatrix::zeros(6, 6), 1e-3, [1.0; 6]);
+    let wrong =
+        Gains::from_matrices(&DMatrix::zeros(6, 6), &DMatrix::zeros(6, 6), &DMatrix::zeros(6, 6), 1e-3, [1.0; 6]);
     assert_eq!(wrong, Err(GainsError::Shape { matrix: "L", rows: 6, cols: 6, expected_rows: 6, expected_cols: 12 }));
     assert!(wrong.is_err_and(|e| e.to_string().contains("must be 6×12")));
 }

@@ -7,5 +7,6 @@ mod anti_windup;
 mod clamp;
 mod closed_loop;
 mod faults;
+mod observer;
 mod support;
 mod transfer;

@@ -99,7 +99,8 @@ pub fn designed() -> (Plant, LqiDesign) {
 
 /// The design's gains with the same torque limit on every joint.
 pub fn gains(design: &LqiDesign, torque_nm_max: f64) -> Gains {
-    Gains::from_matrices(&design.l, &design.l_i, design.period_s, [torque_nm_max; JOINTS]).expect("valid gains")
+    Gains::from_matrices(&design.l, &design.l_i, &design.l_u, design.period_s, [torque_nm_max; JOINTS])
+        .expect("valid gains")
 }
 
 /// A law built from the design with the same torque limit on every joint.
@@ -116,5 +117,5 @@ pub fn simple_gains(torque_nm_max: f64) -> Gains {
         l[j][JOINTS + j] = 300.0;
         l_i[j][j] = -5000.0;
     }
-    Gains { l, l_i, period_s: PERIOD_S, torque_nm_max: [torque_nm_max; JOINTS] }
+    Gains { l, l_i, l_u: [[0.0; JOINTS]; JOINTS], period_s: PERIOD_S, torque_nm_max: [torque_nm_max; JOINTS] }
 }

@@ -86,3 +86,25 @@ fn remapping_the_integral() {
     assert_eq!(ctl.remap_integral(&Matrix6::repeat(f64::NAN)), Err(LawFault::NonFiniteInput(Signal::IntegralMap)));
     assert_eq!(ctl.integral_nm(), Vector6::zeros());
 }
+
+#[test]
+fn the_previous_command_is_fed_back_through_l_u_and_forgotten_in_free_space() {
+    // Only l_u is non-zero: the torque beyond the feed-forward is −l_u times the last cycle's.
+    let mut gains = simple_gains(5.0);
+    gains.l = [[0.0; STATES]; JOINTS];
+    gains.l_i = [[0.0; JOINTS]; JOINTS];
+    gains.l[0][6] = 100.0; // one position gain so that the first contact cycle commands something
+    gains.l_u[0][0] = 0.5;
+    let mut ctl = ControlLaw::new(&gains).expect("valid");
+    let ff = Vector6::repeat(0.2);
+    let reference = JointReference { q_rad: Vector6::repeat(0.01), q_dot_rad_s: Vector6::zeros() };
+    let rest = state(0.0, 0.0);
+    let first = ctl.update(&rest, Some(&reference), &ff, 1.0);
+    assert!((first.interaction_nm[0] - 1.0).abs() < 1e-12, "{:?}", first.interaction_nm);
+    let second = ctl.update(&rest, Some(&reference), &ff, 1.0);
+    assert!((second.interaction_nm[0] - (1.0 - 0.5 * 1.0)).abs() < 1e-12, "{:?}", second.interaction_nm);
+    // Free space clears it: the next entry starts as the first did.
+    ctl.update(&rest, None, &ff, 1.0);
+    let again = ctl.update(&rest, Some(&reference), &ff, 1.0);
+    assert_eq!(again.interaction_nm, first.interaction_nm);
+}
