@@ -4,6 +4,7 @@
 //! Not here: defaults of the physics (they live with the models, e.g. `tau_kinematics::Geometry::g0`); the file
 //! documents every key.
 
+mod daemon;
 mod error;
 pub mod gains;
 mod lower;
@@ -11,6 +12,9 @@ pub mod raw;
 
 use std::path::{Path, PathBuf};
 
+pub use daemon::{
+    DaemonSettings, DeviceSettings, OVERRUNS_MAX_LIMIT, RtSettings, Safety, SimDeviceSettings, WallSettings,
+};
 pub use error::ConfigError;
 pub use gains::{GainFile, OperatingPoint, model_hash};
 use tau_kinematics::Kinematics;
@@ -48,6 +52,8 @@ pub struct Config {
     pub control: ControlSettings,
     /// Largest torque per joint (N·m).
     pub torque_nm_max: [f64; 6],
+    /// The daemon's sections: `[rt]`, `[safety]`, `[device]`, `[[wall]]`.
+    pub daemon: DaemonSettings,
 }
 
 impl Config {
@@ -67,13 +73,21 @@ impl Config {
         let map = error::SourceMap::new(name, text);
         let raw: raw::RawConfig = toml::from_str(text).map_err(|e| map.toml_error(&e))?;
         let l = lower::lower_all(&map, &raw)?;
+        let daemon = daemon::lower(&map, &raw, name.parent().unwrap_or(Path::new(".")))?;
         Ok(Config {
+            daemon,
             source: name.to_path_buf(),
             kinematics: l.kinematics,
             dynamics: l.dynamics,
             control: l.control,
             torque_nm_max: l.torque_nm_max,
         })
+    }
+
+    /// An error about `key` (a dotted path such as `control.period_s`) of configuration `text`, positioned at
+    /// that key: for checks made outside this crate (e.g. the periods the daemon's loop supports).
+    pub fn error_at(text: &str, file: &Path, key: &str, message: impl Into<String>) -> ConfigError {
+        error::SourceMap::new(file, text).error(key, message)
     }
 
     /// The gain file's path, resolved against the configuration file's folder.

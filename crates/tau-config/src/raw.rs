@@ -23,6 +23,18 @@ pub struct RawConfig {
     pub control: RawControl,
     /// Actuator limits.
     pub limits: RawLimits,
+    /// The daemon's real-time thread.
+    #[serde(default)]
+    pub rt: RawRt,
+    /// The daemon's safety chain.
+    #[serde(default)]
+    pub safety: RawSafety,
+    /// The device the daemon drives.
+    #[serde(default)]
+    pub device: RawDevice,
+    /// The daemon's virtual walls (`[[wall]]`).
+    #[serde(default)]
+    pub wall: Vec<RawWall>,
 }
 
 /// A rigid body's mass properties.
@@ -237,4 +249,115 @@ impl Default for RawKinematics {
             assembly_tolerance_rad: s.assembly_tolerance_rad,
         }
     }
+}
+
+/// `[rt]`: the daemon's real-time thread; every key optional (defaults in [`crate::RtSettings::default`]).
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawRt {
+    /// SCHED_FIFO priority of the loop thread.
+    pub priority: Option<u64>,
+    /// CPU to pin the loop thread to.
+    pub cpu: Option<u64>,
+    /// Refuse to run without SCHED_FIFO and locked memory.
+    pub required: Option<bool>,
+    /// Loop thread stack (bytes).
+    pub stack_bytes: Option<u64>,
+    /// Stack touched before the first cycle (bytes).
+    pub prefault_stack_bytes: Option<u64>,
+    /// Cycle records buffered towards the non-real-time side.
+    pub ring_capacity: Option<u64>,
+}
+
+/// `[safety]`: the daemon's safety chain; every key optional (defaults in [`crate::Safety::default`]).
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSafety {
+    /// Lower joint limits (rad).
+    pub joint_rad_min: Option<[f64; 6]>,
+    /// Upper joint limits (rad).
+    pub joint_rad_max: Option<[f64; 6]>,
+    /// Joint speed limits (rad/s).
+    pub joint_velocity_rad_per_s_max: Option<[f64; 6]>,
+    /// TCP linear speed limit (m/s).
+    pub tcp_velocity_m_per_s_max: Option<f64>,
+    /// Slack around the workspace box (m).
+    pub workspace_margin_m: Option<f64>,
+    /// Soft-start duration (s).
+    pub soft_start_s: Option<f64>,
+    /// Tolerated cycles without a new encoder sample.
+    pub stale_cycles_max: Option<u64>,
+    /// Largest plausible joint change per cycle (rad).
+    pub encoder_jump_rad_max: Option<f64>,
+    /// Overruns within the window that make a fault.
+    pub overruns_max: Option<u64>,
+    /// The overrun window (cycles).
+    pub overrun_window_cycles: Option<u64>,
+    /// Stillness threshold (rad/s).
+    pub still_rad_per_s_max: Option<f64>,
+    /// Still cycles needed to clear a fault.
+    pub still_cycles: Option<u64>,
+    /// Arm by itself after start and after a cleared fault.
+    pub auto_arm: Option<bool>,
+}
+
+/// `[device] kind`.
+#[derive(Debug, Default, Deserialize, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum RawDeviceKind {
+    /// The in-process simulated device (`tau-sim`).
+    #[default]
+    Sim,
+    /// The SocketCAN device (`tau-can`, not built into the daemon yet).
+    Can,
+}
+
+/// `[device]`: which device the daemon drives.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawDevice {
+    /// `"sim"` (default) or `"can"`.
+    #[serde(default)]
+    pub kind: RawDeviceKind,
+    /// `[device.sim]`.
+    #[serde(default)]
+    pub sim: RawSimDevice,
+    /// `[device.can]`: the SocketCAN device's settings (its schema comes with `tau-can`).
+    pub can: Option<RawCanDevice>,
+}
+
+/// `[device.sim]`; every key optional: unset keys come from the scenario's `[simulation]`, else the defaults.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSimDevice {
+    /// A co-simulation scenario (hand, walls, start pose), relative to the configuration file's folder.
+    pub scenario: Option<String>,
+    /// Encoder counts per joint revolution (all joints).
+    pub counts_per_rev: Option<f64>,
+    /// Integration steps per control period.
+    pub substeps: Option<u64>,
+    /// Encoders report whole counts.
+    pub quantization: Option<bool>,
+    /// One control period of transport delay.
+    pub transport_delay: Option<bool>,
+    /// The drives saturate at `[limits] torque_nm_max`.
+    pub torque_saturation: Option<bool>,
+}
+
+/// `[device.can]`: the interface only, until `tau-can` brings the protocol settings.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawCanDevice {
+    /// SocketCAN interface name, e.g. `can0`.
+    pub interface: Option<String>,
+}
+
+/// `[[wall]]`: a virtual wall of the daemon's environment.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawWall {
+    /// A point on the surface, offset from the operating point `geometry.home.tcp_position_m` (m).
+    pub point_offset_m: [f64; 3],
+    /// Outward normal (into free space; any non-zero length).
+    pub normal: [f64; 3],
 }

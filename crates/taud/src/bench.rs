@@ -133,9 +133,9 @@ pub fn bench(cfg: &DaemonConfig, seconds: u64, with_cyclictest: bool, link: Arc<
     // The benchmark measures timing, not the safety chain: only persistent overruns (64 in a row) end it, so
     // a noisy host's isolated stalls are counted rather than turning the run into a fault after seconds.
     let mut cfg = cfg.clone();
-    cfg.settings.safety.overruns_max = tau_loop::detect::OVERRUNS_MAX_LIMIT;
-    cfg.settings.safety.overrun_window_cycles = u64::from(tau_loop::detect::OVERRUNS_MAX_LIMIT);
-    let rt = &cfg.settings.rt;
+    cfg.tau.daemon.safety.overruns_max = tau_loop::detect::OVERRUNS_MAX_LIMIT;
+    cfg.tau.daemon.safety.overrun_window_cycles = u64::from(tau_loop::detect::OVERRUNS_MAX_LIMIT);
+    let rt = &cfg.tau.daemon.rt;
     let opts = RunOptions { run_seconds: Some(seconds as f64), auto_arm: Some(true), supervisor: None };
     let outcome = daemon::run(&cfg, &opts, link).map_err(|e| e.to_string())?;
     let cyclictest =

@@ -1,16 +1,14 @@
-//! Loading the daemon's configuration file: the model sections through `tau_config` (with the daemon's tables
-//! blanked out so its unknown-key check and line numbers hold) and the daemon's own tables through
-//! [`crate::settings`]. Both report file, line and key. The loop period is `[control] period_s` (the period the
-//! controller was designed for), checked here against what the loop supports.
+//! Loading the daemon's configuration file through `tau_config` (one loader, one error path: file, line, key),
+//! plus the one check that is the daemon's own: the loop period (`[control] period_s`, the period the controller
+//! was designed for) must be one the real-time loop supports.
 //!
-//! Not here: the schemas (`tau-config`, `settings.rs`).
+//! Not here: the schema and its validation (`tau-config`: `[rt]`, `[safety]`, `[device]`, `[[wall]]` beside the
+//! model's sections).
 
 use std::path::Path;
 
 use tau_config::{Config, ConfigError};
-use tau_loop::{LoopSettings, WorkspaceBox};
-
-use crate::settings::{Settings, SettingsError, key_position, strip_own_tables};
+use tau_loop::{LoopSettings, SafetyLimits, WorkspaceBox};
 
 /// The loop periods the daemon supports (ns).
 pub const PERIOD_NS_RANGE: std::ops::RangeInclusive<u64> = 100_000..=10_000_000;
@@ -18,63 +16,71 @@ pub const PERIOD_NS_RANGE: std::ops::RangeInclusive<u64> = 100_000..=10_000_000;
 /// A validated configuration for the daemon.
 #[derive(Clone, Debug)]
 pub struct DaemonConfig {
-    /// Kinematics, workspace, dynamics, control, torque limits (`tau-config`).
+    /// Everything validated by `tau-config`, the daemon's sections in `tau.daemon`.
     pub tau: Config,
-    /// `[rt]`, `[safety]`.
-    pub settings: Settings,
     /// The loop period (ns), from `[control] period_s`.
     pub period_ns: u64,
 }
 
-/// Why a configuration was rejected.
-#[derive(Debug, thiserror::Error)]
-pub enum LoadError {
-    /// The file could not be read.
-    #[error("{}: cannot read the file: {source}", .path.display())]
-    Read {
-        /// The file.
-        path: std::path::PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
-    },
-    /// A section was rejected (the device's or the daemon's own `[rt]`, `[safety]`).
-    #[error(transparent)]
-    Config(#[from] ConfigError),
-}
+/// Why a configuration was rejected (file, line, column, key, message).
+pub type LoadError = ConfigError;
 
 impl DaemonConfig {
     /// Reads and validates `path`.
     pub fn load(path: &Path) -> Result<DaemonConfig, LoadError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|source| LoadError::Read { path: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            file: path.to_path_buf(),
+            position: None,
+            key: String::new(),
+            message: format!("cannot read the file: {e}"),
+        })?;
         DaemonConfig::parse(&text, path)
     }
 
     /// Validates configuration text; `path` names it in errors.
     pub fn parse(text: &str, path: &Path) -> Result<DaemonConfig, LoadError> {
-        let settings = Settings::parse(text, path)?;
-        let tau = Config::parse(&strip_own_tables(text), path)?;
+        let tau = Config::parse(text, path)?;
         let period_ns = (tau.control.period_s * 1e9).round() as u64;
         if !PERIOD_NS_RANGE.contains(&period_ns) {
-            return Err(SettingsError {
-                file: path.to_path_buf(),
-                position: key_position(text, "control", "period_s"),
-                key: "control.period_s".into(),
-                message: format!(
+            return Err(Config::error_at(
+                text,
+                path,
+                "control.period_s",
+                format!(
                     "{} s is outside the periods the real-time loop supports ({} ..= {} s)",
                     tau.control.period_s,
                     *PERIOD_NS_RANGE.start() as f64 * 1e-9,
                     *PERIOD_NS_RANGE.end() as f64 * 1e-9
                 ),
-            }
-            .into());
+            ));
         }
-        Ok(DaemonConfig { tau, settings, period_ns })
+        Ok(DaemonConfig { tau, period_ns })
     }
 
     /// The loop's settings: period and torque limits from `tau-config`, the rest from `[safety]`.
     pub fn loop_settings(&self) -> LoopSettings {
-        self.settings.loop_settings(self.period_ns, self.tau.torque_nm_max, self.workspace())
+        let s = &self.tau.daemon.safety;
+        LoopSettings {
+            period_ns: self.period_ns,
+            torque_nm_max: self.tau.torque_nm_max,
+            soft_start_ns: (s.soft_start_s * 1e9).round() as u64,
+            auto_arm: s.auto_arm,
+            safety: SafetyLimits {
+                period_s: self.period_ns as f64 * 1e-9,
+                stale_cycles_max: s.stale_cycles_max,
+                encoder_jump_rad_max: s.encoder_jump_rad_max,
+                joint_rad_min: s.joint_rad_min,
+                joint_rad_max: s.joint_rad_max,
+                joint_velocity_rad_per_s_max: s.joint_velocity_rad_per_s_max,
+                tcp_velocity_m_per_s_max: s.tcp_velocity_m_per_s_max,
+                workspace: self.workspace(),
+                workspace_margin_m: s.workspace_margin_m,
+                overruns_max: s.overruns_max,
+                overrun_window_cycles: s.overrun_window_cycles,
+                still_rad_per_s_max: s.still_rad_per_s_max,
+                still_cycles: s.still_cycles,
+            },
+        }
     }
 
     /// The workspace box from the kinematic configuration.
@@ -93,13 +99,23 @@ mod tests {
     }
 
     #[test]
-    fn the_repository_configuration_loads_with_the_daemon_tables_added() {
-        let text = format!("{}\n[rt]\npriority = 70\n[safety]\nauto_arm = true\n", repo_text());
+    fn the_repository_configuration_loads_with_its_daemon_tables_changed() {
+        let text = repo_text().replacen("\npriority = 80 ", "\npriority = 70 ", 1).replacen(
+            "\nauto_arm = false ",
+            "\nauto_arm = true ",
+            1,
+        );
         let c = DaemonConfig::parse(&text, Path::new("tau.toml")).unwrap();
-        assert_eq!((c.period_ns, c.settings.rt.priority, c.settings.safety.auto_arm), (1_000_000, 70, true));
+        assert_eq!((c.period_ns, c.tau.daemon.rt.priority, c.tau.daemon.safety.auto_arm), (1_000_000, 70, true));
         let l = c.loop_settings();
         assert_eq!(l.torque_nm_max, c.tau.torque_nm_max, "torque limits are tau-config's [limits]");
         assert_eq!(l.safety.workspace.half_extent_m, [0.025; 3]);
+        assert_eq!(l.soft_start_ns, (c.tau.daemon.safety.soft_start_s * 1e9).round() as u64);
+    }
+
+    #[test]
+    fn the_overrun_history_bound_is_the_loops() {
+        assert_eq!(tau_config::OVERRUNS_MAX_LIMIT, tau_loop::detect::OVERRUNS_MAX_LIMIT);
     }
 
     #[test]

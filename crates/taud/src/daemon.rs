@@ -72,7 +72,7 @@ struct LoopResult {
 
 /// Runs the daemon against the loopback device until `link` asks it to stop (or `run_seconds` pass).
 pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<RunOutcome, RunError> {
-    let s = &cfg.settings;
+    let s = &cfg.tau.daemon;
     let mut loop_settings = cfg.loop_settings();
     if let Some(a) = opts.auto_arm {
         loop_settings.auto_arm = a;

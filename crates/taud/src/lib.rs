@@ -16,7 +16,6 @@ pub mod demo;
 pub mod logging;
 pub mod notify;
 pub mod rt;
-pub mod settings;
 pub mod shutdown;
 pub mod supervisor;
 mod sys;

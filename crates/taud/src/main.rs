@@ -17,7 +17,7 @@ use taud::{exit, logging, notify, shutdown};
 #[derive(Debug, Parser)]
 #[command(name = "taud", version)]
 struct Args {
-    /// Configuration file (tau-config's sections, plus the daemon's [rt] and [safety] tables).
+    /// Configuration file (every section, the daemon's [rt], [safety], [device] and [[wall]] included).
     #[arg(long, default_value = tau_config::DEFAULT_PATH)]
     config: PathBuf,
     /// Validate the configuration and exit (0 valid, 2 rejected).
@@ -64,20 +64,20 @@ fn main() -> ExitCode {
         }
     };
     if let Some(cpu) = args.cpu {
-        cfg.settings.rt.cpu = Some(cpu);
+        cfg.tau.daemon.rt.cpu = Some(cpu);
     }
     if let Some(p) = args.priority {
-        cfg.settings.rt.priority = p;
+        cfg.tau.daemon.rt.priority = p;
     }
     if args.check {
-        let rt = &cfg.settings.rt;
+        let rt = &cfg.tau.daemon.rt;
         eprintln!(
             "taud: {} is valid (period {} ns, SCHED_FIFO {}, rt.required = {}, auto_arm = {})",
             args.config.display(),
             cfg.period_ns,
             rt.priority,
             rt.required,
-            cfg.settings.safety.auto_arm
+            cfg.tau.daemon.safety.auto_arm
         );
         return code(exit::OK);
     }

@@ -14,8 +14,8 @@ use std::thread::JoinHandle;
 
 use thread_priority::{RealtimeThreadSchedulePolicy, ThreadBuilder, ThreadPriority, ThreadSchedulePolicy};
 
-use crate::settings::RtSettings;
 use crate::sys;
+use tau_config::RtSettings;
 
 /// The thread's name (as in `ps -L`, `top -H`).
 pub const THREAD_NAME: &str = "taud-rt";

@@ -49,7 +49,7 @@ fn the_real_time_cycle_does_not_allocate() {
         LoopbackDevice::new(LoopbackParams { period_s, q0_rad: kin.home_joints().into(), ..Default::default() });
     let mut law = DemoCycle::new(kin, period_s);
     let link = Arc::new(Link::new());
-    let (mut tx, mut rx) = tau_loop::ring::ring(cfg.settings.rt.ring_capacity);
+    let (mut tx, mut rx) = tau_loop::ring::ring(cfg.tau.daemon.rt.ring_capacity);
     let rt_link = Arc::clone(&link);
 
     // A slow consumer: the ring is sometimes full, so the drop path runs too.
@@ -65,7 +65,7 @@ fn the_real_time_cycle_does_not_allocate() {
         n
     });
 
-    let thread = taud::rt::start(&cfg.settings.rt, move || {
+    let thread = taud::rt::start(&cfg.tau.daemon.rt, move || {
         let clock = MonotonicClock;
         let mut core = LoopCore::new(settings);
         let mut driver = Driver::new(PERIOD_NS, clock.now_ns());

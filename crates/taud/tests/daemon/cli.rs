@@ -35,18 +35,18 @@ fn check_accepts_the_repository_configuration() {
 
 #[test]
 fn check_rejects_with_file_line_and_key() {
-    let lines = std::fs::read_to_string(repo_config()).unwrap().lines().count();
+    let lines = crate::model_config_text().lines().count();
     let path = config_with("reject-rt", "[rt]\npriority = 120\n");
     let o = taud(&["--check", "--config", path.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
-    let expected = format!("{}:{}:12: `rt.priority`: 120 is out of range; allowed 1 ..= 98", path.display(), lines + 3);
+    let expected = format!("{}:{}:1: `rt.priority`: 120 is out of range; allowed 1 ..= 98", path.display(), lines + 3);
     assert!(stderr(&o).contains(&expected), "{}\nexpected {expected}", stderr(&o));
 }
 
 #[test]
 fn kinematic_errors_keep_their_line_numbers_around_the_daemon_tables() {
     // The daemon's tables first, then the kinematic file with its workspace broken.
-    let text = std::fs::read_to_string(repo_config()).unwrap();
+    let text = crate::model_config_text();
     let broken = text.replace("half_extent_m = [0.025, 0.025, 0.025]", "half_extent_m = [0.025, -0.025, 0.025]");
     assert_ne!(broken, text, "the fixture edit applies");
     let prefix = "[rt]\npriority = 70\n[safety]\nauto_arm = true\n";

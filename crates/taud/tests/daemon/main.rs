@@ -22,10 +22,16 @@ pub fn temp_dir(name: &str) -> PathBuf {
     d
 }
 
-/// The repository configuration with `extra` appended, written to a temp file.
-pub fn config_with(name: &str, extra: &str) -> PathBuf {
+/// The repository configuration without its daemon tables (`[rt]`, `[safety]`, `[device]`, `[[wall]]`).
+pub fn model_config_text() -> String {
     let text = std::fs::read_to_string(repo_config()).expect("config/tau.toml");
+    let cut = text.find("\n[rt]").expect("config/tau.toml has an [rt] table");
+    text[..cut + 1].to_string()
+}
+
+/// The repository configuration's model sections with the daemon tables `extra`, written to a temp file.
+pub fn config_with(name: &str, extra: &str) -> PathBuf {
     let path = temp_dir(name).join("tau.toml");
-    std::fs::write(&path, format!("{text}\n{extra}")).expect("write config");
+    std::fs::write(&path, format!("{}\n{extra}", model_config_text())).expect("write config");
     path
 }
