@@ -14,9 +14,11 @@
 
 use nalgebra::Vector6;
 use tau_dynamics::Dynamics;
-use tau_haptics::{Measurement, Mode, RenderOutput, Renderer};
+use tau_haptics::{
+    ContactConfig, ContactConfigError, Environment, EnvironmentError, Measurement, Mode, RenderOutput, Renderer, Wall,
+};
 use tau_kinematics::{FkError, FkSolution, Joints, Kinematics, Pose};
-use tau_law::{ControlLaw, JointReference, JointState, Torques};
+use tau_law::{ControlLaw, Gains, GainsError, JointReference, JointState, Torques};
 
 /// A per-joint α–β tracker: the velocity estimate of a constant-velocity model with steady-state gains,
 /// parameterised by its bandwidth (critically damped: α = 1 − ζ², β = (1 − ζ)², ζ = exp(−2π f h)).
@@ -116,6 +118,29 @@ impl CycleOutput {
     }
 }
 
+/// Why [`Cycle::build`] refused its parts.
+#[derive(Clone, Debug, PartialEq)]
+pub enum BuildError {
+    /// The walls and the workspace box do not make an environment.
+    Environment(EnvironmentError),
+    /// The contact thresholds are invalid.
+    Contact(ContactConfigError),
+    /// The gains are unusable.
+    Gains(GainsError),
+}
+
+impl std::fmt::Display for BuildError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BuildError::Environment(e) => write!(f, "environment: {e}"),
+            BuildError::Contact(e) => write!(f, "contact thresholds: {e}"),
+            BuildError::Gains(e) => write!(f, "gains: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for BuildError {}
+
 /// The cycle's state: everything carried from one cycle to the next.
 #[derive(Clone, Debug)]
 pub struct Cycle {
@@ -134,6 +159,32 @@ impl Cycle {
         let kinematics = model.kinematics().clone();
         let last_pose = kinematics.geometry().home;
         Cycle { kinematics, model, renderer, law, estimator, last_pose, last_interaction_nm: Vector6::zeros() }
+    }
+
+    /// The wall-rendering cycle for `model`: `walls` (world frame) inside the model's workspace box, the contact
+    /// thresholds, the law of `gains`, and a velocity estimator of `velocity_filter_hz` at the gains' period;
+    /// reset to rest at `start` (joint angles `q0`, TCP pose `start_tcp`). The one constructor of the wall cycle
+    /// for every caller that starts from configuration (the daemon).
+    ///
+    /// # Errors
+    /// [`BuildError`] naming the part that was refused.
+    pub fn build(
+        model: Dynamics,
+        walls: &[Wall],
+        contact: ContactConfig,
+        gains: &Gains,
+        velocity_filter_hz: f64,
+        q0: &Joints,
+        start_tcp: &Pose,
+    ) -> Result<Cycle, BuildError> {
+        let environment =
+            Environment::new(walls, &model.kinematics().geometry().workspace).map_err(BuildError::Environment)?;
+        let renderer = Renderer::new(environment, contact).map_err(BuildError::Contact)?;
+        let law = ControlLaw::new(gains).map_err(BuildError::Gains)?;
+        let estimator = VelocityEstimator::new(velocity_filter_hz, gains.period_s);
+        let mut cycle = Cycle::new(model, renderer, law, estimator);
+        cycle.reset(q0, start_tcp);
+        Ok(cycle)
     }
 
     /// Starts again from the present pose: integrator, reference, estimator and contact states reset (the bumpless

@@ -1,18 +1,19 @@
-//! The daemon's run, wired: loopback device + stand-in cycle function → `tau_loop::Driver` on the real-time
-//! thread; supervisor thread on the other end of the ring; the real-time report logged once; a summary at
+//! The daemon's run, wired: the configured device (the in-process simulated TAU, `sim.rs`) + the control cycle
+//! (`haptic.rs`) → `tau_loop::Driver` on the real-time thread; supervisor thread on the other end of the ring; the real-time report logged once; a summary at
 //! the end. `main` and the tests call [`run`].
 //!
 //! Not here: argument parsing and exit codes (`main.rs`), signal installation (`shutdown.rs`, from `main`).
 
 use std::sync::Arc;
 
-use tau_device::{Device, DisableOnPanic, JOINTS, LoopbackDevice, LoopbackParams};
+use tau_device::{Device, DisableOnPanic, JOINTS};
 use tau_loop::{Clock, Driver, Link, LoopCore, Mode, Phase, StepEnd, Timing};
+use tau_sim::SimDevice;
 
 use crate::clock::MonotonicClock;
 use crate::config::DaemonConfig;
-use crate::demo::DemoCycle;
 use crate::rt::{self, RtError, RtReport};
+use crate::sim::{self, SimRig};
 use crate::supervisor::{self, SupervisorConfig, SupervisorReport, us};
 
 /// Options of one run.
@@ -47,6 +48,8 @@ pub struct RunOutcome {
     pub final_torques_nm: [f64; JOINTS],
     /// Whether the device was enabled at the end.
     pub device_enabled: bool,
+    /// The simulated TCP's true penetration into the deepest wall at the end (m); `None` without walls.
+    pub true_penetration_m: Option<f64>,
     /// What the supervisor saw.
     pub supervisor: SupervisorReport,
 }
@@ -60,17 +63,20 @@ pub enum RunError {
     /// A thread could not be spawned or panicked.
     #[error("{0}")]
     Thread(String),
+    /// The device or the control cycle could not be built from the configuration.
+    #[error(transparent)]
+    Setup(#[from] sim::SimError),
 }
 
 struct LoopResult {
     end: StepEnd,
     core: LoopCore,
-    dev: LoopbackDevice,
+    dev: SimDevice,
     overruns: u64,
     skipped: u64,
 }
 
-/// Runs the daemon against the loopback device until `link` asks it to stop (or `run_seconds` pass).
+/// Runs the daemon against the configured device until `link` asks it to stop (or `run_seconds` pass).
 pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<RunOutcome, RunError> {
     let s = &cfg.tau.daemon;
     let mut loop_settings = cfg.loop_settings();
@@ -79,10 +85,13 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<Run
     }
     let period_ns = cfg.period_ns;
     let period_s = period_ns as f64 * 1e-9;
-    let kin = cfg.tau.kinematics.clone();
-    let mut dev =
-        LoopbackDevice::new(LoopbackParams { period_s, q0_rad: kin.home_joints().into(), ..LoopbackParams::default() });
-    let mut law = DemoCycle::new(kin, period_s);
+    let SimRig { device: mut dev, cycle: mut law, walls, scenario } = sim::build(cfg)?;
+    match &scenario {
+        Some(sc) => {
+            tracing::info!("device: simulated TAU, scenario {} ({}), {} wall(s)", sc.name, sc.description, walls.len())
+        }
+        None => tracing::info!("device: simulated TAU, no scenario (no hand), {} wall(s)", walls.len()),
+    }
     let max_cycles = opts.run_seconds.map(|t| (t / period_s).round() as u64);
     let (mut tx, rx) = tau_loop::ring::ring(s.rt.ring_capacity);
     let sup = supervisor::spawn(rx, Arc::clone(&link), opts.supervisor.clone().unwrap_or_default())
@@ -127,10 +136,44 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<Run
         mode: r.core.mode(),
         final_torques_nm: r.dev.commanded_torques_nm(),
         device_enabled: r.dev.is_enabled(),
+        true_penetration_m: SimRig::true_penetration_m(&r.dev, &walls),
         supervisor,
     };
     log_summary(&outcome);
     Ok(outcome)
+}
+
+/// The run as JSON (`taud --summary-json FILE`): what a test or a script checks after the process ended. Units
+/// are in the keys.
+pub fn summary_json(o: &RunOutcome) -> serde_json::Value {
+    let phase = |s: tau_loop::Summary| serde_json::json!({ "count": s.count, "p50_ns": s.p50_ns, "p99_ns": s.p99_ns, "p999_ns": s.p999_ns, "max_ns": s.max_ns });
+    let mut timing = serde_json::Map::new();
+    for p in Phase::ALL {
+        timing.insert(p.name().to_string(), phase(o.timing.phase(p).summary()));
+    }
+    timing.insert("compute".into(), phase(o.supervisor.compute.summary()));
+    let last = o.supervisor.last_applying;
+    serde_json::json!({
+        "end": format!("{:?}", o.end),
+        "mode": o.mode.to_string(),
+        "cycles": o.cycles,
+        "overruns": o.overruns,
+        "final_torques_nm": o.final_torques_nm,
+        "device_enabled": o.device_enabled,
+        "transitions": o.supervisor.transitions.iter().map(|(c, m)| serde_json::json!([c, m.to_string()])).collect::<Vec<_>>(),
+        "contact_window": o.supervisor.contact_window.map(|w| serde_json::json!({
+            "cycles": w.cycles, "penetration_m": w.penetration_m, "force_n": w.force_n,
+        })),
+        "last_applied": last.map(|r| serde_json::json!({
+            "cycle": r.cycle, "mode": Mode::from_codes(r.mode, (r.fault, r.fault_detail)).map(|m| m.to_string()),
+            "penetration_m": r.penetration_m, "force_n": r.force_n, "torque_nm": r.torque_nm,
+        })),
+        "true_penetration_m": o.true_penetration_m,
+        "records": o.supervisor.records,
+        "dropped": o.supervisor.dropped,
+        "real_time_complete": o.report.complete(),
+        "timing": timing,
+    })
 }
 
 /// The exit summary (info): counts and per-phase quantiles from the loop's own histograms.
@@ -144,6 +187,20 @@ pub fn log_summary(o: &RunOutcome) {
         o.skipped,
         o.supervisor.records,
         o.supervisor.dropped
+    );
+    tracing::info!(
+        "final torque command {:?} N·m, device {}",
+        o.final_torques_nm,
+        if o.device_enabled { "enabled" } else { "disabled" }
+    );
+    let c = o.supervisor.compute.summary();
+    tracing::info!(
+        "  {:<8} p50 {:>9} p99 {:>9} p99.9 {:>9} max {:>9}   (cycle less write + sync: the loop's own work)",
+        "compute",
+        us(c.p50_ns),
+        us(c.p99_ns),
+        us(c.p999_ns),
+        us(c.max_ns)
     );
     for p in Phase::ALL {
         let s = o.timing.phase(p).summary();

@@ -12,11 +12,12 @@ pub mod bench;
 pub mod clock;
 pub mod config;
 pub mod daemon;
-pub mod demo;
+pub mod haptic;
 pub mod logging;
 pub mod notify;
 pub mod rt;
 pub mod shutdown;
+pub mod sim;
 pub mod supervisor;
 mod sys;
 

@@ -13,7 +13,7 @@ use taud::config::DaemonConfig;
 use taud::daemon::{RunError, RunOptions};
 use taud::{exit, logging, notify, shutdown};
 
-/// The TAU's real-time 1 kHz daemon (today against the in-process loopback device).
+/// The TAU's real-time 1 kHz daemon (against the in-process simulated device, `[device] kind = "sim"`).
 #[derive(Debug, Parser)]
 #[command(name = "taud", version)]
 struct Args {
@@ -38,6 +38,9 @@ struct Args {
     /// Benchmark: run the loop for S seconds, print per-phase histograms, then run cyclictest alike.
     #[arg(long, value_name = "S")]
     bench_seconds: Option<u64>,
+    /// Write the run's summary (mode, final torques, contact, timing) as JSON to this file at exit.
+    #[arg(long, value_name = "FILE")]
+    summary_json: Option<PathBuf>,
     /// With --bench-seconds: skip cyclictest.
     #[arg(long)]
     no_cyclictest: bool,
@@ -98,6 +101,13 @@ fn main() -> ExitCode {
     let opts = RunOptions { run_seconds: args.run_seconds, auto_arm: args.auto_arm.then_some(true), supervisor: None };
     match taud::daemon::run(&cfg, &opts, link) {
         Ok(o) => {
+            if let Some(path) = &args.summary_json {
+                let text = serde_json::to_string_pretty(&taud::daemon::summary_json(&o)).unwrap_or_default();
+                if let Err(e) = std::fs::write(path, text + "\n") {
+                    tracing::error!("cannot write the summary to {}: {e}", path.display());
+                    return code(exit::FAILURE);
+                }
+            }
             notify::stopping(&format!("stopped in {} after {} cycles", o.mode, o.cycles));
             code(exit::OK)
         }

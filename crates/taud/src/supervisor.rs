@@ -1,5 +1,6 @@
 //! The supervisor thread (non-real-time): drains the loop's [`CycleRecord`]s from the SPSC ring, logs mode
-//! changes as they happen and the loop's statistics once per second (debug), tells systemd `READY=1` once the
+//! changes as they happen, once per second the main job's line (info: mode, penetration, force, loop rate —
+//! until a monitor attaches, this is how the user sees the haptic loop) and the loop's statistics (debug), tells systemd `READY=1` once the
 //! loop runs, keeps `STATUS=` current and feeds the watchdog through the [`WatchdogGate`]. It stops when the
 //! loop has zeroed the torque and the ring is empty, and returns what it saw.
 //!
@@ -10,7 +11,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use tau_loop::ring::Consumer;
-use tau_loop::{CycleRecord, Link, Mode, Phase, Timing};
+use tau_loop::{CycleRecord, Histogram, Link, Mode, Phase, Timing};
 
 use crate::notify::{self, WatchdogGate};
 
@@ -48,6 +49,42 @@ pub struct SupervisorReport {
     pub watchdog_feeds: u64,
     /// Per-phase histograms of the records received.
     pub timing: Timing,
+    /// The loop's own computation per cycle (ns): the whole cycle less the device's write + sync (which, for
+    /// the simulated device, integrates the plant).
+    pub compute: Histogram,
+    /// The last record in which torque was applied (`Free`/`Contact`).
+    pub last_applying: Option<CycleRecord>,
+    /// Mean penetration (m) and mean force magnitude (N) of the contact cycles of the last full second that
+    /// had any; `None` if no second had contact.
+    pub contact_window: Option<ContactWindow>,
+}
+
+/// Penetration and force averaged over the contact cycles of one statistics window.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ContactWindow {
+    /// Contact cycles in the window.
+    pub cycles: u64,
+    /// Mean penetration (m).
+    pub penetration_m: f64,
+    /// Mean magnitude of the rendered force (N).
+    pub force_n: f64,
+}
+
+impl ContactWindow {
+    fn add(&mut self, r: &CycleRecord) {
+        let f = r.force_n;
+        self.cycles += 1;
+        self.penetration_m += r.penetration_m;
+        self.force_n += (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
+    }
+
+    fn mean(&self) -> Option<ContactWindow> {
+        (self.cycles > 0).then(|| ContactWindow {
+            cycles: self.cycles,
+            penetration_m: self.penetration_m / self.cycles as f64,
+            force_n: self.force_n / self.cycles as f64,
+        })
+    }
 }
 
 /// Formats ns as µs with one decimal.
@@ -73,8 +110,17 @@ pub fn spawn(
     cfg: SupervisorConfig,
 ) -> std::io::Result<JoinHandle<SupervisorReport>> {
     std::thread::Builder::new().name("taud-supervisor".into()).spawn(move || {
-        let mut report =
-            SupervisorReport { records: 0, dropped: 0, transitions: Vec::new(), watchdog_feeds: 0, timing: Timing::new() };
+        let mut report = SupervisorReport {
+            records: 0,
+            dropped: 0,
+            transitions: Vec::new(),
+            watchdog_feeds: 0,
+            timing: Timing::new(),
+            compute: Histogram::new(),
+            last_applying: None,
+            contact_window: None,
+        };
+        let mut contact = ContactWindow::default();
         let mut window = Timing::new();
         let mut gate = WatchdogGate::new();
         let mut mode: Option<Mode> = None;
@@ -88,6 +134,15 @@ pub fn spawn(
             while let Some(r) = rx.pop() {
                 report.records += 1;
                 window.record_cycle(&r.phase_ns, r.cycle_fn_ran);
+                let ns = |p: Phase| u64::from(r.phase_ns[p.index()]);
+                report.compute.record(ns(Phase::Cycle).saturating_sub(ns(Phase::Write)));
+                let m = Mode::from_codes(r.mode, (r.fault, r.fault_detail));
+                if m.is_some_and(Mode::applies_torque) {
+                    report.last_applying = Some(r);
+                }
+                if m == Some(Mode::Contact) {
+                    contact.add(&r);
+                }
                 let m = Mode::from_codes(r.mode, (r.fault, r.fault_detail));
                 if m.is_some() && m != mode {
                     if let Some(m) = m {
@@ -116,6 +171,20 @@ pub fn spawn(
             if elapsed >= cfg.stats_every {
                 let rate_hz = (snap.cycle - cycles_at_stats) as f64 / elapsed.as_secs_f64();
                 let (c, w) = (window.phase(Phase::Cycle).summary(), window.phase(Phase::Wakeup).summary());
+                let seen = contact.mean();
+                let (pen_mm, force_n) = seen.map_or_else(
+                    || report.last_applying.map_or((0.0, 0.0), |r| (r.penetration_m * 1e3, 0.0)),
+                    |c| (c.penetration_m * 1e3, c.force_n),
+                );
+                tracing::info!(
+                    "{}: penetration {pen_mm:.4} mm, force {force_n:.2} N, {rate_hz:.1} Hz, contact {:.0} % of the second",
+                    snap.mode.map_or("starting", Mode::name),
+                    100.0 * contact.cycles as f64 / ((snap.cycle - cycles_at_stats).max(1)) as f64,
+                );
+                if seen.is_some() {
+                    report.contact_window = seen;
+                }
+                contact = ContactWindow::default();
                 tracing::debug!(
                     "loop: {rate_hz:.1} Hz, {}, cycle p50 {} p99 {} max {}, wake-up p50 {} p99 {} max {}, overruns {} (+{}), ring drops {}",
                     snap.mode.map_or("starting", Mode::name),

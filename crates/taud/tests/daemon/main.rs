@@ -5,6 +5,9 @@
 
 mod alloc;
 mod cli;
+mod faults;
+mod main_job;
+mod rig;
 mod systemd;
 
 use std::path::PathBuf;
@@ -26,7 +29,15 @@ pub fn temp_dir(name: &str) -> PathBuf {
 pub fn model_config_text() -> String {
     let text = std::fs::read_to_string(repo_config()).expect("config/tau.toml");
     let cut = text.find("\n[rt]").expect("config/tau.toml has an [rt] table");
-    text[..cut + 1].to_string()
+    // The gain file stays the repository's wherever the copy is written.
+    let gains = repo_config().parent().unwrap().join("gains.json");
+    let text = text[..cut + 1].replacen(
+        "gain_file = \"gains.json\"",
+        &format!("gain_file = {:?}", gains.display().to_string()),
+        1,
+    );
+    assert!(text.contains(&gains.display().to_string()), "the gain file edit applies");
+    text
 }
 
 /// The repository configuration's model sections with the daemon tables `extra`, written to a temp file.

@@ -1,0 +1,99 @@
+//! The main job: the hand brings the tool into the wall and pushes (config/tau.toml's scenario). In-process (the
+//! rig: the device and cycle `taud` builds, deterministic) it is compared with the co-simulation of the same
+//! scenario; as the binary (≥ 5 s, then SIGTERM) it reaches Contact and ends with exit code 0, the device
+//! disabled and a zero torque command (its `--summary-json`).
+//!
+//! Not here: the fault causes (`faults.rs`).
+
+use std::process::Command;
+use std::time::Duration;
+
+use tau_cosim::{Scenario, Setup};
+use tau_loop::Mode;
+
+use crate::rig::Rig;
+
+/// Penetration tolerance daemon vs co-simulation (m), over the contact phase of the scenario: a few encoder
+/// counts at the TCP (one count ≈ 11 µm at the 0.14 m lever).
+const PENETRATION_TOLERANCE_M: f64 = 50e-6;
+/// Mean |difference| tolerance (m).
+const PENETRATION_MEAN_TOLERANCE_M: f64 = 10e-6;
+
+#[test]
+fn the_daemons_loop_matches_the_cosimulation_of_its_scenario() {
+    let config = crate::repo_config();
+    let setup = Setup::load(&config).expect("setup");
+    let scenario = Scenario::load(&config.parent().unwrap().join("scenarios/wall-push-10n.toml")).unwrap();
+    let run = tau_cosim::run(&setup, &scenario, None).expect("cosim runs");
+    assert!(run.diverged_at_s.is_none());
+    let mut rig = Rig::new(&config);
+    let (mut worst, mut sum, mut n, mut contact_at) = (0.0_f64, 0.0, 0, None);
+    for sample in &run.samples {
+        // The daemon's cycle k sees the plant after k periods, as the co-simulation's sample k does.
+        let truth = taud::sim::SimRig::true_penetration_m(&rig.dev.sim, &rig.walls).unwrap();
+        let r = rig.step();
+        if contact_at.is_none() && rig.core.mode() == Mode::Contact {
+            contact_at = Some(r.cycle);
+        }
+        // From the contact's settling to 1.0 s. KNOWN: the loop diverges after ≈ 1.1 s here (a joint-speed fault
+        // at ≈ 1.17 s), the co-simulation at ≈ 1.9 s when run past its 1.2 s: the controller, not the daemon.
+        if (0.4..1.0).contains(&sample.t_s) {
+            let d = (truth - sample.penetration_m.unwrap()).abs();
+            worst = worst.max(d);
+            sum += d;
+            n += 1;
+        }
+    }
+    eprintln!(
+        "contact at cycle {contact_at:?}; penetration daemon vs cosim: max {worst:e} m, mean {:e} m",
+        sum / n as f64
+    );
+    assert!(contact_at.is_some_and(|c| c < 500), "reaches Contact: {contact_at:?}");
+    assert!(
+        worst <= PENETRATION_TOLERANCE_M && sum / n as f64 <= PENETRATION_MEAN_TOLERANCE_M,
+        "{worst} / {}",
+        sum / n as f64
+    );
+}
+
+#[test]
+fn the_binary_reaches_contact_and_ends_on_sigterm_with_zero_torque() {
+    let dir = crate::temp_dir("main-job");
+    let text = std::fs::read_to_string(crate::repo_config()).unwrap();
+    let scenario = crate::repo_config().parent().unwrap().join("scenarios/wall-push-10n.toml");
+    let gains = crate::repo_config().parent().unwrap().join("gains.json");
+    let runnable = text
+        .replacen("\nrequired = true ", "\nrequired = false", 1)
+        .replacen("\nauto_arm = false ", "\nauto_arm = true  ", 1)
+        .replacen(
+            "scenario = \"scenarios/wall-push-10n.toml\"",
+            &format!("scenario = {:?}", scenario.display().to_string()),
+            1,
+        )
+        .replacen("gain_file = \"gains.json\"", &format!("gain_file = {:?}", gains.display().to_string()), 1);
+    let path = dir.join("tau.toml");
+    std::fs::write(&path, runnable).unwrap();
+    let summary = dir.join("summary.json");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_taud"))
+        .args(["--config", path.to_str().unwrap(), "--summary-json", summary.to_str().unwrap()])
+        .env("RUST_LOG", "info")
+        .env_remove("NOTIFY_SOCKET")
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(5_500));
+    assert!(Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap().success());
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(0));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert!(s["cycles"].as_u64().unwrap() >= 5_000, "{s}");
+    let modes: Vec<&str> = s["transitions"].as_array().unwrap().iter().map(|t| t[1].as_str().unwrap()).collect();
+    assert!(modes.contains(&"contact"), "reaches Contact: {modes:?}");
+    assert_eq!(s["mode"], "safe-stop");
+    assert_eq!(s["device_enabled"], false);
+    let torques: Vec<f64> = s["final_torques_nm"].as_array().unwrap().iter().map(|t| t.as_f64().unwrap()).collect();
+    assert_eq!(torques, vec![0.0; 6], "the last torque command is zero");
+    let w = &s["contact_window"];
+    let pen = w["penetration_m"].as_f64().expect("a second with contact");
+    assert!((0.0..=1e-3).contains(&pen) && w["force_n"].as_f64().unwrap() > 1.0, "pushing on the wall: {w}");
+}

@@ -1,0 +1,177 @@
+//! The daemon's loop in-process, without threads: the simulated device and the control cycle exactly as `taud`
+//! builds them (`taud::sim::build`), behind [`Faulty`] — a wrapper device that injects each fault cause of the
+//! safety chain — driven by `tau_loop::Driver` on a [`ManualClock`] (deterministic: no real time).
+//!
+//! Not here: the binary (`cli.rs`, `main_job.rs`), real time (`alloc.rs`).
+
+use std::path::Path;
+use std::rc::Rc;
+
+use tau_device::{Device, DeviceError, EncoderSample, JOINTS, ReadStatus};
+use tau_loop::ring::{Consumer, Producer, ring};
+use tau_loop::{CycleRecord, Driver, Link, LoopCore, ManualClock, Mode, StepEnd};
+use tau_sim::SimDevice;
+use taud::config::DaemonConfig;
+use taud::haptic::HapticCycle;
+
+/// The simulated device with faults to inject. With none set it is the plain `SimDevice`.
+pub struct Faulty {
+    /// The simulated device.
+    pub sim: SimDevice,
+    /// Encoders frozen: `read` reports `Stale`.
+    pub freeze: bool,
+    /// Added to every joint angle read (rad).
+    pub offset_rad: [f64; JOINTS],
+    /// Added to `offset_rad` at every fresh read (rad per read).
+    pub ramp_rad: [f64; JOINTS],
+    /// `read` fails with this.
+    pub fail_read: Option<DeviceError>,
+    /// `write_torques` fails with this.
+    pub fail_write: Option<DeviceError>,
+    /// `sync` takes this long on the manual clock (ns): deadline overruns.
+    pub stall_ns: u64,
+    clock: Rc<ManualClock>,
+}
+
+impl Faulty {
+    /// No fault injected.
+    pub fn new(sim: SimDevice, clock: Rc<ManualClock>) -> Faulty {
+        Faulty {
+            sim,
+            freeze: false,
+            offset_rad: [0.0; JOINTS],
+            ramp_rad: [0.0; JOINTS],
+            fail_read: None,
+            fail_write: None,
+            stall_ns: 0,
+            clock,
+        }
+    }
+}
+
+impl Device for Faulty {
+    fn enable(&mut self) -> Result<(), DeviceError> {
+        self.sim.enable()
+    }
+
+    fn disable(&mut self) -> Result<(), DeviceError> {
+        self.sim.disable()
+    }
+
+    fn is_enabled(&self) -> bool {
+        self.sim.is_enabled()
+    }
+
+    fn read(&mut self, out: &mut EncoderSample) -> Result<ReadStatus, DeviceError> {
+        if let Some(e) = self.fail_read {
+            return Err(e);
+        }
+        if self.freeze {
+            return Ok(ReadStatus::Stale);
+        }
+        let status = self.sim.read(out)?;
+        if status == ReadStatus::Fresh {
+            for j in 0..JOINTS {
+                self.offset_rad[j] += self.ramp_rad[j];
+                out.q_rad[j] += self.offset_rad[j];
+            }
+        }
+        Ok(status)
+    }
+
+    fn write_torques(&mut self, torques_nm: &[f64; JOINTS]) -> Result<(), DeviceError> {
+        match self.fail_write {
+            Some(e) => Err(e),
+            None => self.sim.write_torques(torques_nm),
+        }
+    }
+
+    fn sync(&mut self) -> Result<(), DeviceError> {
+        self.clock.advance_ns(self.stall_ns);
+        self.sim.sync()
+    }
+
+    fn commanded_torques_nm(&self) -> [f64; JOINTS] {
+        self.sim.commanded_torques_nm()
+    }
+}
+
+/// The loop, the device and the cycle, stepped by hand.
+pub struct Rig {
+    pub core: LoopCore,
+    pub dev: Faulty,
+    pub cycle: HapticCycle,
+    pub driver: Driver,
+    pub clock: Rc<ManualClock>,
+    pub link: Link,
+    pub walls: Vec<tau_haptics::Wall>,
+    tx: Producer<CycleRecord>,
+    rx: Consumer<CycleRecord>,
+    /// Every record, in order.
+    pub log: Vec<CycleRecord>,
+}
+
+impl Rig {
+    /// The rig of the configuration `path`, armed by itself.
+    pub fn new(path: &Path) -> Rig {
+        let mut cfg = DaemonConfig::load(path).expect("config");
+        cfg.tau.daemon.safety.auto_arm = true;
+        let rig = taud::sim::build(&cfg).expect("the simulated device and the cycle build");
+        let clock = Rc::new(ManualClock::new(0));
+        let (tx, rx) = ring(64);
+        Rig {
+            core: LoopCore::new(cfg.loop_settings()),
+            dev: Faulty::new(rig.device, Rc::clone(&clock)),
+            cycle: rig.cycle,
+            driver: Driver::new(cfg.period_ns, 0),
+            clock,
+            link: Link::new(),
+            walls: rig.walls,
+            tx,
+            rx,
+            log: Vec::new(),
+        }
+    }
+
+    /// One cycle; returns its record.
+    pub fn step(&mut self) -> CycleRecord {
+        let end =
+            self.driver.step(&mut self.core, &mut self.dev, &mut self.cycle, &*self.clock, &self.link, &mut self.tx);
+        assert_ne!(end, StepEnd::Forced);
+        while let Some(r) = self.rx.pop() {
+            self.log.push(r);
+        }
+        *self.log.last().expect("a record")
+    }
+
+    /// `n` cycles.
+    pub fn steps(&mut self, n: usize) {
+        for _ in 0..n {
+            self.step();
+        }
+    }
+
+    /// Steps until a fault (at most `bound` cycles); returns the cycles it took, counted from the next one (1).
+    pub fn cycles_until_fault(&mut self, bound: usize) -> usize {
+        for n in 1..=bound {
+            self.step();
+            if matches!(self.core.mode(), Mode::Fault(_)) {
+                return n;
+            }
+        }
+        panic!("no fault within {bound} cycles; mode {}", self.core.mode());
+    }
+
+    /// For `n` more cycles: the mode stays `expected`, the torque written and commanded is zero, the device
+    /// disabled.
+    pub fn assert_zero_torque_for(&mut self, n: usize, expected: Mode) {
+        for _ in 0..n {
+            let r = self.step();
+            assert_eq!(r.torque_nm, [0.0; JOINTS], "cycle {}", r.cycle);
+            assert_eq!(self.dev.commanded_torques_nm(), [0.0; JOINTS], "cycle {}", r.cycle);
+            assert_eq!(self.dev.sim.plant().applied_nm(), nalgebra::Vector6::zeros(), "cycle {}: applied", r.cycle);
+            assert!(!self.dev.is_enabled(), "cycle {}: the device is disabled in a fault", r.cycle);
+            assert_eq!(self.core.mode(), expected, "the first cause stays latched");
+        }
+    }
+}
