@@ -133,6 +133,27 @@ fn demo() -> Result<()> {
     // of delay, saturating drives): the hand brings the tool to a wall and pushes with 10 N.
     tau(&["cosim", "config/scenarios/wall-push-10n.toml", "--out", "target/demo/wall-push-10n"])?;
     eprintln!("xtask: the cycle-by-cycle CSV, metrics.json and plots are in target/demo/wall-push-10n");
+    // The daemon itself, 3 s in real time against the in-process simulated device with the same scenario: its
+    // per-second log line shows the mode, penetration and force. Runs without root (rt.required = false).
+    let config = std::fs::read_to_string("config/tau.toml")?
+        .replacen("\nrequired = true ", "\nrequired = false", 1)
+        .replacen("\nauto_arm = false ", "\nauto_arm = true  ", 1)
+        .replacen("scenario = \"scenarios/", "scenario = \"../../config/scenarios/", 1)
+        .replacen("gain_file = \"gains.json\"", "gain_file = \"../../config/gains.json\"", 1);
+    std::fs::create_dir_all("target/demo")?;
+    std::fs::write("target/demo/taud.toml", config)?;
+    cargo(&[
+        "run",
+        "--release",
+        "--locked",
+        "-p",
+        "taud",
+        "--",
+        "--config",
+        "target/demo/taud.toml",
+        "--run-seconds",
+        "3",
+    ])?;
     Ok(())
 }
 

@@ -28,22 +28,21 @@ pub type LoadError = ConfigError;
 impl DaemonConfig {
     /// Reads and validates `path`.
     pub fn load(path: &Path) -> Result<DaemonConfig, LoadError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
-            file: path.to_path_buf(),
-            position: None,
-            key: String::new(),
-            message: format!("cannot read the file: {e}"),
-        })?;
-        DaemonConfig::parse(&text, path)
+        let tau = Config::load(path)?;
+        // The text again only to position an error about the period (the file was just read).
+        DaemonConfig::checked(tau, || std::fs::read_to_string(path).unwrap_or_default(), path)
     }
 
     /// Validates configuration text; `path` names it in errors.
     pub fn parse(text: &str, path: &Path) -> Result<DaemonConfig, LoadError> {
-        let tau = Config::parse(text, path)?;
+        DaemonConfig::checked(Config::parse(text, path)?, || text.to_string(), path)
+    }
+
+    fn checked(tau: Config, text: impl Fn() -> String, path: &Path) -> Result<DaemonConfig, LoadError> {
         let period_ns = (tau.control.period_s * 1e9).round() as u64;
         if !PERIOD_NS_RANGE.contains(&period_ns) {
             return Err(Config::error_at(
-                text,
+                &text(),
                 path,
                 "control.period_s",
                 format!(
