@@ -14,15 +14,15 @@ use std::time::Instant;
 
 use nalgebra::{Vector3, Vector6};
 use tau_config::{Config, GainFile};
-use tau_cycle::{Cycle, DesignMatrices, StateEstimator, Tuning, VelocityEstimator};
+use tau_cycle::{Cycle, DesignMatrices, Tuning, VelocityEstimator};
 use tau_design::Weights;
 use tau_dynamics::{Dynamics, LinearModel, LinearizeOptions, State};
-use tau_haptics::{Environment, Mode, Renderer, Wall};
+use tau_haptics::{Mode, Wall};
 use tau_kinematics::{Joints, Pose};
-use tau_law::{ControlLaw, JointReference, Observer};
+use tau_law::JointReference;
 use tau_sim::{Hand, Plant, PlantSettings, Realism};
 
-use crate::scenario::{Controller, Estimator, STEP_S_MAX, Scenario};
+use crate::scenario::{Controller, STEP_S_MAX, Scenario};
 use crate::spring_damper::SpringDamper;
 
 /// Why a run could not start (a run that diverges is not an error: it is recorded and reported).
@@ -222,12 +222,7 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
         Some(g) => g.clone(),
         None => setup.gains_for(
             period_s,
-            &WeightOverrides {
-                q_angle: scenario.simulation.q_angle,
-                q_velocity: scenario.simulation.q_velocity,
-                q_integral: scenario.simulation.q_integral,
-                observer_process_noise_rad_per_s2: scenario.simulation.observer_process_noise_rad_per_s2,
-            },
+            &scenario.simulation.weight_overrides(),
         )?,
     };
     let sim = &scenario.simulation;
@@ -260,7 +255,6 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
     let q0 = plant.encoders().map_err(|e| bad(format!("start pose: {e}")))?;
     let estimator = VelocityEstimator::new(sim.velocity_filter_hz, period_s);
     let contact = scenario.contact.map(|c| c.config()).unwrap_or_default();
-    let workspace = kin.geometry().workspace.clone();
     let mut brain = match scenario.controller {
         Controller::SpringDamper => {
             let sd = scenario.spring_damper.ok_or_else(|| bad("spring_damper missing".into()))?;
@@ -276,17 +270,16 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
             Brain::SpringDamper(Box::new(c))
         }
         Controller::Position => {
-            let env = Environment::new(&walls, &workspace).map_err(|e| bad(format!("environment: {e}")))?;
-            let renderer = Renderer::new(env, contact).map_err(|e| bad(format!("contact: {e}")))?;
-            let law = ControlLaw::new(&gains.law).map_err(|e| bad(format!("gains: {e}")))?;
-            let estimator: StateEstimator = match sim.estimator {
-                Estimator::Observer => {
-                    Observer::new(&gains.observer).map_err(|e| bad(format!("observer: {e}")))?.into()
-                }
-                Estimator::AlphaBeta => estimator.into(),
-            };
-            let mut cycle = Cycle::new(setup.model.clone(), renderer, law, estimator);
-            cycle.reset(&q0, &start_tcp);
+            let cycle = Cycle::build(
+                setup.model.clone(),
+                &walls,
+                contact,
+                &gains,
+                sim.estimator_kind(),
+                &q0,
+                &start_tcp,
+            )
+            .map_err(|e| bad(e.to_string()))?;
             match scenario.servo {
                 None => Brain::Position(Box::new(cycle)),
                 Some(s) => {

@@ -78,6 +78,26 @@ pub struct Simulation {
     pub q_integral: Option<f64>,
 }
 
+impl Simulation {
+    /// The position controller's state estimate, as `tau-cycle` builds it.
+    pub fn estimator_kind(&self) -> tau_cycle::EstimatorKind {
+        match self.estimator {
+            Estimator::Observer => tau_cycle::EstimatorKind::Observer,
+            Estimator::AlphaBeta => tau_cycle::EstimatorKind::AlphaBeta { bandwidth_hz: self.velocity_filter_hz },
+        }
+    }
+
+    /// The LQR and observer overrides of this simulation.
+    pub fn weight_overrides(&self) -> crate::WeightOverrides {
+        crate::WeightOverrides {
+            q_angle: self.q_angle,
+            q_velocity: self.q_velocity,
+            q_integral: self.q_integral,
+            observer_process_noise_rad_per_s2: self.observer_process_noise_rad_per_s2,
+        }
+    }
+}
+
 impl Default for Simulation {
     fn default() -> Self {
         Simulation {

@@ -18,9 +18,11 @@ pub use tuning::{DesignMatrices, Tuning};
 
 use nalgebra::Vector6;
 use tau_dynamics::Dynamics;
-use tau_haptics::{Measurement, Mode, RenderOutput, Renderer};
+use tau_haptics::{
+    ContactConfig, ContactConfigError, Environment, EnvironmentError, Measurement, Mode, RenderOutput, Renderer, Wall,
+};
 use tau_kinematics::{FkError, FkSolution, Joints, Kinematics, Pose};
-use tau_law::{ControlLaw, JointReference, JointState, Observer, Torques};
+use tau_law::{ControlLaw, GainsError, JointReference, JointState, Observer, Torques};
 
 /// A per-joint α–β tracker: the velocity estimate of a constant-velocity model with steady-state gains,
 /// parameterised by its bandwidth (critically damped: α = 1 − ζ², β = (1 − ζ)², ζ = exp(−2π f h)).
@@ -66,6 +68,18 @@ impl VelocityEstimator {
         self.velocity_rad_per_s += residual * self.beta_per_s;
         (self.position_rad, self.velocity_rad_per_s)
     }
+}
+
+/// Which state estimate [`Cycle::build`] gives the law.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum EstimatorKind {
+    /// The Kalman observer of the [`Tuning`] (encoders and commanded torques).
+    Observer,
+    /// Measured angles and an α–β velocity of this bandwidth (Hz).
+    AlphaBeta {
+        /// Bandwidth (Hz).
+        bandwidth_hz: f64,
+    },
 }
 
 /// Where the law's joint state comes from.
@@ -167,6 +181,29 @@ impl CycleOutput {
     }
 }
 
+/// Why [`Cycle::build`] refused its parts.
+#[derive(Clone, Debug, PartialEq)]
+pub enum BuildError {
+    /// The walls and the workspace box do not make an environment.
+    Environment(EnvironmentError),
+    /// The contact thresholds are invalid.
+    Contact(ContactConfigError),
+    /// The gains are unusable.
+    Gains(GainsError),
+}
+
+impl std::fmt::Display for BuildError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BuildError::Environment(e) => write!(f, "environment: {e}"),
+            BuildError::Contact(e) => write!(f, "contact thresholds: {e}"),
+            BuildError::Gains(e) => write!(f, "gains: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for BuildError {}
+
 /// The cycle's state: everything carried from one cycle to the next.
 #[derive(Clone, Debug)]
 pub struct Cycle {
@@ -186,6 +223,37 @@ impl Cycle {
         let last_pose = kinematics.geometry().home;
         let estimator = estimator.into();
         Cycle { kinematics, model, renderer, law, estimator, last_pose, last_interaction_nm: Vector6::zeros() }
+    }
+
+    /// The wall-rendering cycle for `model`: `walls` (world frame) inside the model's workspace box, the contact
+    /// thresholds, the law and observer of `tuning`, the state estimate `estimator`; reset to rest at `start`
+    /// (joint angles `q0`, TCP pose `start_tcp`). The one constructor of the wall cycle for every caller that
+    /// starts from configuration (the daemon, the co-simulator).
+    ///
+    /// # Errors
+    /// [`BuildError`] naming the part that was refused.
+    pub fn build(
+        model: Dynamics,
+        walls: &[Wall],
+        contact: ContactConfig,
+        tuning: &Tuning,
+        estimator: EstimatorKind,
+        q0: &Joints,
+        start_tcp: &Pose,
+    ) -> Result<Cycle, BuildError> {
+        let environment =
+            Environment::new(walls, &model.kinematics().geometry().workspace).map_err(BuildError::Environment)?;
+        let renderer = Renderer::new(environment, contact).map_err(BuildError::Contact)?;
+        let law = ControlLaw::new(&tuning.law).map_err(BuildError::Gains)?;
+        let estimator: StateEstimator = match estimator {
+            EstimatorKind::Observer => Observer::new(&tuning.observer).map_err(BuildError::Gains)?.into(),
+            EstimatorKind::AlphaBeta { bandwidth_hz } => {
+                VelocityEstimator::new(bandwidth_hz, tuning.law.period_s).into()
+            }
+        };
+        let mut cycle = Cycle::new(model, renderer, law, estimator);
+        cycle.reset(q0, start_tcp);
+        Ok(cycle)
     }
 
     /// Starts again from the present pose: integrator, reference, estimator and contact states reset (the bumpless

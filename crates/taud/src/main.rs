@@ -13,11 +13,11 @@ use taud::config::DaemonConfig;
 use taud::daemon::{RunError, RunOptions};
 use taud::{exit, logging, notify, shutdown};
 
-/// The TAU's real-time 1 kHz daemon (today against the in-process loopback device).
+/// The TAU's real-time 1 kHz daemon (against the in-process simulated device, `[device] kind = "sim"`).
 #[derive(Debug, Parser)]
 #[command(name = "taud", version)]
 struct Args {
-    /// Configuration file (tau-config's sections, plus the daemon's [rt] and [safety] tables).
+    /// Configuration file (every section, the daemon's [rt], [safety], [device] and [[wall]] included).
     #[arg(long, default_value = tau_config::DEFAULT_PATH)]
     config: PathBuf,
     /// Validate the configuration and exit (0 valid, 2 rejected).
@@ -38,6 +38,9 @@ struct Args {
     /// Benchmark: run the loop for S seconds, print per-phase histograms, then run cyclictest alike.
     #[arg(long, value_name = "S")]
     bench_seconds: Option<u64>,
+    /// Write the run's summary (mode, final torques, contact, timing) as JSON to this file at exit.
+    #[arg(long, value_name = "FILE")]
+    summary_json: Option<PathBuf>,
     /// With --bench-seconds: skip cyclictest.
     #[arg(long)]
     no_cyclictest: bool,
@@ -64,20 +67,20 @@ fn main() -> ExitCode {
         }
     };
     if let Some(cpu) = args.cpu {
-        cfg.settings.rt.cpu = Some(cpu);
+        cfg.tau.daemon.rt.cpu = Some(cpu);
     }
     if let Some(p) = args.priority {
-        cfg.settings.rt.priority = p;
+        cfg.tau.daemon.rt.priority = p;
     }
     if args.check {
-        let rt = &cfg.settings.rt;
+        let rt = &cfg.tau.daemon.rt;
         eprintln!(
             "taud: {} is valid (period {} ns, SCHED_FIFO {}, rt.required = {}, auto_arm = {})",
             args.config.display(),
             cfg.period_ns,
             rt.priority,
             rt.required,
-            cfg.settings.safety.auto_arm
+            cfg.tau.daemon.safety.auto_arm
         );
         return code(exit::OK);
     }
@@ -98,6 +101,13 @@ fn main() -> ExitCode {
     let opts = RunOptions { run_seconds: args.run_seconds, auto_arm: args.auto_arm.then_some(true), supervisor: None };
     match taud::daemon::run(&cfg, &opts, link) {
         Ok(o) => {
+            if let Some(path) = &args.summary_json {
+                let text = serde_json::to_string_pretty(&taud::daemon::summary_json(&o)).unwrap_or_default();
+                if let Err(e) = std::fs::write(path, text + "\n") {
+                    tracing::error!("cannot write the summary to {}: {e}", path.display());
+                    return code(exit::FAILURE);
+                }
+            }
             notify::stopping(&format!("stopped in {} after {} cycles", o.mode, o.cycles));
             code(exit::OK)
         }

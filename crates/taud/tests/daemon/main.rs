@@ -5,6 +5,9 @@
 
 mod alloc;
 mod cli;
+mod faults;
+mod main_job;
+mod rig;
 mod systemd;
 
 use std::path::PathBuf;
@@ -22,10 +25,24 @@ pub fn temp_dir(name: &str) -> PathBuf {
     d
 }
 
-/// The repository configuration with `extra` appended, written to a temp file.
-pub fn config_with(name: &str, extra: &str) -> PathBuf {
+/// The repository configuration without its daemon tables (`[rt]`, `[safety]`, `[device]`, `[[wall]]`).
+pub fn model_config_text() -> String {
     let text = std::fs::read_to_string(repo_config()).expect("config/tau.toml");
+    let cut = text.find("\n[rt]").expect("config/tau.toml has an [rt] table");
+    // The gain file stays the repository's wherever the copy is written.
+    let gains = repo_config().parent().unwrap().join("gains.json");
+    let text = text[..cut + 1].replacen(
+        "gain_file = \"gains.json\"",
+        &format!("gain_file = {:?}", gains.display().to_string()),
+        1,
+    );
+    assert!(text.contains(&gains.display().to_string()), "the gain file edit applies");
+    text
+}
+
+/// The repository configuration's model sections with the daemon tables `extra`, written to a temp file.
+pub fn config_with(name: &str, extra: &str) -> PathBuf {
     let path = temp_dir(name).join("tau.toml");
-    std::fs::write(&path, format!("{text}\n{extra}")).expect("write config");
+    std::fs::write(&path, format!("{}\n{extra}", model_config_text())).expect("write config");
     path
 }
