@@ -88,7 +88,7 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 pub fn model_hash(config: &Config) -> String {
     let c = &config.control;
     let text = format!(
-        "v{GAIN_FILE_VERSION}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{}|{:?}|{:?}",
+        "v{GAIN_FILE_VERSION}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{}|{:?}|{:?}|{:?}",
         config.kinematics.geometry(),
         config.dynamics,
         c.period_s,
@@ -98,7 +98,8 @@ pub fn model_hash(config: &Config) -> String {
         c.r_torque,
         c.transport_delay_periods,
         c.observer_process_noise_rad_per_s2,
-        c.observer_measurement_noise_rad
+        c.observer_measurement_noise_rad,
+        c.r_torque_rate
     );
     format!("fnv1a64:{:016x}", fnv1a(text.as_bytes()))
 }

@@ -240,6 +240,7 @@ impl Lower<'_> {
                 "control.observer_measurement_noise_rad",
                 c.observer_measurement_noise_rad.unwrap_or(crate::OBSERVER_MEASUREMENT_NOISE_RAD_DEFAULT),
             )?,
+            r_torque_rate: self.non_negative("control.r_torque_rate", c.r_torque_rate.unwrap_or(0.0))?,
             transport_delay_periods: match c.transport_delay_periods.unwrap_or(1) {
                 d @ 0..=1 => d,
                 d => {

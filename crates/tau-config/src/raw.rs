@@ -108,6 +108,9 @@ pub struct RawControl {
     /// Periods between sampling the encoders and the torque acting (0 or 1); absent: 1.
     #[serde(default)]
     pub transport_delay_periods: Option<u32>,
+    /// LQR weight on each torque's change per period (with a transport delay); absent or 0: weigh the torque.
+    #[serde(default)]
+    pub r_torque_rate: Option<f64>,
     /// Observer process noise: joint acceleration not explained by the commanded torque (rad/s², 1σ).
     #[serde(default)]
     pub observer_process_noise_rad_per_s2: Option<f64>,

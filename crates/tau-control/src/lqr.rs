@@ -229,16 +229,57 @@ pub fn design_lqi_delayed(
     r: &DMatrix<f64>,
     opts: &DareOptions,
 ) -> Result<LqiDesign, ControlError> {
+    delayed(phi, gamma, c_q, period_s, q, r, opts, false)
+}
+
+/// As [`design_lqi_delayed`], but the cost weighs the torque's change per period instead of its size: the
+/// design's input is `Δu_t = u_t − u_{t−1}` (weight `r_rate`, m×m), and the `u_{t−1}` block of `q` weighs the
+/// torque itself (the thesis's R moves there). The law is the same, `u_t = −L x_t − l_u u_{t−1} − l_i i_t`,
+/// with `l_u = K_w − I`. Penalising the rate keeps `|l_u|` below one where a torque-size cost would not: with
+/// `|l_u| > 1` a saturated drive turns `u_t = −l_u u_{t−1}` into a full-scale period-2 oscillation.
+///
+/// # Errors
+/// As [`design_lqi_delayed`].
+pub fn design_lqi_delayed_rate(
+    phi: &DMatrix<f64>,
+    gamma: &DMatrix<f64>,
+    c_q: &DMatrix<f64>,
+    period_s: f64,
+    q: &DMatrix<f64>,
+    r_rate: &DMatrix<f64>,
+    opts: &DareOptions,
+) -> Result<LqiDesign, ControlError> {
+    delayed(phi, gamma, c_q, period_s, q, r_rate, opts, true)
+}
+
+/// The delayed design on `[x; w; i]`, `w = u_{t−1}`; with `rate` the input is `Δu` (`w⁺ = w + Δu`).
+#[allow(clippy::too_many_arguments)]
+fn delayed(
+    phi: &DMatrix<f64>,
+    gamma: &DMatrix<f64>,
+    c_q: &DMatrix<f64>,
+    period_s: f64,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    opts: &DareOptions,
+    rate: bool,
+) -> Result<LqiDesign, ControlError> {
     let (n, m, _) = plant_dimensions(phi, gamma, c_q)?;
     let mut phi_d = DMatrix::<f64>::zeros(n + m, n + m);
     phi_d.view_mut((0, 0), (n, n)).copy_from(phi);
     phi_d.view_mut((0, n), (n, m)).copy_from(gamma);
+    if rate {
+        phi_d.view_mut((n, n), (m, m)).fill_with_identity();
+    }
     let mut gamma_d = DMatrix::<f64>::zeros(n + m, m);
     gamma_d.view_mut((n, 0), (m, m)).fill_with_identity();
     let mut c_d = DMatrix::<f64>::zeros(c_q.nrows(), n + m);
     c_d.view_mut((0, 0), (c_q.nrows(), n)).copy_from(c_q);
     let mut design = design_lqi_with(&phi_d, &gamma_d, &c_d, period_s, q, r, opts)?;
     design.l_u = design.l.columns(n, m).into_owned();
+    if rate {
+        design.l_u -= DMatrix::<f64>::identity(m, m);
+    }
     design.l = design.l.columns(0, n).into_owned();
     Ok(design)
 }

@@ -102,6 +102,7 @@ mod tests {
             q_integral: 1e8,
             r_torque: 1.0,
             transport_delay_periods: 1,
+            r_torque_rate: 0.0,
             observer_process_noise_rad_per_s2: tau_config::OBSERVER_PROCESS_NOISE_RAD_PER_S2_DEFAULT,
             observer_measurement_noise_rad: tau_config::OBSERVER_MEASUREMENT_NOISE_RAD_DEFAULT,
         };

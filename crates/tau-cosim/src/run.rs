@@ -85,6 +85,7 @@ impl Setup {
             q_integral: overrides.q_integral.unwrap_or(c.q_integral),
             r_torque: c.r_torque,
             transport_delay_periods: c.transport_delay_periods,
+            r_torque_rate: overrides.r_torque_rate.unwrap_or(c.r_torque_rate),
             observer_process_noise_rad_per_s2: overrides
                 .observer_process_noise_rad_per_s2
                 .unwrap_or(c.observer_process_noise_rad_per_s2),
@@ -135,6 +136,8 @@ pub struct WeightOverrides {
     pub q_integral: Option<f64>,
     /// Observer process noise (rad/s²).
     pub observer_process_noise_rad_per_s2: Option<f64>,
+    /// Weight per torque change per period.
+    pub r_torque_rate: Option<f64>,
 }
 
 /// One recorded control cycle. Angles and positions are the TRUE plant's at the start of the cycle; torques are

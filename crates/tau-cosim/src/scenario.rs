@@ -64,6 +64,8 @@ pub struct Simulation {
     pub estimator: Estimator,
     /// Observer process noise (rad/s²), overriding the configuration's (redesign).
     pub observer_process_noise_rad_per_s2: Option<f64>,
+    /// LQR weight on the torque's change per period, overriding the configuration's (redesign).
+    pub r_torque_rate: Option<f64>,
     /// Encoders report whole counts.
     pub quantization: bool,
     /// One control period of transport delay.
@@ -94,6 +96,7 @@ impl Simulation {
             q_velocity: self.q_velocity,
             q_integral: self.q_integral,
             observer_process_noise_rad_per_s2: self.observer_process_noise_rad_per_s2,
+            r_torque_rate: self.r_torque_rate,
         }
     }
 }
@@ -107,6 +110,7 @@ impl Default for Simulation {
             velocity_filter_hz: VELOCITY_FILTER_HZ_DEFAULT,
             estimator: Estimator::Observer,
             observer_process_noise_rad_per_s2: None,
+            r_torque_rate: None,
             quantization: true,
             transport_delay: true,
             torque_saturation: true,

@@ -41,7 +41,7 @@ impl Default for SweepSettings {
     fn default() -> Self {
         SweepSettings {
             periods_s: vec![0.25e-3, 0.5e-3, 1e-3, 2e-3],
-            q_angles: vec![3e3, 1e4, 3e4, 1e5, 1e6],
+            q_angles: vec![1e4, 1e5, 1e6, 1e7, 1e8],
             stiffnesses_n_per_m: vec![1e3, 3e3, 1e4, 3e4, 1e5, 3e5, 1e6],
             damping_n_s_per_m: 5.0,
         }
@@ -115,12 +115,7 @@ pub fn sweep(setup: &Setup, base: &Scenario, settings: &SweepSettings) -> Result
     let mut points = Vec::new();
     for &period_s in &settings.periods_s {
         for &q_angle in &settings.q_angles {
-            let overrides = WeightOverrides {
-                q_angle: Some(q_angle),
-                q_velocity: base.simulation.q_velocity,
-                q_integral: base.simulation.q_integral,
-                observer_process_noise_rad_per_s2: base.simulation.observer_process_noise_rad_per_s2,
-            };
+            let overrides = WeightOverrides { q_angle: Some(q_angle), ..base.simulation.weight_overrides() };
             let gains = setup.gains_for(period_s, &overrides)?;
             let mut sc = base.clone();
             sc.controller = Controller::Position;

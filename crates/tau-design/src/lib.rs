@@ -41,6 +41,8 @@ pub struct Weights {
     pub r_torque: f64,
     /// Control periods of transport delay designed for (0 or 1).
     pub transport_delay_periods: u32,
+    /// Weight per torque change per period (with delay; 0: weigh the torque by `r_torque` as R).
+    pub r_torque_rate: f64,
     /// Observer process noise (rad/s², 1σ).
     pub observer_process_noise_rad_per_s2: f64,
     /// Observer measurement noise (rad, 1σ).
@@ -58,6 +60,7 @@ impl Weights {
             q_integral: c.q_integral,
             r_torque: c.r_torque,
             transport_delay_periods: c.transport_delay_periods,
+            r_torque_rate: c.r_torque_rate,
             observer_process_noise_rad_per_s2: c.observer_process_noise_rad_per_s2,
             observer_measurement_noise_rad: c.observer_measurement_noise_rad,
         }
@@ -81,16 +84,22 @@ impl Weights {
             } else if i < 12 {
                 self.q_angle
             } else if i < 12 + delay {
-                0.0
+                if self.weighs_rate() { self.r_torque } else { 0.0 }
             } else {
                 self.q_integral
             }
         })
     }
 
-    /// R = r_torque·I₆.
+    /// R = r_torque·I₆, or r_torque_rate·I₆ on the torque's change when [`Weights::weighs_rate`].
     pub fn r(&self) -> DMatrix<f64> {
-        DMatrix::identity(6, 6) * self.r_torque
+        DMatrix::identity(6, 6) * if self.weighs_rate() { self.r_torque_rate } else { self.r_torque }
+    }
+
+    /// Whether the design weighs the torque's change per period (delay and `r_torque_rate > 0`); then Q's
+    /// `u_prev` block is `r_torque·I₆`.
+    pub fn weighs_rate(&self) -> bool {
+        self.transport_delay_periods > 0 && self.r_torque_rate > 0.0
     }
 }
 
@@ -187,6 +196,8 @@ pub fn design_from_linear(linear: LinearModel, weights: &Weights) -> Result<Desi
     let (phi, gamma, h) = (&discrete.phi, &discrete.gamma, weights.period_s);
     let lqi = if weights.transport_delay_periods == 0 {
         tau_control::design_lqi(phi, gamma, &c_q, h, &weights.q(), &weights.r())?
+    } else if weights.weighs_rate() {
+        tau_control::design_lqi_delayed_rate(phi, gamma, &c_q, h, &weights.q(), &weights.r(), &DareOptions::default())?
     } else {
         tau_control::design_lqi_delayed(phi, gamma, &c_q, h, &weights.q(), &weights.r(), &DareOptions::default())?
     };
