@@ -11,8 +11,9 @@
 use nalgebra::{Complex, DMatrix};
 
 /// QR sweeps allowed per eigenvalue before giving up (LAPACK allows 30 per eigenvalue; exceptional
-/// shifts are applied every 10 sweeps without deflation).
-const SWEEPS_PER_EIGENVALUE: usize = 60;
+/// shifts are applied every 10 sweeps without deflation). 60 was not enough for the delay-aware designs at a
+/// 2 ms period (six eigenvalues clustered at 1 from the held torques on top of the integrators); 300 is.
+const SWEEPS_PER_EIGENVALUE: usize = 300;
 
 /// Bound on balancing sweeps (it converges in a handful).
 const BALANCE_SWEEPS: usize = 100;

@@ -107,12 +107,16 @@ mod tests {
             observer_measurement_noise_rad: tau_config::OBSERVER_MEASUREMENT_NOISE_RAD_DEFAULT,
         };
         let filter = crate::VELOCITY_FILTER_HZ_DEFAULT;
-        assert_eq!(tau_design::Weights::of(&setup.config), thesis, "config/tau.toml has the thesis's weights");
+        // And the configuration's own (tuned) weights, with the torque-rate term.
+        let configured = tau_design::Weights::of(&setup.config);
+        assert!(configured.weighs_rate() && configured.transport_delay_periods == 1, "{configured:?}");
         let unaware = thesis.with_delay(0);
         assert!(radius(&setup, &unaware, filter, false) < 1.0);
         let delayed = radius(&setup, &unaware, filter, true);
         assert!(delayed > 1.1, "{delayed}");
         let aware = radius(&setup, &thesis, filter, true);
         assert!(aware < 1.0, "{aware}");
+        let tuned = radius(&setup, &configured, filter, true);
+        assert!(tuned < 1.0, "{tuned}");
     }
 }

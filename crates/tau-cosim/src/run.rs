@@ -223,10 +223,7 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
     let period_s = scenario.period_s(setup.gains.law.period_s);
     let gains = match gains {
         Some(g) => g.clone(),
-        None => setup.gains_for(
-            period_s,
-            &scenario.simulation.weight_overrides(),
-        )?,
+        None => setup.gains_for(period_s, &scenario.simulation.weight_overrides())?,
     };
     let sim = &scenario.simulation;
     // Keep the integration step at 10 kHz or finer whatever the period.
@@ -273,16 +270,9 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
             Brain::SpringDamper(Box::new(c))
         }
         Controller::Position => {
-            let cycle = Cycle::build(
-                setup.model.clone(),
-                &walls,
-                contact,
-                &gains,
-                sim.estimator_kind(),
-                &q0,
-                &start_tcp,
-            )
-            .map_err(|e| bad(e.to_string()))?;
+            let cycle =
+                Cycle::build(setup.model.clone(), &walls, contact, &gains, sim.estimator_kind(), &q0, &start_tcp)
+                    .map_err(|e| bad(e.to_string()))?;
             match scenario.servo {
                 None => Brain::Position(Box::new(cycle)),
                 Some(s) => {

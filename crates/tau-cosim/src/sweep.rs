@@ -41,7 +41,7 @@ impl Default for SweepSettings {
     fn default() -> Self {
         SweepSettings {
             periods_s: vec![0.25e-3, 0.5e-3, 1e-3, 2e-3],
-            q_angles: vec![1e4, 1e5, 1e6, 1e7, 1e8],
+            q_angles: vec![1e5, 1e6, 1e7, 3e7, 1e8],
             stiffnesses_n_per_m: vec![1e3, 3e3, 1e4, 3e4, 1e5, 3e5, 1e6],
             damping_n_s_per_m: 5.0,
         }
@@ -71,6 +71,8 @@ pub struct SweepPoint {
     pub penetration_peak_m: Option<f64>,
     /// Peak-to-peak penetration over the final window (m).
     pub penetration_ripple_m: Option<f64>,
+    /// Why no gains exist for this point (the redesign failed); the point then did not run.
+    pub design_error: Option<String>,
 }
 
 fn number(m: &Metrics, key: &str) -> Option<f64> {
@@ -116,7 +118,25 @@ pub fn sweep(setup: &Setup, base: &Scenario, settings: &SweepSettings) -> Result
     for &period_s in &settings.periods_s {
         for &q_angle in &settings.q_angles {
             let overrides = WeightOverrides { q_angle: Some(q_angle), ..base.simulation.weight_overrides() };
-            let gains = setup.gains_for(period_s, &overrides)?;
+            let gains = match setup.gains_for(period_s, &overrides) {
+                Ok(g) => g,
+                Err(e) => {
+                    points.push(SweepPoint {
+                        method: "position",
+                        period_s,
+                        q_angle: Some(q_angle),
+                        commanded_stiffness_n_per_m: None,
+                        stable: false,
+                        oscillation: None,
+                        stiffness_static_n_per_m: None,
+                        stiffness_dynamic_n_per_m: None,
+                        penetration_peak_m: None,
+                        penetration_ripple_m: None,
+                        design_error: Some(e.to_string()),
+                    });
+                    continue;
+                }
+            };
             let mut sc = base.clone();
             sc.controller = Controller::Position;
             sc.simulation.period_s = Some(period_s);
@@ -132,6 +152,7 @@ pub fn sweep(setup: &Setup, base: &Scenario, settings: &SweepSettings) -> Result
                 stiffness_dynamic_n_per_m: number(&m, "stiffness_dynamic_n_per_m"),
                 penetration_peak_m: number(&m, "penetration_peak_m"),
                 penetration_ripple_m: ripple,
+                design_error: None,
             });
         }
         for &k in &settings.stiffnesses_n_per_m {
@@ -152,6 +173,7 @@ pub fn sweep(setup: &Setup, base: &Scenario, settings: &SweepSettings) -> Result
                 stiffness_dynamic_n_per_m: number(&m, "stiffness_dynamic_n_per_m"),
                 penetration_peak_m: number(&m, "penetration_peak_m"),
                 penetration_ripple_m: ripple,
+                design_error: None,
             });
         }
     }
@@ -203,7 +225,13 @@ pub fn table(points: &[SweepPoint]) -> String {
             p.method,
             p.period_s * 1e3,
             opt(knob),
-            if p.stable { "yes" } else { "no" },
+            if p.stable {
+                "yes"
+            } else if p.design_error.is_some() {
+                "no design"
+            } else {
+                "no"
+            },
             p.oscillation.map_or("—", |o| if o { "yes" } else { "no" }),
             opt(p.stiffness_static_n_per_m),
             opt(p.stiffness_dynamic_n_per_m),
