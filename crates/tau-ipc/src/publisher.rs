@@ -1,0 +1,284 @@
+//! The daemon's state publisher: a non-real-time thread that drains a [`StateSource`] (in the daemon, the
+//! loop's SPSC ring of cycle records) and publishes every state on `<instance>/state`, a [`Stats`] summary on
+//! `<instance>/stats` every `stats_period`, and fault transitions on the `<instance>/faults` event service.
+//! It creates the services (clients only open them).
+//!
+//! The real-time thread never touches iceoryx2: a loan allocates, and a new subscriber makes the next `send`
+//! open connections. Here both only cost this thread time; if it falls behind, the loop's ring fills and the
+//! loop drops and counts records (carried in [`State::ring_dropped`] and [`Stats::ring_dropped`]); the loop
+//! never waits.
+//!
+//! Not here: turning cycle records into states (`tau-bridge`), reading (`client.rs`).
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+
+use crate::services::{
+    FAULT_CLEARED_EVENT, FAULT_EVENT_ID_MAX, HISTORY, IpcError, NODES_MAX, STATE_BUFFER_MAX, STATE_SUBSCRIBERS_MAX,
+    ServiceNames, node,
+};
+use crate::state::{MODE_FAULT, PHASES, PhaseSummary, STATE_VERSION, STATS_VERSION, State, Stats};
+
+/// Where the publisher gets its states.
+pub trait StateSource: Send + 'static {
+    /// The next state, if one is waiting. Never blocks.
+    fn pop(&mut self) -> Option<State>;
+    /// Records the producer dropped (queue full) since start.
+    fn dropped(&self) -> u64;
+    /// Per-phase timing of the states popped since the previous call; starts a new window.
+    fn take_phase_summaries(&mut self) -> [PhaseSummary; PHASES];
+}
+
+/// How the publisher runs.
+#[derive(Clone, Debug)]
+pub struct PublisherSettings {
+    /// Service names.
+    pub names: ServiceNames,
+    /// iceoryx2 node name.
+    pub node_name: String,
+    /// Sleep between drains (1 ms keeps up with a 1 kHz loop in batches of one or two).
+    pub poll: Duration,
+    /// Statistics period.
+    pub stats_period: Duration,
+}
+
+impl PublisherSettings {
+    /// Defaults for `names`: node `taud-publisher`, poll 1 ms, statistics every second.
+    pub fn new(names: ServiceNames) -> PublisherSettings {
+        PublisherSettings {
+            node_name: format!("{}-publisher", names.instance()),
+            names,
+            poll: Duration::from_millis(1),
+            stats_period: Duration::from_secs(1),
+        }
+    }
+}
+
+#[derive(Debug, Default)]
+struct Counters {
+    published: AtomicU64,
+    publish_failed: AtomicU64,
+    faults: AtomicU64,
+    stats: AtomicU64,
+}
+
+/// What the publisher did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PublisherReport {
+    /// States published.
+    pub published: u64,
+    /// States lost on the way out (loan or send failed).
+    pub publish_failed: u64,
+    /// Records the source dropped.
+    pub ring_dropped: u64,
+    /// Fault transitions announced (entering and leaving).
+    pub fault_events: u64,
+    /// Statistics samples published.
+    pub stats_published: u64,
+}
+
+/// The running publisher. Dropping it stops the thread (after a final drain).
+pub struct PublisherHandle {
+    stop: Arc<AtomicBool>,
+    counters: Arc<Counters>,
+    thread: Option<JoinHandle<Result<u64, IpcError>>>,
+}
+
+impl PublisherHandle {
+    /// States published so far.
+    pub fn published(&self) -> u64 {
+        self.counters.published.load(Ordering::Relaxed)
+    }
+
+    /// Stops the thread after a final drain and reports.
+    ///
+    /// # Errors
+    /// An iceoryx2 failure that ended the thread early.
+    pub fn stop(mut self) -> Result<PublisherReport, IpcError> {
+        self.finish()
+    }
+
+    fn finish(&mut self) -> Result<PublisherReport, IpcError> {
+        self.stop.store(true, Ordering::Release);
+        let ring_dropped = match self.thread.take() {
+            Some(t) => t.join().map_err(|_| IpcError::ice("publisher thread", "panicked"))??,
+            None => 0,
+        };
+        let c = &self.counters;
+        Ok(PublisherReport {
+            published: c.published.load(Ordering::Relaxed),
+            publish_failed: c.publish_failed.load(Ordering::Relaxed),
+            ring_dropped,
+            fault_events: c.faults.load(Ordering::Relaxed),
+            stats_published: c.stats.load(Ordering::Relaxed),
+        })
+    }
+}
+
+impl Drop for PublisherHandle {
+    fn drop(&mut self) {
+        if self.thread.is_some() {
+            let _ = self.finish();
+        }
+    }
+}
+
+/// Starts the publisher thread; returns once the services exist (so a client started afterwards finds them).
+///
+/// # Errors
+/// [`IpcError`] if the node or a service cannot be created (e.g. an incompatible service of the same name).
+pub fn spawn<S: StateSource>(source: S, settings: PublisherSettings) -> Result<PublisherHandle, IpcError> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let counters = Arc::new(Counters::default());
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let thread = {
+        let (stop, counters) = (Arc::clone(&stop), Arc::clone(&counters));
+        std::thread::Builder::new()
+            .name("taud-ipc-pub".into())
+            .spawn(move || run(source, &settings, &stop, &counters, &ready_tx))
+            .map_err(|e| IpcError::ice("spawning the publisher thread", e))?
+    };
+    match ready_rx.recv() {
+        Ok(()) => Ok(PublisherHandle { stop, counters, thread: Some(thread) }),
+        // The thread ended before it was ready: its result says why.
+        Err(_) => match thread.join() {
+            Ok(Err(e)) => Err(e),
+            _ => Err(IpcError::ice("publisher thread", "ended before its services existed")),
+        },
+    }
+}
+
+fn run<S: StateSource>(
+    mut source: S,
+    settings: &PublisherSettings,
+    stop: &AtomicBool,
+    counters: &Counters,
+    ready: &std::sync::mpsc::Sender<()>,
+) -> Result<u64, IpcError> {
+    let names = &settings.names;
+    let node = node(&settings.node_name)?;
+    let state_svc = node
+        .service_builder(&names.state())
+        .publish_subscribe::<State>()
+        .history_size(HISTORY)
+        .subscriber_max_buffer_size(STATE_BUFFER_MAX)
+        .subscriber_max_borrowed_samples(4)
+        .max_subscribers(STATE_SUBSCRIBERS_MAX)
+        .max_publishers(2)
+        .max_nodes(NODES_MAX)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| IpcError::ice(format!("creating {}", names.state()), e))?;
+    let stats_svc = node
+        .service_builder(&names.stats())
+        .publish_subscribe::<Stats>()
+        .history_size(HISTORY)
+        .subscriber_max_buffer_size(16)
+        .subscriber_max_borrowed_samples(4)
+        .max_subscribers(STATE_SUBSCRIBERS_MAX)
+        .max_publishers(2)
+        .max_nodes(NODES_MAX)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| IpcError::ice(format!("creating {}", names.stats()), e))?;
+    let fault_svc = node
+        .service_builder(&names.faults())
+        .event()
+        .max_notifiers(2)
+        .max_listeners(STATE_SUBSCRIBERS_MAX)
+        .max_nodes(NODES_MAX)
+        .event_id_max_value(FAULT_EVENT_ID_MAX)
+        .open_or_create()
+        .map_err(|e| IpcError::ice(format!("creating {}", names.faults()), e))?;
+    let state_pub = state_svc
+        .publisher_builder()
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .create()
+        .map_err(|e| IpcError::ice("creating the state publisher", e))?;
+    let stats_pub = stats_svc
+        .publisher_builder()
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .create()
+        .map_err(|e| IpcError::ice("creating the statistics publisher", e))?;
+    let notifier =
+        fault_svc.notifier_builder().create().map_err(|e| IpcError::ice("creating the fault notifier", e))?;
+    let _ = ready.send(());
+
+    let mut last_mode: Option<u8> = None;
+    let mut window_start = Instant::now();
+    let mut window_first_cycle: Option<u64> = None;
+    let mut last_state = State::default();
+    let (mut published, mut failed) = (0u64, 0u64);
+    loop {
+        let stopping = stop.load(Ordering::Acquire);
+        let mut drained = 0usize;
+        while let Some(mut state) = source.pop() {
+            drained += 1;
+            state.version = STATE_VERSION;
+            state.ring_dropped = source.dropped();
+            match state_pub.send_copy(state) {
+                Ok(_) => published += 1,
+                Err(e) => {
+                    failed += 1;
+                    if failed.is_power_of_two() {
+                        tracing::warn!("state not published ({failed} so far): {e:?}");
+                    }
+                }
+            }
+            let was_fault = last_mode == Some(MODE_FAULT);
+            let is_fault = state.mode == MODE_FAULT;
+            let event = match (was_fault, is_fault) {
+                (false, true) => Some(usize::from(state.fault_cause)),
+                (true, false) => Some(FAULT_CLEARED_EVENT),
+                _ => None,
+            };
+            if let Some(id) = event {
+                match notifier.notify_with_custom_event_id(EventId::new(id)) {
+                    Ok(_) => {
+                        counters.faults.fetch_add(1, Ordering::Relaxed);
+                    }
+                    Err(e) => tracing::warn!("fault event {id} not announced: {e:?}"),
+                }
+            }
+            last_mode = Some(state.mode);
+            window_first_cycle.get_or_insert(state.cycle);
+            last_state = state;
+        }
+        counters.published.store(published, Ordering::Relaxed);
+        counters.publish_failed.store(failed, Ordering::Relaxed);
+        if drained == 0 {
+            // Connects late subscribers and hands them the history even while the loop is not publishing.
+            let _ = state_pub.update_connections();
+        }
+        let elapsed = window_start.elapsed();
+        if elapsed >= settings.stats_period || stopping {
+            let cycles = window_first_cycle.map_or(0, |first| last_state.cycle.saturating_sub(first) + 1);
+            let stats = Stats {
+                version: STATS_VERSION,
+                cycle: last_state.cycle,
+                published,
+                ring_dropped: source.dropped(),
+                publish_failed: failed,
+                overruns: u64::from(last_state.overruns),
+                window_s: elapsed.as_secs_f64(),
+                rate_hz: cycles as f64 / elapsed.as_secs_f64().max(1e-9),
+                phases: source.take_phase_summaries(),
+                ..Stats::default()
+            };
+            if stats_pub.send_copy(stats).is_ok() {
+                counters.stats.fetch_add(1, Ordering::Relaxed);
+            }
+            window_start = Instant::now();
+            window_first_cycle = None;
+        }
+        if stopping && drained == 0 {
+            return Ok(source.dropped());
+        }
+        std::thread::sleep(settings.poll);
+    }
+}

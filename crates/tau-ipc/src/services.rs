@@ -1,0 +1,134 @@
+//! Service names and quality of service: one place that says what the daemon creates and what clients open.
+//! Every name lives under an instance prefix (`taud` by default; tests use their own), so several daemons — or
+//! parallel tests — do not meet.
+//!
+//! | service | pattern | payload |
+//! |---|---|---|
+//! | `<instance>/state` | publish-subscribe, history 1 | [`crate::State`] every cycle |
+//! | `<instance>/stats` | publish-subscribe, history 1 | [`crate::Stats`] every `stats_period` |
+//! | `<instance>/faults` | event | id = fault cause code on entering a fault, [`FAULT_CLEARED_EVENT`] on leaving |
+//! | `<instance>/commands` | request-response | [`crate::CommandRequest`] → [`crate::CommandResponse`] |
+//!
+//! Not here: threads (`publisher.rs`, `server.rs`), reading (`client.rs`).
+
+use iceoryx2::prelude::*;
+
+/// The default instance name (the daemon's).
+pub const DEFAULT_INSTANCE: &str = "taud";
+/// Event id announced on `<instance>/faults` when the loop leaves a fault.
+pub const FAULT_CLEARED_EVENT: usize = 64;
+/// Largest event id used on `<instance>/faults`.
+pub const FAULT_EVENT_ID_MAX: usize = 64;
+/// Most subscribers of the state service (each costs shared memory and one connection).
+pub const STATE_SUBSCRIBERS_MAX: usize = 16;
+/// Largest per-subscriber queue on the state service (samples; 256 ms at 1 kHz).
+pub const STATE_BUFFER_MAX: usize = 256;
+/// Samples a late subscriber gets at once (the present state).
+pub const HISTORY: usize = 1;
+/// Most command clients at once.
+pub const COMMAND_CLIENTS_MAX: usize = 8;
+/// Most nodes that may open one service.
+pub const NODES_MAX: usize = 32;
+
+/// Why a service could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    /// The instance gives an invalid service name.
+    #[error("instance {instance:?}: not a valid iceoryx2 service name ({reason})")]
+    Name {
+        /// The instance.
+        instance: String,
+        /// iceoryx2's word.
+        reason: String,
+    },
+    /// iceoryx2 refused.
+    #[error("{what}: {reason}")]
+    Iceoryx {
+        /// What we tried.
+        what: String,
+        /// iceoryx2's word.
+        reason: String,
+    },
+}
+
+impl IpcError {
+    /// An iceoryx2 failure while doing `what`.
+    pub fn ice(what: impl Into<String>, reason: impl std::fmt::Debug) -> IpcError {
+        IpcError::Iceoryx { what: what.into(), reason: format!("{reason:?}") }
+    }
+}
+
+/// The service names of one instance.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ServiceNames {
+    instance: String,
+}
+
+impl ServiceNames {
+    /// The names under `instance` (e.g. `taud`).
+    ///
+    /// # Errors
+    /// [`IpcError::Name`] if iceoryx2 does not accept the resulting names.
+    pub fn new(instance: &str) -> Result<ServiceNames, IpcError> {
+        let names = ServiceNames { instance: instance.to_string() };
+        for n in ["state", "stats", "faults", "commands"] {
+            ServiceName::new(&names.full(n))
+                .map_err(|e| IpcError::Name { instance: instance.to_string(), reason: format!("{e:?}") })?;
+        }
+        Ok(names)
+    }
+
+    /// The instance.
+    pub fn instance(&self) -> &str {
+        &self.instance
+    }
+
+    fn full(&self, leaf: &str) -> String {
+        format!("{}/{leaf}", self.instance)
+    }
+
+    fn name(&self, leaf: &str) -> ServiceName {
+        // Checked in `new`.
+        ServiceName::new(&self.full(leaf)).unwrap_or_else(|_| unreachable!("checked in ServiceNames::new"))
+    }
+
+    /// `<instance>/state`.
+    pub fn state(&self) -> ServiceName {
+        self.name("state")
+    }
+
+    /// `<instance>/stats`.
+    pub fn stats(&self) -> ServiceName {
+        self.name("stats")
+    }
+
+    /// `<instance>/faults`.
+    pub fn faults(&self) -> ServiceName {
+        self.name("faults")
+    }
+
+    /// `<instance>/commands`.
+    pub fn commands(&self) -> ServiceName {
+        self.name("commands")
+    }
+}
+
+impl Default for ServiceNames {
+    fn default() -> Self {
+        ServiceNames { instance: DEFAULT_INSTANCE.to_string() }
+    }
+}
+
+/// A node with the project's settings: iceoryx2's own signal handling off (the daemon has one shutdown
+/// mechanism), dead nodes' resources removed on creation (iceoryx2's default, relied on).
+///
+/// # Errors
+/// [`IpcError::Iceoryx`].
+pub fn node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
+    let node_name = NodeName::new(name).map_err(|e| IpcError::ice(format!("node name {name:?}"), e))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| IpcError::ice(format!("creating node {name:?}"), e))
+}
