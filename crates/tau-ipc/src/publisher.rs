@@ -276,7 +276,8 @@ fn run<S: StateSource>(
             window_start = Instant::now();
             window_first_cycle = None;
         }
-        if stopping && drained == 0 {
+        if stopping {
+            // One final drain after the request (a source that never runs dry must not keep us here).
             return Ok(source.dropped());
         }
         std::thread::sleep(settings.poll);

@@ -132,3 +132,22 @@ pub fn node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
         .create::<ipc::Service>()
         .map_err(|e| IpcError::ice(format!("creating node {name:?}"), e))
 }
+
+/// Nodes on this machine's iceoryx2 root: (alive, dead). Dead ones are processes that ended without cleaning
+/// up (e.g. SIGKILL); the next node creation removes their resources.
+///
+/// # Errors
+/// [`IpcError::Iceoryx`] if the node list cannot be read.
+pub fn node_census() -> Result<(usize, usize), IpcError> {
+    let (mut alive, mut dead) = (0, 0);
+    Node::<ipc::Service>::list(Config::global_config(), |state| {
+        match state {
+            NodeState::Alive(_) => alive += 1,
+            NodeState::Dead(_) => dead += 1,
+            _ => {}
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| IpcError::ice("listing nodes", e))?;
+    Ok((alive, dead))
+}
