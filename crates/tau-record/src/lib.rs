@@ -1,0 +1,445 @@
+//! The recording file behind `taud --record FILE` and `tau replay FILE`: every cycle's inputs (the encoder
+//! sample and how the read went, the loop's requests, the commands applied at the cycle boundary, the timing
+//! the cycle saw) and outputs (mode, fault, requested and applied torques), one fixed-size little-endian
+//! [`Frame`] per cycle after a [`Header`], each frame with its own checksum. Written from the non-real-time
+//! side (a tap on the record ring), so recording never disturbs the loop; replay feeds the inputs through the
+//! same cycle code and compares the torques bit for bit ([`first_difference`]).
+//!
+//! Layout (all little-endian): header 64 bytes — magic `TAUREC\0\0`, format version u32, frame size u32,
+//! period_ns u64, config_hash u64, 32 reserved zero bytes. Frame [`FRAME_BYTES`] bytes — see [`Frame::encode`].
+//!
+//! Not here: the daemon's recorder thread and the replay command (`taud`, `tau`), iceoryx2.
+
+use std::io::{Read, Write};
+
+use tau_loop::CycleRecord;
+
+/// File magic.
+pub const MAGIC: [u8; 8] = *b"TAUREC\0\0";
+/// Format version written and read.
+pub const FORMAT_VERSION: u32 = 1;
+/// Header size in bytes.
+pub const HEADER_BYTES: usize = 64;
+/// Frame size in bytes.
+pub const FRAME_BYTES: usize = 464;
+/// Most commands recorded per cycle (the loop takes at most this many per cycle).
+pub const COMMANDS_PER_FRAME: usize = 4;
+const JOINTS: usize = 6;
+
+/// What the file is a recording of.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Header {
+    /// Loop period (ns).
+    pub period_ns: u64,
+    /// Hash of the configuration the daemon ran with (replay refuses another configuration).
+    pub config_hash: u64,
+}
+
+/// How the cycle's `Device::read` went.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum ReadOutcome {
+    /// A new sample.
+    #[default]
+    Fresh,
+    /// No new sample.
+    Stale,
+    /// The read failed with this `DeviceError` code.
+    Error(u8),
+}
+
+/// A command applied at this cycle's boundary, as plain numbers (kind codes as in `tau-ipc`'s requests).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct RecordedCommand {
+    /// Request kind code.
+    pub kind: u32,
+    /// Wall index.
+    pub index: u32,
+    /// Wall point (m).
+    pub point_m: [f64; 3],
+    /// Wall normal (unit).
+    pub normal: [f64; 3],
+    /// Stiffness scale.
+    pub value: f64,
+}
+
+/// One cycle: inputs and outputs.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Frame {
+    /// Cycle counter.
+    pub cycle: u64,
+    /// The cycle's deadline (ns).
+    pub deadline_ns: u64,
+    /// The sample's device time stamp (ns).
+    pub sample_t_ns: u64,
+    /// The sample's rolling counter.
+    pub encoder_counter: u32,
+    /// How the read went.
+    pub read: ReadOutcome,
+    /// The loop's own requests taken this cycle: bit 0 arm, 1 clear, 2 shutdown, 3 force.
+    pub loop_commands: u8,
+    /// The previous cycle overran.
+    pub overran: bool,
+    /// Overruns since start.
+    pub overruns: u64,
+    /// Wake-up latency (ns).
+    pub wakeup_ns: u64,
+    /// The sample's joint angles (rad).
+    pub q_rad: [f64; JOINTS],
+    /// Commands applied at this cycle's boundary (`commands[..n_commands]`).
+    pub commands: [RecordedCommand; COMMANDS_PER_FRAME],
+    /// How many of `commands` are used.
+    pub n_commands: u8,
+    /// Mode code at the end of the cycle.
+    pub mode: u8,
+    /// Fault cause code.
+    pub fault: u8,
+    /// Fault detail.
+    pub fault_detail: u8,
+    /// Torques written (N·m).
+    pub torque_nm: [f64; JOINTS],
+    /// Torques the cycle function asked for (N·m).
+    pub torque_request_nm: [f64; JOINTS],
+}
+
+/// Why a recording could not be read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// I/O.
+    #[error("recording: {0}")]
+    Io(#[from] std::io::Error),
+    /// Not a recording.
+    #[error("recording: not a taud recording (magic {found:?}, expected {MAGIC:?})")]
+    Magic {
+        /// The first 8 bytes.
+        found: [u8; 8],
+    },
+    /// Another format version.
+    #[error("recording: format version {found} is not supported (allowed: {FORMAT_VERSION})")]
+    Version {
+        /// What the file says.
+        found: u32,
+    },
+    /// Another frame size.
+    #[error("recording: frame size {found} bytes (allowed: {FRAME_BYTES})")]
+    FrameSize {
+        /// What the file says.
+        found: u32,
+    },
+    /// The file ends inside a frame.
+    #[error("recording: frame {index} is cut off after {bytes} of {FRAME_BYTES} bytes (byte offset {offset})")]
+    Truncated {
+        /// Frame index (0-based).
+        index: u64,
+        /// Bytes present.
+        bytes: usize,
+        /// Byte offset of the frame in the file.
+        offset: u64,
+    },
+    /// A frame's checksum does not match.
+    #[error("recording: frame {index} (byte offset {offset}) is corrupt: checksum mismatch")]
+    Checksum {
+        /// Frame index (0-based).
+        index: u64,
+        /// Byte offset of the frame in the file.
+        offset: u64,
+    },
+    /// More commands in one cycle than a frame holds.
+    #[error("recording: n_commands {found} (allowed: 0 ..= {COMMANDS_PER_FRAME})")]
+    Commands {
+        /// What the frame says.
+        found: u8,
+    },
+}
+
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
+}
+
+struct Put<'a> {
+    buf: &'a mut [u8],
+    at: usize,
+}
+
+impl Put<'_> {
+    fn bytes(&mut self, b: &[u8]) {
+        self.buf[self.at..self.at + b.len()].copy_from_slice(b);
+        self.at += b.len();
+    }
+    fn u64(&mut self, v: u64) {
+        self.bytes(&v.to_le_bytes());
+    }
+    fn u32(&mut self, v: u32) {
+        self.bytes(&v.to_le_bytes());
+    }
+    fn u8(&mut self, v: u8) {
+        self.bytes(&[v]);
+    }
+    fn f64s(&mut self, v: &[f64]) {
+        for x in v {
+            self.u64(x.to_bits());
+        }
+    }
+}
+
+struct Get<'a> {
+    buf: &'a [u8],
+    at: usize,
+}
+
+impl Get<'_> {
+    fn take<const N: usize>(&mut self) -> [u8; N] {
+        let mut out = [0; N];
+        out.copy_from_slice(&self.buf[self.at..self.at + N]);
+        self.at += N;
+        out
+    }
+    fn u64(&mut self) -> u64 {
+        u64::from_le_bytes(self.take())
+    }
+    fn u32(&mut self) -> u32 {
+        u32::from_le_bytes(self.take())
+    }
+    fn u8(&mut self) -> u8 {
+        self.take::<1>()[0]
+    }
+    fn f64s<const N: usize>(&mut self) -> [f64; N] {
+        std::array::from_fn(|_| f64::from_bits(self.u64()))
+    }
+}
+
+impl Frame {
+    /// The inputs and outputs a [`CycleRecord`] carries. Not in the record (the daemon fills them when it
+    /// records): `sample_t_ns`, a read *error*'s code (a fault with cause 9 tells it), `loop_commands`, and
+    /// `commands`.
+    pub fn from_record(r: &CycleRecord) -> Frame {
+        Frame {
+            cycle: r.cycle,
+            deadline_ns: r.t_ns,
+            encoder_counter: r.encoder_counter,
+            read: if r.fresh { ReadOutcome::Fresh } else { ReadOutcome::Stale },
+            overran: r.overran,
+            overruns: u64::from(r.overruns),
+            wakeup_ns: u64::from(r.phase_ns[tau_loop::Phase::Wakeup.index()]),
+            q_rad: r.q_rad,
+            mode: r.mode,
+            fault: r.fault,
+            fault_detail: r.fault_detail,
+            torque_nm: r.torque_nm,
+            torque_request_nm: r.torque_request_nm,
+            ..Frame::default()
+        }
+    }
+
+    /// The frame's bytes: cycle u64 @0, deadline_ns u64 @8, sample_t_ns u64 @16, encoder_counter u32 @24,
+    /// read u8 @28 (0 fresh, 1 stale, 2 error), read error code u8 @29, loop_commands u8 @30, overran u8 @31,
+    /// overruns u64 @32, wakeup_ns u64 @40, q_rad 6×f64 @48, n_commands u8 @96, mode u8 @97, fault u8 @98,
+    /// fault_detail u8 @99, 4 zero bytes, 4 commands × 64 bytes @104 (kind u32, index u32, point_m 3×f64,
+    /// normal 3×f64, value f64), torque_nm 6×f64 @360, torque_request_nm 6×f64 @408, FNV-1a 64 of bytes
+    /// 0..456 @456. Floats are stored as their bits, so NaN payloads and −0 survive.
+    pub fn encode(&self) -> [u8; FRAME_BYTES] {
+        let mut buf = [0u8; FRAME_BYTES];
+        let mut p = Put { buf: &mut buf, at: 0 };
+        p.u64(self.cycle);
+        p.u64(self.deadline_ns);
+        p.u64(self.sample_t_ns);
+        p.u32(self.encoder_counter);
+        let (read, code) = match self.read {
+            ReadOutcome::Fresh => (0, 0),
+            ReadOutcome::Stale => (1, 0),
+            ReadOutcome::Error(c) => (2, c),
+        };
+        p.u8(read);
+        p.u8(code);
+        p.u8(self.loop_commands);
+        p.u8(u8::from(self.overran));
+        p.u64(self.overruns);
+        p.u64(self.wakeup_ns);
+        p.f64s(&self.q_rad);
+        p.u8(self.n_commands);
+        p.u8(self.mode);
+        p.u8(self.fault);
+        p.u8(self.fault_detail);
+        p.bytes(&[0; 4]);
+        for c in &self.commands {
+            p.u32(c.kind);
+            p.u32(c.index);
+            p.f64s(&c.point_m);
+            p.f64s(&c.normal);
+            p.f64s(&[c.value]);
+        }
+        p.f64s(&self.torque_nm);
+        p.f64s(&self.torque_request_nm);
+        debug_assert_eq!(p.at, FRAME_BYTES - 8);
+        let sum = fnv1a(&buf[..FRAME_BYTES - 8]);
+        buf[FRAME_BYTES - 8..].copy_from_slice(&sum.to_le_bytes());
+        buf
+    }
+
+    /// Decodes a frame; `index` and `offset` only name it in errors.
+    ///
+    /// # Errors
+    /// [`RecordError::Checksum`], [`RecordError::Commands`].
+    pub fn decode(buf: &[u8; FRAME_BYTES], index: u64, offset: u64) -> Result<Frame, RecordError> {
+        let sum = u64::from_le_bytes(buf[FRAME_BYTES - 8..].try_into().unwrap_or_default());
+        if sum != fnv1a(&buf[..FRAME_BYTES - 8]) {
+            return Err(RecordError::Checksum { index, offset });
+        }
+        let mut g = Get { buf, at: 0 };
+        let mut f = Frame {
+            cycle: g.u64(),
+            deadline_ns: g.u64(),
+            sample_t_ns: g.u64(),
+            encoder_counter: g.u32(),
+            ..Frame::default()
+        };
+        let (read, code) = (g.u8(), g.u8());
+        f.read = match read {
+            0 => ReadOutcome::Fresh,
+            1 => ReadOutcome::Stale,
+            _ => ReadOutcome::Error(code),
+        };
+        f.loop_commands = g.u8();
+        f.overran = g.u8() != 0;
+        f.overruns = g.u64();
+        f.wakeup_ns = g.u64();
+        f.q_rad = g.f64s();
+        f.n_commands = g.u8();
+        if usize::from(f.n_commands) > COMMANDS_PER_FRAME {
+            return Err(RecordError::Commands { found: f.n_commands });
+        }
+        f.mode = g.u8();
+        f.fault = g.u8();
+        f.fault_detail = g.u8();
+        let _ = g.take::<4>();
+        for c in &mut f.commands {
+            *c = RecordedCommand {
+                kind: g.u32(),
+                index: g.u32(),
+                point_m: g.f64s(),
+                normal: g.f64s(),
+                value: g.f64s::<1>()[0],
+            };
+        }
+        f.torque_nm = g.f64s();
+        f.torque_request_nm = g.f64s();
+        Ok(f)
+    }
+}
+
+/// Writes a recording.
+pub struct RecordWriter<W: Write> {
+    out: W,
+    frames: u64,
+}
+
+impl<W: Write> RecordWriter<W> {
+    /// Writes the header.
+    ///
+    /// # Errors
+    /// I/O.
+    pub fn new(mut out: W, header: Header) -> Result<RecordWriter<W>, RecordError> {
+        let mut buf = [0u8; HEADER_BYTES];
+        let mut p = Put { buf: &mut buf, at: 0 };
+        p.bytes(&MAGIC);
+        p.u32(FORMAT_VERSION);
+        p.u32(FRAME_BYTES as u32);
+        p.u64(header.period_ns);
+        p.u64(header.config_hash);
+        out.write_all(&buf)?;
+        Ok(RecordWriter { out, frames: 0 })
+    }
+
+    /// Appends one frame.
+    ///
+    /// # Errors
+    /// I/O.
+    pub fn write(&mut self, frame: &Frame) -> Result<(), RecordError> {
+        self.out.write_all(&frame.encode())?;
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// Frames written.
+    pub fn frames(&self) -> u64 {
+        self.frames
+    }
+
+    /// Flushes and returns the writer.
+    ///
+    /// # Errors
+    /// I/O.
+    pub fn finish(mut self) -> Result<W, RecordError> {
+        self.out.flush()?;
+        Ok(self.out)
+    }
+}
+
+/// Reads a recording frame by frame.
+pub struct RecordReader<R: Read> {
+    input: R,
+    header: Header,
+    index: u64,
+}
+
+impl<R: Read> RecordReader<R> {
+    /// Reads and checks the header.
+    ///
+    /// # Errors
+    /// [`RecordError::Magic`], [`RecordError::Version`], [`RecordError::FrameSize`], I/O.
+    pub fn new(mut input: R) -> Result<RecordReader<R>, RecordError> {
+        let mut buf = [0u8; HEADER_BYTES];
+        input.read_exact(&mut buf)?;
+        let mut g = Get { buf: &buf, at: 0 };
+        let found: [u8; 8] = g.take();
+        if found != MAGIC {
+            return Err(RecordError::Magic { found });
+        }
+        let version = g.u32();
+        if version != FORMAT_VERSION {
+            return Err(RecordError::Version { found: version });
+        }
+        let frame = g.u32();
+        if frame as usize != FRAME_BYTES {
+            return Err(RecordError::FrameSize { found: frame });
+        }
+        let header = Header { period_ns: g.u64(), config_hash: g.u64() };
+        Ok(RecordReader { input, header, index: 0 })
+    }
+
+    /// The header.
+    pub fn header(&self) -> Header {
+        self.header
+    }
+
+    /// The next frame; `Ok(None)` at a clean end of file.
+    ///
+    /// # Errors
+    /// [`RecordError::Truncated`], [`RecordError::Checksum`], I/O.
+    pub fn next_frame(&mut self) -> Result<Option<Frame>, RecordError> {
+        let mut buf = [0u8; FRAME_BYTES];
+        let mut filled = 0;
+        while filled < FRAME_BYTES {
+            match self.input.read(&mut buf[filled..]) {
+                Ok(0) => break,
+                Ok(n) => filled += n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(e.into()),
+            }
+        }
+        let offset = HEADER_BYTES as u64 + self.index * FRAME_BYTES as u64;
+        match filled {
+            0 => Ok(None),
+            FRAME_BYTES => {
+                let f = Frame::decode(&buf, self.index, offset)?;
+                self.index += 1;
+                Ok(Some(f))
+            }
+            bytes => Err(RecordError::Truncated { index: self.index, bytes, offset }),
+        }
+    }
+}
+
+/// The first joint whose torque differs bit for bit: (joint, recorded, replayed).
+pub fn first_difference(recorded: &[f64; JOINTS], replayed: &[f64; JOINTS]) -> Option<(usize, f64, f64)> {
+    (0..JOINTS).find(|&j| recorded[j].to_bits() != replayed[j].to_bits()).map(|j| (j, recorded[j], replayed[j]))
+}
