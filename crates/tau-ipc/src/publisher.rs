@@ -15,12 +15,14 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
 use crate::services::{
     FAULT_CLEARED_EVENT, FAULT_EVENT_ID_MAX, HISTORY, IpcError, NODES_MAX, STATE_BUFFER_MAX, STATE_SUBSCRIBERS_MAX,
-    ServiceNames, node,
+    ServiceNames, node, spawn_ready,
 };
 use crate::state::{MODE_FAULT, PHASES, PhaseSummary, STATE_VERSION, STATS_VERSION, State, Stats};
 
@@ -135,22 +137,41 @@ impl Drop for PublisherHandle {
 pub fn spawn<S: StateSource>(source: S, settings: PublisherSettings) -> Result<PublisherHandle, IpcError> {
     let stop = Arc::new(AtomicBool::new(false));
     let counters = Arc::new(Counters::default());
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let thread = {
         let (stop, counters) = (Arc::clone(&stop), Arc::clone(&counters));
-        std::thread::Builder::new()
-            .name("taud-ipc-pub".into())
-            .spawn(move || run(source, &settings, &stop, &counters, &ready_tx))
-            .map_err(|e| IpcError::ice("spawning the publisher thread", e))?
+        spawn_ready("taud-ipc-pub", move |ready| run(source, &settings, &stop, &counters, ready))?
     };
-    match ready_rx.recv() {
-        Ok(()) => Ok(PublisherHandle { stop, counters, thread: Some(thread) }),
-        // The thread ended before it was ready: its result says why.
-        Err(_) => match thread.join() {
-            Ok(Err(e)) => Err(e),
-            _ => Err(IpcError::ice("publisher thread", "ended before its services existed")),
-        },
-    }
+    Ok(PublisherHandle { stop, counters, thread: Some(thread) })
+}
+
+/// A service (kept alive with its port) and its publisher.
+type ServiceAndPublisher<T> = (PubSubFactory<ipc::Service, T, ()>, Publisher<ipc::Service, T, ()>);
+
+/// A publish-subscribe service the daemon creates (history 1, safe overflow, bounded subscribers) and its
+/// publisher, which discards rather than waits when a subscriber is full.
+fn daemon_publisher<T: std::fmt::Debug + ZeroCopySend>(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+    buffer_max: usize,
+) -> Result<ServiceAndPublisher<T>, IpcError> {
+    let svc = node
+        .service_builder(name)
+        .publish_subscribe::<T>()
+        .history_size(HISTORY)
+        .subscriber_max_buffer_size(buffer_max)
+        .subscriber_max_borrowed_samples(4)
+        .max_subscribers(STATE_SUBSCRIBERS_MAX)
+        .max_publishers(2)
+        .max_nodes(NODES_MAX)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| IpcError::ice(format!("creating {name}"), e))?;
+    let publisher = svc
+        .publisher_builder()
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .create()
+        .map_err(|e| IpcError::ice(format!("creating the publisher of {name}"), e))?;
+    Ok((svc, publisher))
 }
 
 fn run<S: StateSource>(
@@ -162,30 +183,8 @@ fn run<S: StateSource>(
 ) -> Result<u64, IpcError> {
     let names = &settings.names;
     let node = node(&settings.node_name)?;
-    let state_svc = node
-        .service_builder(&names.state())
-        .publish_subscribe::<State>()
-        .history_size(HISTORY)
-        .subscriber_max_buffer_size(STATE_BUFFER_MAX)
-        .subscriber_max_borrowed_samples(4)
-        .max_subscribers(STATE_SUBSCRIBERS_MAX)
-        .max_publishers(2)
-        .max_nodes(NODES_MAX)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| IpcError::ice(format!("creating {}", names.state()), e))?;
-    let stats_svc = node
-        .service_builder(&names.stats())
-        .publish_subscribe::<Stats>()
-        .history_size(HISTORY)
-        .subscriber_max_buffer_size(16)
-        .subscriber_max_borrowed_samples(4)
-        .max_subscribers(STATE_SUBSCRIBERS_MAX)
-        .max_publishers(2)
-        .max_nodes(NODES_MAX)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| IpcError::ice(format!("creating {}", names.stats()), e))?;
+    let (_state_svc, state_pub) = daemon_publisher::<State>(&node, &names.state(), STATE_BUFFER_MAX)?;
+    let (_stats_svc, stats_pub) = daemon_publisher::<Stats>(&node, &names.stats(), 16)?;
     let fault_svc = node
         .service_builder(&names.faults())
         .event()
@@ -195,16 +194,6 @@ fn run<S: StateSource>(
         .event_id_max_value(FAULT_EVENT_ID_MAX)
         .open_or_create()
         .map_err(|e| IpcError::ice(format!("creating {}", names.faults()), e))?;
-    let state_pub = state_svc
-        .publisher_builder()
-        .backpressure_strategy(BackpressureStrategy::DiscardData)
-        .create()
-        .map_err(|e| IpcError::ice("creating the state publisher", e))?;
-    let stats_pub = stats_svc
-        .publisher_builder()
-        .backpressure_strategy(BackpressureStrategy::DiscardData)
-        .create()
-        .map_err(|e| IpcError::ice("creating the statistics publisher", e))?;
     let notifier =
         fault_svc.notifier_builder().create().map_err(|e| IpcError::ice("creating the fault notifier", e))?;
     let _ = ready.send(());

@@ -11,7 +11,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use crate::command::{Command, CommandLimits, CommandRequest, CommandResponse, Validator, status};
-use crate::services::{COMMAND_CLIENTS_MAX, IpcError, NODES_MAX, ServiceNames, node};
+use crate::services::{COMMAND_CLIENTS_MAX, IpcError, NODES_MAX, ServiceNames, node, spawn_ready};
 
 /// Where accepted commands go.
 pub trait CommandSink: Send + 'static {
@@ -136,21 +136,11 @@ pub fn handle<K: CommandSink>(
 pub fn spawn<K: CommandSink>(sink: K, settings: ServerSettings) -> Result<ServerHandle, IpcError> {
     let stop = Arc::new(AtomicBool::new(false));
     let accepted = Arc::new(AtomicU64::new(0));
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let thread = {
         let (stop, accepted) = (Arc::clone(&stop), Arc::clone(&accepted));
-        std::thread::Builder::new()
-            .name("taud-ipc-cmd".into())
-            .spawn(move || run(sink, &settings, &stop, &accepted, &ready_tx))
-            .map_err(|e| IpcError::ice("spawning the command server thread", e))?
+        spawn_ready("taud-ipc-cmd", move |ready| run(sink, &settings, &stop, &accepted, ready))?
     };
-    match ready_rx.recv() {
-        Ok(()) => Ok(ServerHandle { stop, accepted, thread: Some(thread) }),
-        Err(_) => match thread.join() {
-            Ok(Err(e)) => Err(e),
-            _ => Err(IpcError::ice("command server thread", "ended before its service existed")),
-        },
-    }
+    Ok(ServerHandle { stop, accepted, thread: Some(thread) })
 }
 
 fn run<K: CommandSink>(

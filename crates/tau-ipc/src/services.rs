@@ -151,3 +151,26 @@ pub fn node_census() -> Result<(usize, usize), IpcError> {
     .map_err(|e| IpcError::ice("listing nodes", e))?;
     Ok((alive, dead))
 }
+
+/// Starts a thread named `name` running `body`, and returns once `body` signals on its `ready` sender that
+/// its services exist — or, if it ends first, its error.
+///
+/// # Errors
+/// The thread could not be spawned, or `body` failed before it was ready.
+pub(crate) fn spawn_ready<R: Send + 'static>(
+    name: &str,
+    body: impl FnOnce(&std::sync::mpsc::Sender<()>) -> Result<R, IpcError> + Send + 'static,
+) -> Result<std::thread::JoinHandle<Result<R, IpcError>>, IpcError> {
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let thread = std::thread::Builder::new()
+        .name(name.into())
+        .spawn(move || body(&ready_tx))
+        .map_err(|e| IpcError::ice(format!("spawning thread {name}"), e))?;
+    match ready_rx.recv() {
+        Ok(()) => Ok(thread),
+        Err(_) => match thread.join() {
+            Ok(Err(e)) => Err(e),
+            _ => Err(IpcError::ice(format!("thread {name}"), "ended before its services existed")),
+        },
+    }
+}
