@@ -122,7 +122,7 @@ fn fmt3(v: &[f64], scale: f64, digits: usize) -> String {
 
 fn draw(f: &mut Frame, v: &View) {
     let [head, joints, tcp, timing, foot] = Layout::vertical([
-        Constraint::Length(4),
+        Constraint::Length(5),
         Constraint::Length(9),
         Constraint::Length(8),
         Constraint::Length(12),
@@ -181,7 +181,7 @@ fn draw(f: &mut Frame, v: &View) {
         ])
     });
     f.render_widget(
-        Table::new(rows, [3, 10, 12, 12, 10, 10].map(Constraint::Length))
+        Table::new(rows, [3, 10, 12, 12, 12, 10].map(Constraint::Length))
             .header(Row::new(["j", "q (rad)", "q̇ (rad/s)", "q_ref (rad)", "τ req (N·m)", "τ (N·m)"]).bold())
             .block(Block::bordered().title(" joints ")),
         joints,
