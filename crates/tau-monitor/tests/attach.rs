@@ -169,3 +169,31 @@ fn links_tau_ipc_only() {
     }
     assert_eq!(seen, vec!["tau-ipc".to_string()]);
 }
+
+#[test]
+fn csv_records_a_header_and_one_row_per_state() {
+    let inst = instance("csv");
+    let _daemon = daemon(&inst);
+    let path = std::env::temp_dir().join(format!("{inst}.csv"));
+    let status = Command::new(env!("CARGO_BIN_EXE_tau-monitor"))
+        .args(["--instance", &inst, "--count", "20", "--csv"])
+        .arg(&path)
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let text = std::fs::read_to_string(&path).unwrap();
+    let _ = std::fs::remove_file(&path);
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 21);
+    assert!(lines[0].starts_with("cycle,t_ns,mode,"));
+    let width = lines[0].split(',').count();
+    let cycles: Vec<u64> = lines[1..]
+        .iter()
+        .map(|l| {
+            assert_eq!(l.split(',').count(), width, "{l}");
+            l.split(',').next().unwrap().parse().unwrap()
+        })
+        .collect();
+    assert!(cycles.windows(2).all(|w| w[1] == w[0] + 1), "{cycles:?}");
+}
