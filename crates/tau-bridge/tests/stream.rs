@@ -1,5 +1,5 @@
 //! The loop's ring → `RingSource` → the state publisher → subscribers, over real iceoryx2 services in this
-//! process: a stream of records at a 1 kHz-like pace or faster arrives with consecutive counters; a late
+//! process: a stream of 10 000 records at the loop's 1 kHz pace arrives with consecutive counters; a late
 //! subscriber gets the present state at once; subscribers attach and detach while the stream goes on without
 //! the loop's side noticing; fault transitions are announced.
 
@@ -54,14 +54,16 @@ fn receive_until(reader: &mut Reader<State>, mut stop: impl FnMut(&[u64]) -> boo
 
 #[test]
 fn a_stream_of_ten_thousand_records_arrives_with_consecutive_counters() {
-    const N: u64 = 12_000;
+    const N: u64 = 10_000;
     let names = names("stream");
     let (tx, rx) = ring(4096);
     let publisher = publisher::spawn(RingSource::new(rx), PublisherSettings::new(names.clone())).unwrap();
     let mut reader = Reader::<State>::new(names.clone(), "stream-reader", 256).unwrap();
     assert!(reader.connect().unwrap(), "the daemon created the service before spawn returned");
-    // 10 records per ms: ten times the loop's rate.
-    let feeder = feed(tx, N, 10, Duration::from_millis(1));
+    // One record per ms, the loop's rate: 10 s. (The subscriber's queue, 256 samples, is the daemon's
+    // allowance for a reader descheduled by 256 ms at 1 kHz; feeding faster shrinks it and measures the
+    // test machine's scheduler instead.)
+    let feeder = feed(tx, N, 1, Duration::from_millis(1));
     let deadline = Instant::now() + Duration::from_secs(60);
     let cycles = receive_until(&mut reader, |c| c.last() == Some(&N) || Instant::now() > deadline);
     let refused = feeder.join().unwrap();
