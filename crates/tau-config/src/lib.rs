@@ -4,6 +4,7 @@
 //! Not here: defaults of the physics (they live with the models, e.g. `tau_kinematics::Geometry::g0`); the file
 //! documents every key.
 
+pub mod can;
 mod error;
 pub mod gains;
 mod lower;

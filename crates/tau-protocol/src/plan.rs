@@ -394,8 +394,9 @@ impl Plan {
                                 field,
                                 Some(i),
                                 format!(
-                                    "{axes} joints × {bits} bits leave {room} bits of 64 for the rolling counter, \
-                                     it needs {COUNTER_BITS_MIN}: use fewer joints per frame or narrower fields"
+                                    "{axes} joints × {bits} bits = {payload} bits leave no room for the \
+                                     {COUNTER_BITS_MIN}-bit rolling counter in 8 bytes: use fewer joints per frame \
+                                     or narrower fields"
                                 ),
                             ));
                         }
