@@ -63,25 +63,39 @@ impl CanBus for SocketBus {
     }
 
     fn try_recv(&mut self) -> Result<Option<Received>, RxError> {
-        match self.socket.read_frame() {
-            Ok(CanAnyFrame::Normal(f)) => {
-                Ok(Some(Received::Data(RxData::new(f.raw_id(), f.is_extended(), false, f.data()))))
-            }
-            Ok(CanAnyFrame::Fd(f)) => {
-                Ok(Some(Received::Data(RxData::new(f.raw_id(), f.is_extended(), true, f.data()))))
-            }
-            Ok(CanAnyFrame::Remote(f)) => Ok(Some(Received::Remote { id: f.raw_id() })),
-            Ok(CanAnyFrame::Error(f)) => {
-                let mut data = [0; 8];
-                let n = f.data().len().min(8);
-                data[..n].copy_from_slice(&f.data()[..n]);
-                Ok(Some(Received::Error { class: f.error_bits(), data }))
-            }
-            Err(e) if e.kind() == io::ErrorKind::WouldBlock => Ok(None),
-            Err(e) => match errno(&e) {
-                ENETDOWN | ENODEV | ENXIO => Err(RxError::Down),
-                n => Err(RxError::Other(n)),
-            },
+        received(self.socket.read_frame())
+    }
+}
+
+impl SocketBus {
+    /// Waits up to `timeout` (rounded up to whole milliseconds, the resolution of `poll`) for a frame. For
+    /// non-real-time users (the simulated drives); the device itself never waits.
+    pub fn recv_timeout(&mut self, timeout: std::time::Duration) -> Result<Option<Received>, RxError> {
+        let ms = timeout.as_nanos().div_ceil(1_000_000).min(u128::from(u32::MAX)) as u64;
+        match self.socket.read_frame_timeout(std::time::Duration::from_millis(ms)) {
+            Err(e) if e.kind() == io::ErrorKind::TimedOut => Ok(None),
+            other => received(other),
         }
+    }
+}
+
+fn received(r: io::Result<CanAnyFrame>) -> Result<Option<Received>, RxError> {
+    match r {
+        Ok(CanAnyFrame::Normal(f)) => {
+            Ok(Some(Received::Data(RxData::new(f.raw_id(), f.is_extended(), false, f.data()))))
+        }
+        Ok(CanAnyFrame::Fd(f)) => Ok(Some(Received::Data(RxData::new(f.raw_id(), f.is_extended(), true, f.data())))),
+        Ok(CanAnyFrame::Remote(f)) => Ok(Some(Received::Remote { id: f.raw_id() })),
+        Ok(CanAnyFrame::Error(f)) => {
+            let mut data = [0; 8];
+            let n = f.data().len().min(8);
+            data[..n].copy_from_slice(&f.data()[..n]);
+            Ok(Some(Received::Error { class: f.error_bits(), data }))
+        }
+        Err(e) if e.kind() == io::ErrorKind::WouldBlock => Ok(None),
+        Err(e) => match errno(&e) {
+            ENETDOWN | ENODEV | ENXIO => Err(RxError::Down),
+            n => Err(RxError::Other(n)),
+        },
     }
 }

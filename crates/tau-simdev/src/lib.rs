@@ -1,0 +1,54 @@
+//! The simulated TAU drives on a (v)can bus, and the HIL test driver that runs the `Device` conformance suite
+//! and a simple loop over `tau-can` against them.
+//!
+//! - [`SimDrive`]: the co-simulation's nonlinear plant ([`tau_sim::Plant`]) behind the CAN protocol: quantized
+//!   encoder frames answering each SYNC, torques applied on receipt (ZOH), a drive-side watchdog, faults.
+//! - [`fault`]: what can be injected from the command line.
+//! - [`plant`]: the plant for a configuration and an optional co-simulation scenario (its hand and start).
+//! - [`hold`]: the HIL driver's control law, gravity compensation plus a soft joint-space PD.
+//!
+//! Not here: sockets (`tau-can`), the daemon's loop (`taud`; the driver stands in for it until it runs on CAN).
+
+mod drive;
+pub mod fault;
+pub mod hold;
+
+pub use drive::{DriveEvent, DriveStats, FLOOD_ID, SimDrive};
+
+use anyhow::{Context, Result};
+use nalgebra::Vector3;
+use tau_cosim::{STEP_S_MAX, Scenario, Setup};
+use tau_dynamics::State;
+use tau_kinematics::Pose;
+use tau_protocol::Plan;
+use tau_sim::{Hand, Plant, PlantSettings, Realism};
+
+/// The plant the drives move: the configuration's model at the operating point (or the scenario's start), the
+/// scenario's hand, encoder resolution from the CAN plan, no transport delay (the bus is the delay).
+pub fn plant(setup: &Setup, scenario: Option<&Scenario>, plan: &Plan) -> Result<Plant> {
+    let period_s = plan.spec().period_s;
+    let origin = setup.origin();
+    let (offset, hand, sim) = match scenario {
+        Some(s) => {
+            let o = origin.position_m;
+            (Vector3::from(s.start_offset_m), s.hand.to_world(&[o.x, o.y, o.z]), s.simulation.clone())
+        }
+        None => (Vector3::zeros(), Hand::default(), tau_cosim::Simulation::default()),
+    };
+    let start_tcp = Pose::new(origin.position_m + offset, origin.orientation);
+    let start = State::at_rest(setup.model.platform_pose(&start_tcp));
+    let settings = PlantSettings {
+        period_s,
+        substeps: sim.substeps.max((period_s / STEP_S_MAX - 1e-9).ceil() as u32),
+        counts_per_rev: std::array::from_fn(|j| plan.axes()[j].counts_per_rev),
+        torque_nm_max: setup.config.torque_nm_max,
+        realism: Realism {
+            quantization: sim.quantization,
+            transport_delay: false,
+            torque_saturation: sim.torque_saturation,
+        },
+    };
+    let p = Plant::new(setup.model.clone(), settings, start, hand);
+    p.encoders().context("the start pose has no joint angles")?;
+    Ok(p)
+}
