@@ -7,6 +7,7 @@
 //!   (the numbers in `docs/performance.md`).
 //! - `cargo xtask hil-smoke`: boots the HIL guest (qemu, Debian's kernel, `vcan0`) and proves that CAN and
 //!   host-built binaries work in it (see `hil`).
+//! - `cargo xtask hil`: the HIL tests in that guest (conformance over vcan, faults, watchdog, flood, bus load).
 //!
 //! Not here: anything the daemon or the tools do at run time.
 
@@ -26,8 +27,9 @@ fn main() -> ExitCode {
         Some("demo") => demo(),
         Some("bench") => bench(args.get(1).map(String::as_str)),
         Some("hil-smoke") => hil::smoke::main(&args[1..]),
+        Some("hil") => hil::suite::main(&args[1..]),
         _ => {
-            eprintln!("usage: cargo xtask <test|demo|bench [FILTER]|hil-smoke>");
+            eprintln!("usage: cargo xtask <test|demo|bench [FILTER]|hil-smoke|hil>");
             return ExitCode::from(2);
         }
     };
@@ -111,6 +113,8 @@ fn test() -> Result<()> {
     cargo(&["clippy", "--workspace", "--all-targets", "--locked", "--", "-D", "warnings"])?;
     // The HIL guest: installs qemu and Debian's kernel (cached), boots it, checks vcan and the job contract.
     hil::smoke::main(&[])?;
+    // The HIL tests: one guest boot running every test against tau-simdev on vcan0.
+    hil::suite::main(&[])?;
     let (passed, failed) = cargo_test_counted(&["test", "--workspace", "--locked"])?;
     println!("{passed} passed, {failed} failed");
     if failed > 0 {

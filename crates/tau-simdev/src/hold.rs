@@ -22,6 +22,7 @@ pub struct Hold {
     last_q_rad: [f64; JOINTS],
     qd_rad_per_s: [f64; JOINTS],
     cycles_since_fresh: u32,
+    offset_rad: [f64; JOINTS],
 }
 
 impl Hold {
@@ -35,7 +36,13 @@ impl Hold {
             last_q_rad: [0.0; JOINTS],
             qd_rad_per_s: [0.0; JOINTS],
             cycles_since_fresh: 0,
+            offset_rad: [0.0; JOINTS],
         }
+    }
+
+    /// Moves the held position by `offset_rad` from where the first sample found it.
+    pub fn set_offset(&mut self, offset_rad: [f64; JOINTS]) {
+        self.offset_rad = offset_rad;
     }
 
     /// The torques for this cycle. `fresh` says whether `q_rad` is a new sample.
@@ -52,7 +59,7 @@ impl Hold {
         }
         let Some(q_ref) = self.q_ref_rad else { return self.gravity_nm };
         std::array::from_fn(|j| {
-            let t = self.gravity_nm[j] + KP_NM_PER_RAD * (q_ref[j] - self.last_q_rad[j])
+            let t = self.gravity_nm[j] + KP_NM_PER_RAD * (q_ref[j] + self.offset_rad[j] - self.last_q_rad[j])
                 - KD_NM_S_PER_RAD * self.qd_rad_per_s[j];
             t.clamp(-self.torque_nm_max[j], self.torque_nm_max[j])
         })

@@ -62,6 +62,9 @@ enum Command {
         /// Largest plausible joint-angle change per cycle (rad).
         #[arg(long, default_value_t = 0.02)]
         encoder_jump_rad_max: f64,
+        /// Move the held position by this amplitude (rad, all joints, 1 Hz sine), so that the encoders change.
+        #[arg(long, default_value_t = 0.0)]
+        wiggle_rad: f64,
         /// Where to write the report.
         #[arg(long)]
         report: PathBuf,
@@ -90,7 +93,15 @@ fn run(args: Args) -> Result<()> {
             println!("tau-hil-driver: conformance OK on {}", settings.interface);
             Ok(())
         }
-        Command::Run { config, cycles, answer_timeout_ms, stale_cycles_max, encoder_jump_rad_max, report } => {
+        Command::Run {
+            config,
+            cycles,
+            answer_timeout_ms,
+            stale_cycles_max,
+            encoder_jump_rad_max,
+            wiggle_rad,
+            report,
+        } => {
             let setup = tau_cosim::Setup::load(&config)?;
             let gravity = setup.model.equilibrium_torques(&setup.model.home()).context("gravity torques at home")?;
             let torque_nm_max = setup.config.torque_nm_max;
@@ -134,6 +145,8 @@ fn run(args: Args) -> Result<()> {
                 let check = monitor.check(status, &sample, &limits);
                 let mut cause = if fault.is_none() { check.fault.map(|c| c.to_string()) } else { None };
                 if fault.is_none() && cause.is_none() {
+                    let phase = std::f64::consts::TAU * cycle as f64 * period_s;
+                    hold.set_offset([wiggle_rad * phase.sin(); JOINTS]);
                     let torques = hold.update(&sample.q_rad, check.fresh);
                     if let Err(e) = dev.write_torques(&torques) {
                         cause = Some(format!("device: {e}"));

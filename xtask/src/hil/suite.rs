@@ -1,0 +1,686 @@
+//! `cargo xtask hil`: the HIL tests on a real vcan. One guest boot runs one script of every test (the guest is
+//! emulated in software, so boots are few); each test leaves its logs in its own folder of the results share
+//! (`target/hil/<test>/`: `candump.log`, `simdev.log`, `report.txt`), and the host checks them here.
+//!
+//! The daemon's side of the bus is the script's `drive_loop` function, today `tau-hil-driver run` (a hold loop
+//! over `tau-can` with the loop's own encoder fault detectors). When `taud` drives a CAN device, `drive_loop`
+//! becomes `taud --config <can config> …` and the checks stay.
+//!
+//! | test | what is checked |
+//! |---|---|
+//! | `conformance-classic`, `conformance-fd` | the `Device` conformance suite over `tau-can` against `tau-simdev` |
+//! | `loop-classic`, `loop-fd` | a clean run holds (no fault); frames per cycle and worst-case bits per cycle counted in the candump log equal the plan's computed bus load |
+//! | `fault-drop`, `fault-delay`, `fault-repeat`, `fault-silent` | Fault (stale encoder) within `stale_cycles_max` + 1 cycles of the last answer; zero torques on the bus after it, then no torque frames |
+//! | `fault-jump` | Fault (encoder jump) in the cycle that reads the jumped sample; zero torques after it |
+//! | `fault-stuck` | the stuck counts are on the bus (counter advancing, counts frozen); a still device cannot tell, so the loop holds |
+//! | `fault-flood` | 20 junk frames per cycle: the loop holds, junk counted |
+//! | `watchdog` | the driver SIGKILLed with torque on: the drives zero it within their watchdog (+ one tick) |
+//! | `random-flood` | `cangen` random ids, lengths and data while running: the loop holds, torques within limits |
+//!
+//! Not here: the guest itself (`guest`), timing (the guest is not real time: judge that on the host).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use tau_protocol::{CanSettings, Message, Plan};
+
+use super::guest::{self, GuestJob, shell_quote};
+
+/// The whole guest run, boot included.
+const HIL_TIMEOUT: Duration = Duration::from_secs(1200);
+/// The fault window starts at this SYNC.
+const FAULT_CYCLE: u64 = 300;
+/// Cycles of each fault run.
+const FAULT_RUN_CYCLES: u64 = 600;
+/// The driver's stale-encoder tolerance in the fault runs (cycles).
+const STALE_CYCLES_MAX: u64 = 3;
+/// Slack on the watchdog: the drives check it once per tick, and the emulated guest's ticks run late (s).
+const WATCHDOG_SLACK_S: f64 = 0.010;
+
+/// The faults injected, by test name, with what the loop must do.
+const FAULTS: [(&str, &str, Expect); 7] = [
+    ("fault-drop", "drop@300+10", Expect::Fault("stale")),
+    ("fault-delay", "delay=40@300+10", Expect::Fault("stale")),
+    ("fault-repeat", "repeat@300+10", Expect::Fault("stale")),
+    ("fault-silent", "silent@300", Expect::Fault("stale")),
+    ("fault-jump", "jump=2000@300", Expect::Fault("jump")),
+    ("fault-stuck", "stuck@300+50", Expect::Holds),
+    ("fault-flood", "flood=20@300+200", Expect::Holds),
+];
+
+#[derive(Clone, Copy, Debug)]
+enum Expect {
+    /// Fault with a cause containing this word.
+    Fault(&'static str),
+    /// No fault.
+    Holds,
+}
+
+/// Entry point of `cargo xtask hil`.
+pub fn main(args: &[String]) -> Result<()> {
+    if !args.is_empty() {
+        bail!("usage: cargo xtask hil");
+    }
+    let started = Instant::now();
+    let root = workspace_root();
+    let image = guest::prepare(&guest::default_cache_dir())?;
+    let bins = build(&root)?;
+    let results_dir = root.join("target/hil");
+    if results_dir.exists() {
+        std::fs::remove_dir_all(&results_dir).with_context(|| format!("clearing {}", results_dir.display()))?;
+    }
+    let mut job = GuestJob::new(script(&bins), HIL_TIMEOUT, &results_dir);
+    job.workdir = root.clone();
+    job.vcan = vec!["vcan0".to_owned()];
+    let outcome = guest::run(&image, job)?;
+    if outcome.exit_code != 0 {
+        bail!(
+            "the HIL script exited with {}; see {}",
+            outcome.exit_code,
+            outcome.results_dir.join("console.log").display()
+        );
+    }
+    let classic = tau_config::can::load_can(&root.join("config/can-classic.toml"))?;
+    let fd = tau_config::can::load_can(&root.join("config/can-fd.toml"))?;
+    let results = check_all(&outcome.results_dir, &classic, &fd);
+    report(&results, started.elapsed(), &outcome.results_dir);
+    let failed: Vec<&str> = results.iter().filter(|r| r.outcome.is_err()).map(|r| r.name.as_str()).collect();
+    if !failed.is_empty() {
+        bail!("HIL tests failed: {}; logs in {}", failed.join(", "), outcome.results_dir.display());
+    }
+    Ok(())
+}
+
+struct Binaries {
+    simdev: PathBuf,
+    driver: PathBuf,
+}
+
+/// Builds the guest's binaries (release: the plant runs in an emulated CPU).
+fn build(root: &Path) -> Result<Binaries> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let args = ["build", "--release", "--locked", "-p", "tau-simdev", "--bins"];
+    eprintln!("hil: $ cargo {}", args.join(" "));
+    let status = Command::new(&cargo).args(args).current_dir(root).status().context("starting cargo")?;
+    if !status.success() {
+        bail!("building the HIL binaries failed with {status}");
+    }
+    let target = std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from).unwrap_or_else(|| root.join("target"));
+    let target = if target.is_absolute() { target } else { root.join(target) };
+    Ok(Binaries { simdev: target.join("release/tau-simdev"), driver: target.join("release/tau-hil-driver") })
+}
+
+fn workspace_root() -> PathBuf {
+    let manifest_dir = Path::new(env!("CARGO_MANIFEST_DIR"));
+    manifest_dir.parent().unwrap_or(manifest_dir).to_path_buf()
+}
+
+/// The guest's script: every test, one after the other; a test's failure is left for the host to find.
+fn script(bins: &Binaries) -> String {
+    let mut s = format!(
+        r#"set -u
+R="$TAU_HIL_RESULTS"
+SIMDEV={simdev}
+DRIVER={driver}
+CLASSIC=config/can-classic.toml
+FD=config/can-fd.toml
+
+# The daemon's side of the bus: drive_loop CAN_CONFIG CYCLES REPORT [ARGS...]. When taud drives a CAN device this
+# becomes: taud --config "$1" --cycles "$2" --report "$3".
+drive_loop() {{
+    can=$1; cycles=$2; report=$3; shift 3
+    "$DRIVER" --can "$can" --interface vcan0 run --cycles "$cycles" --report "$report" "$@"
+}}
+
+start_dump() {{
+    candump -L vcan0 >"$1/candump.log" &
+    DUMP=$!
+    i=0
+    until ls -l /proc/$DUMP/fd 2>/dev/null | grep -q socket; do
+        i=$((i + 1)); if [ "$i" -ge 200 ]; then echo "candump never opened its socket"; return 1; fi; sleep 0.05
+    done
+}}
+stop_dump() {{ sleep 0.3; kill $DUMP 2>/dev/null; wait $DUMP 2>/dev/null || true; }}
+
+start_sim() {{
+    d=$1; shift
+    "$SIMDEV" --interface vcan0 "$@" >"$d/simdev.log" 2>&1 &
+    SIM=$!
+    i=0
+    until grep -q "tau-simdev: start" "$d/simdev.log" 2>/dev/null; do
+        i=$((i + 1)); if [ "$i" -ge 600 ]; then echo "tau-simdev did not start"; cat "$d/simdev.log"; return 1; fi
+        sleep 0.05
+    done
+}}
+stop_sim() {{ kill $SIM 2>/dev/null; wait $SIM 2>/dev/null || true; }}
+
+begin() {{ T="$R/$1"; mkdir -p "$T"; echo "=== hil test $1"; }}
+end() {{ echo "$1" >"$T/exit"; echo "=== hil test done, exit $1"; }}
+
+"#,
+        simdev = shell_quote(&bins.simdev.to_string_lossy()),
+        driver = shell_quote(&bins.driver.to_string_lossy()),
+    );
+    for (name, can) in [("conformance-classic", "$CLASSIC"), ("conformance-fd", "$FD")] {
+        let _ = write!(
+            s,
+            r#"begin {name}
+start_sim "$T" --can {can} && start_dump "$T"
+"$DRIVER" --can {can} --interface vcan0 conformance --settle-ms 30 >"$T/driver.log" 2>&1
+rc=$?; stop_dump; stop_sim; tail -n 3 "$T/driver.log"; end $rc
+
+"#
+        );
+    }
+    for (name, can) in [("loop-classic", "$CLASSIC"), ("loop-fd", "$FD")] {
+        let _ = write!(
+            s,
+            r#"begin {name}
+start_sim "$T" --can {can} && start_dump "$T"
+drive_loop {can} 1000 "$T/report.txt" >"$T/driver.log" 2>&1
+rc=$?; stop_dump; stop_sim; end $rc
+
+"#
+        );
+    }
+    for (name, fault, _) in FAULTS {
+        let _ = write!(
+            s,
+            r#"begin {name}
+start_sim "$T" --can $CLASSIC --fault {fault} && start_dump "$T"
+drive_loop $CLASSIC {FAULT_RUN_CYCLES} "$T/report.txt" --stale-cycles-max {STALE_CYCLES_MAX} --wiggle-rad 0.01 >"$T/driver.log" 2>&1
+rc=$?; stop_dump; stop_sim; grep -E "^(mode|fault)" "$T/report.txt"; end $rc
+
+"#
+        );
+    }
+    s.push_str(
+        r#"begin watchdog
+start_sim "$T" --can $CLASSIC && start_dump "$T"
+drive_loop $CLASSIC 1000000 "$T/report.txt" >"$T/driver.log" 2>&1 &
+drv=$!
+sleep 3
+kill -9 $drv; wait $drv 2>/dev/null
+sleep 1
+stop_dump; stop_sim; grep "event=watchdog" "$T/simdev.log"; end 0
+
+begin random-flood
+start_sim "$T" --can $CLASSIC && start_dump "$T"
+drive_loop $CLASSIC 2000 "$T/report.txt" >"$T/driver.log" 2>&1 &
+drv=$!
+sleep 0.5
+# Random ids, lengths and data: extended classic frames, and standard-id CAN FD frames (the classic plan's ids are
+# classic standard frames, so no random frame can forge one: see docs/can-protocol.md).
+cangen vcan0 -e -g 0.5 -I r -L r -D r -n 3000 -i &
+gen1=$!
+cangen vcan0 -f -g 0.5 -I r -L r -D r -n 3000 -i &
+gen2=$!
+wait $drv; rc=$?
+kill $gen1 $gen2 2>/dev/null; wait $gen1 $gen2 2>/dev/null
+stop_dump; stop_sim; grep -E "^(mode|fault|max_abs|stats)" "$T/report.txt"; end $rc
+exit 0
+"#,
+    );
+    s
+}
+
+/// One test's verdict: what was measured, or why it failed.
+struct TestResult {
+    name: String,
+    outcome: Result<String, String>,
+}
+
+fn check_all(dir: &Path, classic: &CanSettings, fd: &CanSettings) -> Vec<TestResult> {
+    let mut out = Vec::new();
+    let mut add = |name: &str, r: Result<String, String>| out.push(TestResult { name: name.to_owned(), outcome: r });
+    for name in ["conformance-classic", "conformance-fd"] {
+        add(name, check_conformance(&dir.join(name)));
+    }
+    add("loop-classic", check_loop(&dir.join("loop-classic"), classic));
+    add("loop-fd", check_loop(&dir.join("loop-fd"), fd));
+    for (name, fault, expect) in FAULTS {
+        add(name, check_fault(&dir.join(name), fault, expect, classic));
+    }
+    add("watchdog", check_watchdog(&dir.join("watchdog"), classic));
+    add("random-flood", check_random_flood(&dir.join("random-flood"), classic));
+    out
+}
+
+#[allow(clippy::print_stdout, reason = "the table is this command's output")]
+fn report(results: &[TestResult], elapsed: Duration, dir: &Path) {
+    let passed = results.iter().filter(|r| r.outcome.is_ok()).count();
+    println!("hil: {passed}/{} passed in {:.0} s (logs in {})", results.len(), elapsed.as_secs_f64(), dir.display());
+    for r in results {
+        match &r.outcome {
+            Ok(m) => println!("  ok    {:<20} {m}", r.name),
+            Err(e) => println!("  FAIL  {:<20} {e}", r.name),
+        }
+    }
+}
+
+fn read(path: &Path) -> Result<String, String> {
+    std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn exit_code(dir: &Path) -> Result<i32, String> {
+    read(&dir.join("exit"))?.trim().parse().map_err(|e| format!("{}/exit: {e}", dir.display()))
+}
+
+fn check_conformance(dir: &Path) -> Result<String, String> {
+    let log = read(&dir.join("driver.log"))?;
+    let checks = log.lines().filter(|l| l.starts_with("conformance: ")).count();
+    match exit_code(dir)? {
+        0 if log.contains("conformance OK") => Ok(format!("{checks} checks passed over vcan0")),
+        rc => Err(format!("exit {rc}: {}", log.lines().rev().take(4).collect::<Vec<_>>().join(" | "))),
+    }
+}
+
+/// The driver's `key=value` report.
+fn report_value<'a>(report: &'a str, key: &str) -> Option<&'a str> {
+    report.lines().find_map(|l| l.strip_prefix(key)?.strip_prefix('='))
+}
+
+fn numbers(s: &str) -> Vec<f64> {
+    s.split(',').filter_map(|x| x.trim().parse().ok()).collect()
+}
+
+fn check_loop(dir: &Path, settings: &CanSettings) -> Result<String, String> {
+    let report = read(&dir.join("report.txt"))?;
+    if report_value(&report, "mode") != Some("running") {
+        return Err(format!("the clean run faulted: {}", report_value(&report, "fault_cause").unwrap_or("?")));
+    }
+    let log = Log::parse(&read(&dir.join("candump.log"))?);
+    let load = bus_load_from_log(&log, &settings.plan)?;
+    let computed = settings.plan.bus_load();
+    if load.frames_per_cycle_mode != computed.frames_per_cycle() {
+        return Err(format!(
+            "{} frames per cycle on the bus, the plan has {}",
+            load.frames_per_cycle_mode,
+            computed.frames_per_cycle()
+        ));
+    }
+    if (load.worst_case_cycle_s - computed.cycle_time_s).abs() > 1e-9 {
+        return Err(format!(
+            "worst-case {:.1} µs per cycle from the log, the plan computed {:.1} µs",
+            load.worst_case_cycle_s * 1e6,
+            computed.cycle_time_s * 1e6
+        ));
+    }
+    Ok(format!(
+        "{} cycles logged, {} frames/cycle ({} of {} cycles), worst case {:.1} µs/cycle = {:.1} % (budget {:.0} %), \
+         logged rate {:.0} cycles/s",
+        load.cycles,
+        load.frames_per_cycle_mode,
+        load.cycles_at_mode,
+        load.cycles,
+        load.worst_case_cycle_s * 1e6,
+        computed.fraction() * 100.0,
+        settings.bus_load_budget * 100.0,
+        load.cycles_per_s
+    ))
+}
+
+fn check_fault(dir: &Path, fault: &str, expect: Expect, settings: &CanSettings) -> Result<String, String> {
+    let report = read(&dir.join("report.txt"))?;
+    let log = Log::parse(&read(&dir.join("candump.log"))?);
+    let plan = &settings.plan;
+    let mode = report_value(&report, "mode").unwrap_or("?");
+    let cause = report_value(&report, "fault_cause").unwrap_or("?");
+    let fault_cycle: u64 = report_value(&report, "fault_cycle").and_then(|v| v.parse().ok()).unwrap_or(0);
+    match expect {
+        Expect::Holds => {
+            if mode != "running" {
+                return Err(format!("{fault}: the loop faulted ({cause}) at cycle {fault_cycle}"));
+            }
+            if fault.starts_with("stuck") {
+                let start = FAULT_CYCLE as usize;
+                let (inside, outside) = frozen_runs(&log, plan, start + 1..start + 50);
+                if inside < 45 || outside > 10 {
+                    return Err(format!(
+                        "{fault}: frozen encoder counts for {inside} answers in the window, {outside} outside it \
+                         (expected ≥ 45 and ≤ 10: the wiggling device moves)"
+                    ));
+                }
+                return Ok(format!(
+                    "{fault}: counts frozen for {inside} answers while the counter advanced (≤ {outside} outside); \
+                     loop holds (no detector sees a frozen encoder, by design of the loop's checks)"
+                ));
+            }
+            let junk = log.frames.iter().filter(|f| f.id == u32::from(tau_simdev_flood_id())).count();
+            if junk < 1000 {
+                return Err(format!("{fault}: only {junk} flood frames in the log"));
+            }
+            Ok(format!("{fault}: {junk} junk frames on the bus, loop holds"))
+        }
+        Expect::Fault(word) => {
+            if mode != "fault" || !cause.contains(word) {
+                return Err(format!("{fault}: expected a fault ({word}), got mode {mode}, cause {cause}"));
+            }
+            // The last answer before the fault window is read in cycle FAULT_CYCLE; the stale detector fires
+            // `stale_cycles_max` + 1 cycles later; a jumped sample is read in the cycle after its SYNC.
+            let latest = match word {
+                "stale" => FAULT_CYCLE + STALE_CYCLES_MAX + 1,
+                _ => FAULT_CYCLE + 1,
+            };
+            if fault_cycle < FAULT_CYCLE || fault_cycle > latest {
+                return Err(format!("{fault}: fault at cycle {fault_cycle}, expected in {FAULT_CYCLE}..={latest}"));
+            }
+            let after = torques_after_fault(&log, plan)?;
+            Ok(format!(
+                "{fault}: Fault ({cause}) at cycle {fault_cycle} (bound {latest}); then zero torques, {after} SYNCs without torque frames"
+            ))
+        }
+    }
+}
+
+fn tau_simdev_flood_id() -> u16 {
+    0x7FF
+}
+
+fn check_watchdog(dir: &Path, settings: &CanSettings) -> Result<String, String> {
+    let sim = read(&dir.join("simdev.log"))?;
+    let line = sim.lines().find(|l| l.contains("event=watchdog ")).ok_or("the drives never tripped their watchdog")?;
+    let field = |key: &str| -> Option<f64> {
+        line.split_whitespace().find_map(|w| w.strip_prefix(key)?.strip_prefix('=')?.parse().ok())
+    };
+    let since_ms = field("since_torque_ms").ok_or("no since_torque_ms")?;
+    let held = field("held_nm_max").ok_or("no held_nm_max")?;
+    let limit_ms = (settings.drive_watchdog_s + WATCHDOG_SLACK_S) * 1e3;
+    if held <= 0.0 {
+        return Err(format!("the drives held no torque when the watchdog tripped ({line})"));
+    }
+    if since_ms > limit_ms {
+        return Err(format!("tripped {since_ms:.1} ms after the last torque frame, limit {limit_ms:.1} ms"));
+    }
+    let log = Log::parse(&read(&dir.join("candump.log"))?);
+    let last = last_torque_set(&log, &settings.plan).ok_or("no torque frames in the log")?;
+    if last.iter().all(|t| *t == 0.0) {
+        return Err("the killed driver's last torques were zero: nothing to test".into());
+    }
+    Ok(format!(
+        "driver SIGKILLed with {:.3} N·m on; drives zeroed it {since_ms:.1} ms after the last torque frame (watchdog {:.0} ms)",
+        held,
+        settings.drive_watchdog_s * 1e3
+    ))
+}
+
+fn check_random_flood(dir: &Path, settings: &CanSettings) -> Result<String, String> {
+    let report = read(&dir.join("report.txt"))?;
+    if report_value(&report, "mode") != Some("running") {
+        return Err(format!("the loop faulted: {}", report_value(&report, "fault_cause").unwrap_or("?")));
+    }
+    let max = numbers(report_value(&report, "max_abs_torque_nm").unwrap_or(""));
+    let limit = numbers(report_value(&report, "torque_nm_max").unwrap_or(""));
+    if max.len() != 6 || limit.len() != 6 || max.iter().zip(&limit).any(|(m, l)| m > l) {
+        return Err(format!("torques {max:?} against limits {limit:?}"));
+    }
+    let log = Log::parse(&read(&dir.join("candump.log"))?);
+    let foreign = log.frames.iter().filter(|f| f.extended || f.fd).count();
+    if foreign < 1000 {
+        return Err(format!("only {foreign} random frames in the log"));
+    }
+    let mut wire_max = [0.0f64; 6];
+    for f in &log.frames {
+        if let Ok(Message::Torque(t)) = settings.plan.decode(f.id, f.extended, f.fd, &f.data) {
+            let mut nm = [0.0; 6];
+            torques_of(&settings.plan, &t, &mut nm);
+            for (m, x) in wire_max.iter_mut().zip(nm) {
+                *m = m.max(x.abs());
+            }
+        }
+    }
+    if wire_max.iter().zip(&limit).any(|(m, l)| m > l) {
+        return Err(format!("torques on the bus {wire_max:?} above the limits {limit:?}"));
+    }
+    let stats = report_value(&report, "stats").unwrap_or("");
+    Ok(format!(
+        "{foreign} random frames; loop held; largest torque on the bus {:.3} N·m; {stats}",
+        wire_max.iter().fold(0.0f64, |a, b| a.max(*b))
+    ))
+}
+
+/// One frame of a `candump -L` log.
+#[derive(Clone, Debug, PartialEq)]
+struct Logged {
+    t_s: f64,
+    id: u32,
+    extended: bool,
+    fd: bool,
+    data: Vec<u8>,
+}
+
+/// A parsed `candump -L` log (error frames and unparsable lines skipped).
+struct Log {
+    frames: Vec<Logged>,
+}
+
+impl Log {
+    fn parse(text: &str) -> Log {
+        Log { frames: text.lines().filter_map(parse_candump_line).collect() }
+    }
+}
+
+/// `(1797175470.832850) vcan0 123#0102` or `… 123##5AABB` (FD: flags nibble, then data).
+fn parse_candump_line(line: &str) -> Option<Logged> {
+    let mut words = line.split_whitespace();
+    let t_s = words.next()?.trim_start_matches('(').trim_end_matches(')').parse().ok()?;
+    let _iface = words.next()?;
+    let frame = words.next()?;
+    let (id, fd, data) = if let Some((id, rest)) = frame.split_once("##") {
+        (id, true, rest.get(1..)?)
+    } else {
+        let (id, data) = frame.split_once('#')?;
+        (id, false, data)
+    };
+    let extended = id.len() == 8;
+    let id = u32::from_str_radix(id, 16).ok()?;
+    if id & 0x2000_0000 != 0 || data.starts_with('R') {
+        return None; // error or remote frame
+    }
+    let data =
+        (0..data.len() / 2).map(|i| u8::from_str_radix(&data[2 * i..2 * i + 2], 16)).collect::<Result<_, _>>().ok()?;
+    Some(Logged { t_s, id: id & 0x1FFF_FFFF, extended, fd, data })
+}
+
+/// What the log says about the bus load.
+struct LoggedLoad {
+    cycles: usize,
+    frames_per_cycle_mode: usize,
+    cycles_at_mode: usize,
+    worst_case_cycle_s: f64,
+    cycles_per_s: f64,
+}
+
+/// Groups the plan's frames into cycles (each starting at a SYNC) and evaluates the most common cycle with the
+/// plan's worst-case frame times.
+fn bus_load_from_log(log: &Log, plan: &Plan) -> Result<LoggedLoad, String> {
+    let mut cycles: Vec<Vec<&Logged>> = Vec::new();
+    for f in &log.frames {
+        match plan.decode(f.id, f.extended, f.fd, &f.data) {
+            Ok(Message::Sync { .. }) => cycles.push(vec![f]),
+            Ok(_) => {
+                if let Some(c) = cycles.last_mut() {
+                    c.push(f);
+                }
+            }
+            Err(_) => {}
+        }
+    }
+    // The SYNC starts the drives' answer; the daemon's torque frames of the next cycle precede the next SYNC, so a
+    // cycle in the log is SYNC, encoder answers, next torques: the same frames as the plan's cycle.
+    let full: Vec<&Vec<&Logged>> = cycles.iter().skip(1).collect();
+    if full.len() < 10 {
+        return Err(format!("only {} cycles in the log", full.len()));
+    }
+    let mut counts = std::collections::BTreeMap::new();
+    for c in &full {
+        *counts.entry(c.len()).or_insert(0usize) += 1;
+    }
+    let (&mode, &at_mode) = counts.iter().max_by_key(|(_, n)| **n).ok_or("no cycles")?;
+    let typical = full.iter().find(|c| c.len() == mode).ok_or("no cycle")?;
+    let worst: f64 = typical.iter().map(|f| plan.frame_time_s(f.data.len() as u8, f.fd)).sum();
+    let span_s = full.last().and_then(|c| c.first()).map(|l| l.t_s).unwrap_or(0.0)
+        - full.first().and_then(|c| c.first()).map(|l| l.t_s).unwrap_or(0.0);
+    Ok(LoggedLoad {
+        cycles: full.len(),
+        frames_per_cycle_mode: mode,
+        cycles_at_mode: at_mode,
+        worst_case_cycle_s: worst,
+        cycles_per_s: if span_s > 0.0 { (full.len() - 1) as f64 / span_s } else { 0.0 },
+    })
+}
+
+/// Writes the torques (N·m) a torque frame carries into their joints' slots.
+fn torques_of(plan: &Plan, fields: &tau_protocol::Fields, out: &mut [f64; 6]) {
+    for (j, (slot, axis)) in out.iter_mut().zip(plan.axes()).enumerate() {
+        if fields.axis_mask & (1 << j) != 0 {
+            *slot = axis.units_to_nm(fields.raw[j]);
+        }
+    }
+}
+
+/// The torques of the last torque frame set on the bus.
+fn last_torque_set(log: &Log, plan: &Plan) -> Option<[f64; 6]> {
+    let mut last = None;
+    let mut t = [0.0; 6];
+    for f in &log.frames {
+        if let Ok(Message::Torque(fields)) = plan.decode(f.id, f.extended, f.fd, &f.data) {
+            torques_of(plan, &fields, &mut t);
+            last = Some(t);
+        }
+    }
+    last
+}
+
+/// After a fault: the last torque frames on the bus are zero, none follow them, and SYNCs go on. Returns the
+/// SYNCs after the last torque frame.
+fn torques_after_fault(log: &Log, plan: &Plan) -> Result<usize, String> {
+    let last = last_torque_set(log, plan).ok_or("no torque frames in the log")?;
+    if last.iter().any(|t| *t != 0.0) {
+        return Err(format!("the last torques on the bus are {last:?}, not zero"));
+    }
+    let last_torque_index = log
+        .frames
+        .iter()
+        .rposition(|f| matches!(plan.decode(f.id, f.extended, f.fd, &f.data), Ok(Message::Torque(_))))
+        .unwrap_or(0);
+    let syncs = log.frames[last_torque_index..]
+        .iter()
+        .filter(|f| matches!(plan.decode(f.id, f.extended, f.fd, &f.data), Ok(Message::Sync { .. })))
+        .count();
+    if syncs < 100 {
+        return Err(format!("only {syncs} SYNCs after the zero torques: the loop did not go on"));
+    }
+    Ok(syncs)
+}
+
+/// The longest run of encoder answers (frame 1) whose counts equal the previous answer's while the counter
+/// advanced, inside the cycles `window` (the k-th SYNC of the log is cycle k) and outside it.
+fn frozen_runs(log: &Log, plan: &Plan, window: std::ops::Range<usize>) -> (usize, usize) {
+    let (mut inside, mut outside, mut run) = (0, 0, 0);
+    let mut syncs = 0;
+    let mut previous: Option<(u8, [i64; 6])> = None;
+    for f in &log.frames {
+        match plan.decode(f.id, f.extended, f.fd, &f.data) {
+            Ok(Message::Sync { .. }) => syncs += 1,
+            Ok(Message::Encoder(e)) if e.frame == 0 => {
+                let frozen = previous.is_some_and(|(c, raw)| c != e.counter && raw == e.raw);
+                run = if frozen { run + 1 } else { 0 };
+                if window.contains(&syncs) {
+                    inside = inside.max(run);
+                } else {
+                    outside = outside.max(run);
+                }
+                previous = Some((e.counter, e.raw));
+            }
+            _ => {}
+        }
+    }
+    (inside, outside)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn classic() -> CanSettings {
+        tau_config::can::load_can(&workspace_root().join("config/can-classic.toml")).unwrap()
+    }
+
+    /// A synthetic log of `n` cycles as the kernel logs them: SYNC, two encoder answers, two torque frames.
+    fn log_of(plan: &Plan, n: usize, torque_nm: f64) -> String {
+        let mut s = String::new();
+        let mut frames = [tau_protocol::Frame::empty(0, 0, false); 6];
+        for i in 0..n {
+            let c = i as u8;
+            let t = i as f64 * 1e-3;
+            let line = |s: &mut String, f: &tau_protocol::Frame, dt: f64| {
+                let _ = writeln!(s, "({:.6}) vcan0 {f:?}", t + dt);
+            };
+            line(&mut s, &plan.sync_frame(c), 0.0);
+            plan.encode_encoders(&[0.1 * i as f64; 6], c, &mut frames);
+            line(&mut s, &frames[0], 1e-4);
+            line(&mut s, &frames[1], 1e-4);
+            plan.encode_torques(&[torque_nm; 6], c.wrapping_add(1), &mut frames);
+            line(&mut s, &frames[0], 5e-4);
+            line(&mut s, &frames[1], 5e-4);
+        }
+        s
+    }
+
+    #[test]
+    fn candump_lines_parse_classic_fd_and_extended() {
+        let l = parse_candump_line("(1797175470.832850) vcan0 123#0102").unwrap();
+        assert_eq!((l.id, l.extended, l.fd, l.data.clone()), (0x123, false, false, vec![1, 2]));
+        let l = parse_candump_line("(1.5) vcan0 1ABCDE00##5AABB").unwrap();
+        assert_eq!((l.id, l.extended, l.fd, l.data), (0x1ABCDE00, true, true, vec![0xAA, 0xBB]));
+        assert!(parse_candump_line("(1.5) vcan0 20000080#0000000000000000").is_none(), "error frame");
+        assert!(parse_candump_line("(1.5) vcan0 123#R").is_none(), "remote frame");
+        assert!(parse_candump_line("garbage").is_none());
+    }
+
+    #[test]
+    fn the_bus_load_of_a_log_matches_the_plan_and_a_missing_frame_shows() {
+        let s = classic();
+        let log = Log::parse(&log_of(&s.plan, 50, 0.1));
+        let load = bus_load_from_log(&log, &s.plan).unwrap();
+        assert_eq!((load.frames_per_cycle_mode, load.cycles), (5, 49));
+        assert!((load.worst_case_cycle_s - 585e-6).abs() < 1e-12);
+        assert!((load.cycles_per_s - 1000.0).abs() < 1e-6);
+        // Every torque frame 2 missing: 4 frames per cycle, not the plan's 5.
+        let text: String =
+            log_of(&s.plan, 50, 0.1).lines().filter(|l| !l.contains(" 202#")).map(|l| format!("{l}\n")).collect();
+        assert_eq!(bus_load_from_log(&Log::parse(&text), &s.plan).unwrap().frames_per_cycle_mode, 4);
+    }
+
+    #[test]
+    fn zero_torques_after_a_fault_are_found_and_nonzero_ones_fail() {
+        let s = classic();
+        let mut text = log_of(&s.plan, 50, 0.2);
+        text.push_str(&log_of(&s.plan, 1, 0.0));
+        for i in 0..150 {
+            let _ = writeln!(text, "(9.{i:06}) vcan0 {:?}", s.plan.sync_frame(i as u8));
+        }
+        assert_eq!(torques_after_fault(&Log::parse(&text), &s.plan), Ok(150));
+        let still_on = log_of(&s.plan, 50, 0.2);
+        assert!(torques_after_fault(&Log::parse(&still_on), &s.plan).unwrap_err().contains("not zero"));
+    }
+
+    #[test]
+    fn the_script_runs_every_test_with_the_host_binaries() {
+        let script = script(&Binaries { simdev: "/w/t/tau-simdev".into(), driver: "/w/t/tau-hil-driver".into() });
+        assert!(script.contains("SIMDEV=/w/t/tau-simdev\n"));
+        for (name, fault, _) in FAULTS {
+            assert!(
+                script.contains(&format!("begin {name}\n")) && script.contains(&format!("--fault {fault} ")),
+                "{name}"
+            );
+        }
+        for name in ["conformance-classic", "conformance-fd", "loop-classic", "loop-fd", "watchdog", "random-flood"] {
+            assert!(script.contains(&format!("begin {name}\n")), "{name}");
+        }
+    }
+}
