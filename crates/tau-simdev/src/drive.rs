@@ -232,6 +232,13 @@ impl SimDrive {
 
     /// One period at `now_s`: the watchdog, then the plant under the held torques.
     pub fn tick(&mut self, now_s: f64) -> Option<DriveEvent> {
+        let watchdog = self.watchdog(now_s);
+        let plant = self.advance();
+        watchdog.or(plant)
+    }
+
+    /// The watchdog alone: zero torque when the last torque frame is older than the watchdog time.
+    pub fn watchdog(&mut self, now_s: f64) -> Option<DriveEvent> {
         let mut event = None;
         if let Some(t) = self.last_torque_s
             && !self.tripped
@@ -242,6 +249,12 @@ impl SimDrive {
             self.tripped = true;
             self.stats.watchdog_trips += 1;
         }
+        event
+    }
+
+    /// The plant alone: one period under the held torques.
+    pub fn advance(&mut self) -> Option<DriveEvent> {
+        let mut event = None;
         if !self.plant_stopped {
             self.stats.ticks += 1;
             if self.plant.advance(&Vector6::from_column_slice(&self.held_nm)).is_err() {

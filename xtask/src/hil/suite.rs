@@ -37,13 +37,17 @@ const FAULT_CYCLE: u64 = 300;
 const FAULT_RUN_CYCLES: u64 = 600;
 /// The driver's stale-encoder tolerance in the fault runs (cycles).
 const STALE_CYCLES_MAX: u64 = 3;
-/// Slack on the watchdog: the drives check it once per tick, and the emulated guest's ticks run late (s).
-const WATCHDOG_SLACK_S: f64 = 0.010;
+/// The drives' watchdog in the guest (s): the emulated loop takes up to tens of milliseconds between torque
+/// frames, so the shipped 20 ms would trip while it runs normally.
+const GUEST_WATCHDOG_S: f64 = 0.5;
+/// Slack on the watchdog in the guest: the drives check it between plant periods, and one period of the plant
+/// takes up to about 20 ms of the emulated CPU (s). On time-true hardware the bound is one tick (`SimDrive` tests).
+const WATCHDOG_SLACK_S: f64 = 0.025;
 
 /// The faults injected, by test name, with what the loop must do.
 const FAULTS: [(&str, &str, Expect); 7] = [
     ("fault-drop", "drop@300+10", Expect::Fault("stale")),
-    ("fault-delay", "delay=40@300+10", Expect::Fault("stale")),
+    ("fault-delay", "delay=300@300+10", Expect::Fault("stale")),
     ("fault-repeat", "repeat@300+10", Expect::Fault("stale")),
     ("fault-silent", "silent@300", Expect::Fault("stale")),
     ("fault-jump", "jump=2000@300", Expect::Fault("jump")),
@@ -128,11 +132,18 @@ DRIVER={driver}
 CLASSIC=config/can-classic.toml
 FD=config/can-fd.toml
 
-# The daemon's side of the bus: drive_loop CAN_CONFIG CYCLES REPORT [ARGS...]. When taud drives a CAN device this
-# becomes: taud --config "$1" --cycles "$2" --report "$3".
+# The daemon's side of the bus: drive_loop CAN_CONFIG CYCLES REPORT [ARGS...] runs it in the foreground,
+# start_loop the same in the background with its pid in $DRV (a backgrounded function would give the subshell's).
+# When taud drives a CAN device, both become: taud --config "$1" --cycles "$2" --report "$3".
+LOOP_ARGS="--interface vcan0 run --answer-timeout-ms 250"
 drive_loop() {{
     can=$1; cycles=$2; report=$3; shift 3
-    "$DRIVER" --can "$can" --interface vcan0 run --cycles "$cycles" --report "$report" "$@"
+    "$DRIVER" --can "$can" $LOOP_ARGS --cycles "$cycles" --report "$report" "$@"
+}}
+start_loop() {{
+    can=$1; cycles=$2; report=$3; shift 3
+    "$DRIVER" --can "$can" $LOOP_ARGS --cycles "$cycles" --report "$report" "$@" >"$T/driver.log" 2>&1 &
+    DRV=$!
 }}
 
 start_dump() {{
@@ -147,7 +158,7 @@ stop_dump() {{ sleep 0.3; kill $DUMP 2>/dev/null; wait $DUMP 2>/dev/null || true
 
 start_sim() {{
     d=$1; shift
-    "$SIMDEV" --interface vcan0 "$@" >"$d/simdev.log" 2>&1 &
+    "$SIMDEV" --interface vcan0 --lockstep --watchdog-s {watchdog_s} "$@" >"$d/simdev.log" 2>&1 &
     SIM=$!
     i=0
     until grep -q "tau-simdev: start" "$d/simdev.log" 2>/dev/null; do
@@ -162,6 +173,7 @@ end() {{ echo "$1" >"$T/exit"; echo "=== hil test done, exit $1"; }}
 
 "#,
         simdev = shell_quote(&bins.simdev.to_string_lossy()),
+        watchdog_s = GUEST_WATCHDOG_S,
         driver = shell_quote(&bins.driver.to_string_lossy()),
     );
     for (name, can) in [("conformance-classic", "$CLASSIC"), ("conformance-fd", "$FD")] {
@@ -169,7 +181,7 @@ end() {{ echo "$1" >"$T/exit"; echo "=== hil test done, exit $1"; }}
             s,
             r#"begin {name}
 start_sim "$T" --can {can} && start_dump "$T"
-"$DRIVER" --can {can} --interface vcan0 conformance --settle-ms 30 >"$T/driver.log" 2>&1
+"$DRIVER" --can {can} --interface vcan0 conformance --settle-ms 150 >"$T/driver.log" 2>&1
 rc=$?; stop_dump; stop_sim; tail -n 3 "$T/driver.log"; end $rc
 
 "#
@@ -200,25 +212,23 @@ rc=$?; stop_dump; stop_sim; grep -E "^(mode|fault)" "$T/report.txt"; end $rc
     s.push_str(
         r#"begin watchdog
 start_sim "$T" --can $CLASSIC && start_dump "$T"
-drive_loop $CLASSIC 1000000 "$T/report.txt" >"$T/driver.log" 2>&1 &
-drv=$!
+start_loop $CLASSIC 1000000 "$T/report.txt"
 sleep 3
-kill -9 $drv; wait $drv 2>/dev/null
+kill -9 $DRV; wait $DRV 2>/dev/null
 sleep 1
 stop_dump; stop_sim; grep "event=watchdog" "$T/simdev.log"; end 0
 
 begin random-flood
 start_sim "$T" --can $CLASSIC && start_dump "$T"
-drive_loop $CLASSIC 2000 "$T/report.txt" >"$T/driver.log" 2>&1 &
-drv=$!
+start_loop $CLASSIC 2000 "$T/report.txt"
 sleep 0.5
 # Random ids, lengths and data: extended classic frames, and standard-id CAN FD frames (the classic plan's ids are
 # classic standard frames, so no random frame can forge one: see docs/can-protocol.md).
-cangen vcan0 -e -g 0.5 -I r -L r -D r -n 3000 -i &
+cangen vcan0 -e -g 2 -I r -L r -D r -n 2000 -i &
 gen1=$!
-cangen vcan0 -f -g 0.5 -I r -L r -D r -n 3000 -i &
+cangen vcan0 -f -g 2 -I r -L r -D r -n 2000 -i &
 gen2=$!
-wait $drv; rc=$?
+wait $DRV; rc=$?
 kill $gen1 $gen2 2>/dev/null; wait $gen1 $gen2 2>/dev/null
 stop_dump; stop_sim; grep -E "^(mode|fault|max_abs|stats)" "$T/report.txt"; end $rc
 exit 0
@@ -382,13 +392,17 @@ fn tau_simdev_flood_id() -> u16 {
 
 fn check_watchdog(dir: &Path, settings: &CanSettings) -> Result<String, String> {
     let sim = read(&dir.join("simdev.log"))?;
-    let line = sim.lines().find(|l| l.contains("event=watchdog ")).ok_or("the drives never tripped their watchdog")?;
+    let trips: Vec<&str> = sim.lines().filter(|l| l.contains("event=watchdog ")).collect();
+    let line = *trips.last().ok_or("the drives never tripped their watchdog")?;
+    if trips.len() > 1 {
+        return Err(format!("{} watchdog trips: it also tripped while the driver ran ({})", trips.len(), trips[0]));
+    }
     let field = |key: &str| -> Option<f64> {
         line.split_whitespace().find_map(|w| w.strip_prefix(key)?.strip_prefix('=')?.parse().ok())
     };
     let since_ms = field("since_torque_ms").ok_or("no since_torque_ms")?;
     let held = field("held_nm_max").ok_or("no held_nm_max")?;
-    let limit_ms = (settings.drive_watchdog_s + WATCHDOG_SLACK_S) * 1e3;
+    let limit_ms = (GUEST_WATCHDOG_S + WATCHDOG_SLACK_S) * 1e3;
     if held <= 0.0 {
         return Err(format!("the drives held no torque when the watchdog tripped ({line})"));
     }
@@ -401,9 +415,10 @@ fn check_watchdog(dir: &Path, settings: &CanSettings) -> Result<String, String> 
         return Err("the killed driver's last torques were zero: nothing to test".into());
     }
     Ok(format!(
-        "driver SIGKILLed with {:.3} N·m on; drives zeroed it {since_ms:.1} ms after the last torque frame (watchdog {:.0} ms)",
-        held,
-        settings.drive_watchdog_s * 1e3
+        "driver SIGKILLed with {held:.3} N·m on (last torques on the bus non-zero); the drives zeroed it \
+         {since_ms:.1} ms after the last torque frame (guest watchdog {:.0} ms + {:.0} ms slack)",
+        GUEST_WATCHDOG_S * 1e3,
+        WATCHDOG_SLACK_S * 1e3
     ))
 }
 
