@@ -222,13 +222,9 @@ impl<B: CanBus> Device for CanDevice<B> {
     }
 
     fn write_torques(&mut self, torques_nm: &[f64; JOINTS]) -> Result<(), DeviceError> {
-        if !torques_nm.iter().all(|t| t.is_finite()) {
-            return Err(DeviceError::InvalidCommand);
+        if tau_device::check_torque_write(self.enabled, torques_nm)? {
+            self.command_nm = *torques_nm;
         }
-        if !self.enabled {
-            return if torques_nm.iter().all(|t| *t == 0.0) { Ok(()) } else { Err(DeviceError::NotEnabled) };
-        }
-        self.command_nm = *torques_nm;
         Ok(())
     }
 

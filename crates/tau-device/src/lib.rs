@@ -30,6 +30,20 @@ pub struct EncoderSample {
     pub t_ns: u64,
 }
 
+/// The contract's rule for [`Device::write_torques`], shared by the implementations: a non-finite torque is
+/// [`DeviceError::InvalidCommand`]; while disabled all-zero torques are accepted with nothing to store
+/// (`Ok(false)`) and anything else is [`DeviceError::NotEnabled`]; while enabled the command is to be stored
+/// (`Ok(true)`).
+pub fn check_torque_write(enabled: bool, torques_nm: &[f64; JOINTS]) -> Result<bool, DeviceError> {
+    if !torques_nm.iter().all(|t| t.is_finite()) {
+        return Err(DeviceError::InvalidCommand);
+    }
+    if !enabled {
+        return if torques_nm.iter().all(|&t| t == 0.0) { Ok(false) } else { Err(DeviceError::NotEnabled) };
+    }
+    Ok(true)
+}
+
 /// What [`Device::read`] found.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ReadStatus {

@@ -222,11 +222,8 @@ impl Device for LoopbackDevice {
     }
 
     fn write_torques(&mut self, torques_nm: &[f64; JOINTS]) -> Result<(), DeviceError> {
-        if !torques_nm.iter().all(|t| t.is_finite()) {
-            return Err(DeviceError::InvalidCommand);
-        }
-        if !self.enabled {
-            return if torques_nm.iter().all(|&t| t == 0.0) { Ok(()) } else { Err(DeviceError::NotEnabled) };
+        if !crate::check_torque_write(self.enabled, torques_nm)? {
+            return Ok(());
         }
         if let Some(e) = self.write_error {
             return Err(e);

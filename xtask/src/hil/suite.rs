@@ -203,7 +203,7 @@ rc=$?; stop_dump; stop_sim; end $rc
             s,
             r#"begin {name}
 start_sim "$T" --can $CLASSIC --fault {fault} && start_dump "$T"
-drive_loop $CLASSIC {FAULT_RUN_CYCLES} "$T/report.txt" --stale-cycles-max {STALE_CYCLES_MAX} --wiggle-rad 0.01 >"$T/driver.log" 2>&1
+drive_loop $CLASSIC {FAULT_RUN_CYCLES} "$T/report.txt" --stale-cycles-max {STALE_CYCLES_MAX} --drift-rad-per-s 0.1 >"$T/driver.log" 2>&1
 rc=$?; stop_dump; stop_sim; grep -E "^(mode|fault)" "$T/report.txt"; end $rc
 
 "#
@@ -351,7 +351,7 @@ fn check_fault(dir: &Path, fault: &str, expect: Expect, settings: &CanSettings) 
                 if inside < 45 || outside > 10 {
                     return Err(format!(
                         "{fault}: frozen encoder counts for {inside} answers in the window, {outside} outside it \
-                         (expected ≥ 45 and ≤ 10: the wiggling device moves)"
+                         (expected ≥ 45 and ≤ 10: the drifting device moves)"
                     ));
                 }
                 return Ok(format!(

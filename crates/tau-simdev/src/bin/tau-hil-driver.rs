@@ -3,7 +3,7 @@
 //!
 //! - `conformance`: the `tau_device` conformance suite over `tau-can` against `tau-simdev` on the interface.
 //! - `run`: a simple loop over `tau-can`: read (waiting for the SYNC's answer up to `--answer-timeout-ms`, since
-//!   an emulated guest is not real time), the loop's own encoder fault detectors (`tau_loop::detect`), the hold
+//!   an emulated guest is not real time; not once faulted), the loop's own encoder fault detectors (`tau_loop::detect`), the hold
 //!   law, write, SYNC, paced at the period. On the first fault: zero torque, disable, Fault until the end. The
 //!   report (`key=value` lines) goes to `--report`.
 //!
@@ -62,9 +62,9 @@ enum Command {
         /// Largest plausible joint-angle change per cycle (rad).
         #[arg(long, default_value_t = 0.02)]
         encoder_jump_rad_max: f64,
-        /// Move the held position by this amplitude (rad, all joints, 1 Hz sine), so that the encoders change.
+        /// Move the held position at this rate (rad/s, all joints), so that the encoders change every cycle.
         #[arg(long, default_value_t = 0.0)]
-        wiggle_rad: f64,
+        drift_rad_per_s: f64,
         /// Where to write the report.
         #[arg(long)]
         report: PathBuf,
@@ -99,7 +99,7 @@ fn run(args: Args) -> Result<()> {
             answer_timeout_ms,
             stale_cycles_max,
             encoder_jump_rad_max,
-            wiggle_rad,
+            drift_rad_per_s,
             report,
         } => {
             let setup = tau_cosim::Setup::load(&config)?;
@@ -134,7 +134,11 @@ fn run(args: Args) -> Result<()> {
             for cycle in 1..=cycles {
                 let waited_from = Instant::now();
                 let mut status = dev.read(&mut sample);
-                while cycle > 1 && status == Ok(ReadStatus::Stale) && waited_from.elapsed() < answer_timeout {
+                while fault.is_none()
+                    && cycle > 1
+                    && status == Ok(ReadStatus::Stale)
+                    && waited_from.elapsed() < answer_timeout
+                {
                     std::thread::sleep(Duration::from_micros(200));
                     status = dev.read(&mut sample);
                 }
@@ -145,8 +149,7 @@ fn run(args: Args) -> Result<()> {
                 let check = monitor.check(status, &sample, &limits);
                 let mut cause = if fault.is_none() { check.fault.map(|c| c.to_string()) } else { None };
                 if fault.is_none() && cause.is_none() {
-                    let phase = std::f64::consts::TAU * cycle as f64 * period_s;
-                    hold.set_offset([wiggle_rad * phase.sin(); JOINTS]);
+                    hold.set_offset([drift_rad_per_s * cycle as f64 * period_s; JOINTS]);
                     let torques = hold.update(&sample.q_rad, check.fresh);
                     if let Err(e) = dev.write_torques(&torques) {
                         cause = Some(format!("device: {e}"));
