@@ -44,6 +44,9 @@ const GUEST_WATCHDOG_S: f64 = 0.5;
 /// takes up to about 20 ms of the emulated CPU (s). On time-true hardware the bound is one tick (`SimDrive` tests).
 const WATCHDOG_SLACK_S: f64 = 0.025;
 
+/// SYNCs that must follow the zero torques of a fault in the log.
+const AFTER_FAULT_SYNCS_MIN: usize = 20;
+
 /// The faults injected, by test name, with what the loop must do.
 const FAULTS: [(&str, &str, Expect); 7] = [
     ("fault-drop", "drop@300+10", Expect::Fault("stale")),
@@ -586,7 +589,9 @@ fn torques_after_fault(log: &Log, plan: &Plan) -> Result<usize, String> {
         .iter()
         .filter(|f| matches!(plan.decode(f.id, f.extended, f.fd, &f.data), Ok(Message::Sync { .. })))
         .count();
-    if syncs < 100 {
+    // candump in the emulated guest drops frames when the loop runs unthrottled after a fault, so only the order
+    // is checked strictly: zero torques last, then SYNCs (the loop went on), no torque frame after them.
+    if syncs < AFTER_FAULT_SYNCS_MIN {
         return Err(format!("only {syncs} SYNCs after the zero torques: the loop did not go on"));
     }
     Ok(syncs)
@@ -680,6 +685,8 @@ mod tests {
             let _ = writeln!(text, "(9.{i:06}) vcan0 {:?}", s.plan.sync_frame(i as u8));
         }
         assert_eq!(torques_after_fault(&Log::parse(&text), &s.plan), Ok(150));
+        let short: String = text.lines().take(50 * 5 + 5 + 10).map(|l| format!("{l}\n")).collect();
+        assert!(torques_after_fault(&Log::parse(&short), &s.plan).unwrap_err().contains("did not go on"));
         let still_on = log_of(&s.plan, 50, 0.2);
         assert!(torques_after_fault(&Log::parse(&still_on), &s.plan).unwrap_err().contains("not zero"));
     }
