@@ -479,22 +479,21 @@ impl Plan {
     /// NaN as zero), reported in the returned mask. `out` must hold at least [`Plan::torque_frames`] frames.
     pub fn encode_torques(&self, torques_nm: &[f64; AXES], counter: u8, out: &mut [Frame]) -> SaturationMask {
         let raw: [f64; AXES] = std::array::from_fn(|j| self.spec.axes[j].nm_to_units(torques_nm[j]));
-        let mut saturated = 0;
-        for (layout, frame) in self.torque_frames().iter().zip(out.iter_mut()) {
-            saturated |= Plan::encode(layout, &raw, counter, frame);
-        }
-        saturated
+        Plan::encode_all(self.torque_frames(), &raw, counter, out)
     }
 
     /// Encodes six joint angles (rad) into the encoder frames with `counter` (the simulated drives' side):
     /// rounded to whole counts, saturating at the field's range.
     pub fn encode_encoders(&self, q_rad: &[f64; AXES], counter: u8, out: &mut [Frame]) -> SaturationMask {
         let raw: [f64; AXES] = std::array::from_fn(|j| self.spec.axes[j].rad_to_counts(q_rad[j]));
-        let mut saturated = 0;
-        for (layout, frame) in self.encoder_frames().iter().zip(out.iter_mut()) {
-            saturated |= Plan::encode(layout, &raw, counter, frame);
-        }
-        saturated
+        Plan::encode_all(self.encoder_frames(), &raw, counter, out)
+    }
+
+    fn encode_all(layouts: &[FrameLayout], raw: &[f64; AXES], counter: u8, out: &mut [Frame]) -> SaturationMask {
+        layouts
+            .iter()
+            .zip(out.iter_mut())
+            .fold(0, |saturated, (layout, frame)| saturated | Plan::encode(layout, raw, counter, frame))
     }
 
     /// The torques (N·m) that the torque frames carry for a request: rounded to torque units and saturated.
