@@ -349,16 +349,15 @@ fn check_fault(dir: &Path, fault: &str, expect: Expect, settings: &CanSettings) 
                 return Err(format!("{fault}: the loop faulted ({cause}) at cycle {fault_cycle}"));
             }
             if fault.starts_with("stuck") {
-                let start = FAULT_CYCLE as usize;
-                let (inside, outside) = frozen_runs(&log, plan, start + 1..start + 50);
-                if inside < 45 || outside > 10 {
+                let (inside, outside) = frozen_runs(&log, plan);
+                if !(45..=50).contains(&inside) || outside > 10 {
                     return Err(format!(
-                        "{fault}: frozen encoder counts for {inside} answers in the window, {outside} outside it \
-                         (expected ≥ 45 and ≤ 10: the drifting device moves)"
+                        "{fault}: the longest run of frozen encoder counts is {inside} answers, the next {outside} \
+                         (expected 45..=50 for the 50-cycle fault and ≤ 10 otherwise: the drifting device moves)"
                     ));
                 }
                 return Ok(format!(
-                    "{fault}: counts frozen for {inside} answers while the counter advanced (≤ {outside} outside); \
+                    "{fault}: counts frozen for {inside} answers while the counter advanced (next longest run {outside}); \
                      loop holds (no detector sees a frozen encoder, by design of the loop's checks)"
                 ));
             }
@@ -597,29 +596,34 @@ fn torques_after_fault(log: &Log, plan: &Plan) -> Result<usize, String> {
     Ok(syncs)
 }
 
-/// The longest run of encoder answers (frame 1) whose counts equal the previous answer's while the counter
-/// advanced, inside the cycles `window` (the k-th SYNC of the log is cycle k) and outside it.
-fn frozen_runs(log: &Log, plan: &Plan, window: std::ops::Range<usize>) -> (usize, usize) {
-    let (mut inside, mut outside, mut run) = (0, 0, 0);
-    let mut syncs = 0;
+/// The two longest runs of encoder answers (frame 1) whose counts equal the previous answer's while the counter
+/// advanced. Runs, not cycle numbers: candump in the slow guest drops frames, so positions in the log shift.
+fn frozen_runs(log: &Log, plan: &Plan) -> (usize, usize) {
+    let (mut longest, mut second, mut run) = (0, 0, 0);
     let mut previous: Option<(u8, [i64; 6])> = None;
+    let mut close = |run: usize| {
+        if run > longest {
+            second = longest;
+            longest = run;
+        } else if run > second {
+            second = run;
+        }
+    };
     for f in &log.frames {
-        match plan.decode(f.id, f.extended, f.fd, &f.data) {
-            Ok(Message::Sync { .. }) => syncs += 1,
-            Ok(Message::Encoder(e)) if e.frame == 0 => {
-                let frozen = previous.is_some_and(|(c, raw)| c != e.counter && raw == e.raw);
-                run = if frozen { run + 1 } else { 0 };
-                if window.contains(&syncs) {
-                    inside = inside.max(run);
-                } else {
-                    outside = outside.max(run);
-                }
-                previous = Some((e.counter, e.raw));
+        if let Ok(Message::Encoder(e)) = plan.decode(f.id, f.extended, f.fd, &f.data)
+            && e.frame == 0
+        {
+            if previous.is_some_and(|(c, raw)| c != e.counter && raw == e.raw) {
+                run += 1;
+            } else {
+                close(run);
+                run = 0;
             }
-            _ => {}
+            previous = Some((e.counter, e.raw));
         }
     }
-    (inside, outside)
+    close(run);
+    (longest, second)
 }
 
 #[cfg(test)]
@@ -689,6 +693,19 @@ mod tests {
         assert!(torques_after_fault(&Log::parse(&short), &s.plan).unwrap_err().contains("did not go on"));
         let still_on = log_of(&s.plan, 50, 0.2);
         assert!(torques_after_fault(&Log::parse(&still_on), &s.plan).unwrap_err().contains("not zero"));
+    }
+
+    #[test]
+    fn a_frozen_encoder_is_one_long_run() {
+        let s = classic();
+        let mut frames = [tau_protocol::Frame::empty(0, 0, false); 6];
+        let mut text = String::new();
+        for i in 0..200u32 {
+            let q = if (100..150).contains(&i) { 0.1 } else { 1e-3 * f64::from(i) };
+            s.plan.encode_encoders(&[q; 6], i as u8, &mut frames);
+            let _ = writeln!(text, "(1.{i:06}) vcan0 {:?}", frames[0]);
+        }
+        assert_eq!(frozen_runs(&Log::parse(&text), &s.plan), (49, 0));
     }
 
     #[test]
