@@ -5,6 +5,7 @@
 //! documents every key.
 
 mod daemon;
+pub mod can;
 mod error;
 pub mod gains;
 mod lower;
