@@ -4,8 +4,8 @@
 //! Not here: defaults of the physics (they live with the models, e.g. `tau_kinematics::Geometry::g0`); the file
 //! documents every key.
 
-mod daemon;
 pub mod can;
+mod daemon;
 mod error;
 pub mod gains;
 mod lower;
