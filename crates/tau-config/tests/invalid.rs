@@ -59,9 +59,11 @@ fn shipped_config_is_g0() {
         "config/tau.toml [dynamics] is the documented default"
     );
     assert_eq!(config.control.period_s, 1e-3);
+    // The co-simulation's choice (docs/rendering.md, "The controller"); the thesis's are (1, 1e6, 1e8, 1, —).
+    let c = &config.control;
     assert_eq!(
-        (config.control.q_velocity, config.control.q_angle, config.control.q_integral, config.control.r_torque),
-        (1.0, 1e6, 1e8, 1.0)
+        (c.q_velocity, c.q_angle, c.q_integral, c.r_torque, c.r_torque_rate, c.transport_delay_periods),
+        (1.0, 3e7, 3e9, 1.0, 3.0, 1)
     );
     let t3 = Geometry::table3_joints();
     assert!((config.kinematics.home_joints() - t3).amax() < 1e-11);
