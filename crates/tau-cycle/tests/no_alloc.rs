@@ -4,7 +4,7 @@
 //! Not here: the daemon's loop around the cycle (its own zero-allocation test is in `taud`).
 
 use nalgebra::Vector3;
-use tau_cycle::{Cycle, VelocityEstimator};
+use tau_cycle::{Cycle, EstimatorKind, Tuning, VelocityEstimator};
 use tau_dynamics::{Dynamics, DynamicsParams};
 use tau_haptics::{ContactConfig, Environment, Mode, Renderer, Wall};
 use tau_kinematics::{Geometry, Kinematics, Pose};
@@ -25,7 +25,38 @@ fn ten_thousand_cycles_allocate_nothing() {
     for j in 0..6 {
         (gains.l[j][j], gains.l[j][6 + j], gains.l_i[j][j]) = (2.0, 800.0, -2e4);
     }
-    let mut cycle = Cycle::new(model, renderer, ControlLaw::new(&gains).unwrap(), VelocityEstimator::new(100.0, 1e-3));
+    let cycle = Cycle::new(model, renderer, ControlLaw::new(&gains).unwrap(), VelocityEstimator::new(100.0, 1e-3));
+    run_without_allocating(cycle, &kin);
+}
+
+/// The shipped controller: the committed gain file's delay-aware law and the Kalman observer, built as the daemon
+/// builds it.
+#[test]
+fn ten_thousand_cycles_of_the_shipped_controller_allocate_nothing() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/tau.toml");
+    let config = tau_config::Config::load(&root).expect("config");
+    let file = tau_config::GainFile::load(&config.gain_file(), &config).expect("gains");
+    let tuning = Tuning::from_gain_file(&file, config.torque_nm_max).expect("tuning");
+    assert!(tuning.law.l_u.iter().flatten().any(|v| *v != 0.0), "the shipped design feeds back the previous command");
+    let kin = config.kinematics.clone();
+    let ws = kin.geometry().workspace.clone();
+    let model = Dynamics::new(kin.clone(), config.dynamics.clone()).unwrap();
+    let wall = Wall::new(ws.center_m + Vector3::new(0.01, 0.0, 0.0), -Vector3::x()).unwrap();
+    let home = kin.geometry().home;
+    let cycle = Cycle::build(
+        model,
+        &[wall],
+        ContactConfig::default(),
+        &tuning,
+        EstimatorKind::Observer,
+        &kin.home_joints(),
+        &home,
+    )
+    .expect("cycle");
+    run_without_allocating(cycle, &kin);
+}
+
+fn run_without_allocating(mut cycle: Cycle, kin: &Kinematics) {
     let home = kin.geometry().home;
     let (mut contacts, mut checksum) = (0, 0.0);
     let ((), allocations) = tau_testkit::count_allocations(|| {
