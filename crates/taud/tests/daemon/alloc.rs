@@ -31,6 +31,7 @@ struct Seen {
     cycles: u64,
     dropped: u64,
     cycle_fn_cycles: u64,
+    first_fault_at: Option<u64>,
 }
 
 #[test]
@@ -74,6 +75,7 @@ fn the_real_time_cycle_does_not_allocate() {
         let mut modes = 0u32;
         let mut fault = None;
         let mut cycle_fn_cycles = 0u64;
+        let mut first_fault_at = None;
         tau_testkit::arm();
         for i in 0..COUNTED_CYCLES {
             match i {
@@ -87,6 +89,7 @@ fn the_real_time_cycle_does_not_allocate() {
             modes |= 1 << core.mode().code();
             if matches!(core.mode(), Mode::Fault(_)) {
                 fault = Some(core.mode());
+                first_fault_at.get_or_insert(i);
             }
         }
         rt_link.request_shutdown();
@@ -94,7 +97,8 @@ fn the_real_time_cycle_does_not_allocate() {
         modes |= 1 << core.mode().code();
         tau_testkit::disarm();
         let dropped = tx.dropped();
-        Seen { events: tau_testkit::events(), modes, fault, end, cycles: core.cycles(), dropped, cycle_fn_cycles }
+        let events = tau_testkit::events();
+        Seen { events, modes, fault, end, cycles: core.cycles(), dropped, cycle_fn_cycles, first_fault_at }
     })
     .expect("the real-time thread starts (degraded if not permitted)");
     eprintln!("real-time: {}", thread.report);
@@ -104,10 +108,10 @@ fn the_real_time_cycle_does_not_allocate() {
     assert_eq!(seen.events, 0, "allocations, reallocations or frees on the real-time thread after warm-up");
     assert_eq!(seen.end, StepEnd::Stopped);
     assert_eq!(seen.cycles, WARMUP_CYCLES + COUNTED_CYCLES + 1);
-    // KNOWN (main_job.rs): the wall-push loop diverges after ≈ 1.1 s and the safety chain faults (joint speed),
-    // so the control cycle itself runs only the first counted cycles; the loop, the device and the fault path run
-    // all of them. The issue's ≥ 10 000 cycles of the control cycle wait for the controller fix.
-    assert!(seen.cycle_fn_cycles > 0, "the control cycle ran in the counted window");
+    // The control cycle runs every counted cycle until the injected freeze at 10 200 faults the loop (stale
+    // encoders); the fault path, the clear and the re-arm run after it.
+    assert!(seen.cycle_fn_cycles >= 10_000, "the control cycle ran {} counted cycles", seen.cycle_fn_cycles);
+    assert!(seen.first_fault_at.is_some_and(|i| i >= 10_200), "first fault at {:?}", seen.first_fault_at);
     assert!(matches!(seen.fault, Some(Mode::Fault(_))), "a fault happened");
     for m in [Mode::Contact, Mode::SafeStop] {
         assert!(seen.modes & (1 << m.code()) != 0, "mode {m} was exercised (seen {:#b})", seen.modes);
