@@ -35,9 +35,8 @@ fn the_daemons_loop_matches_the_cosimulation_of_its_scenario() {
         if contact_at.is_none() && rig.core.mode() == Mode::Contact {
             contact_at = Some(r.cycle);
         }
-        // From the contact's settling to 1.0 s. KNOWN: the loop diverges after ≈ 1.1 s here (a joint-speed fault
-        // at ≈ 1.17 s), the co-simulation at ≈ 1.9 s when run past its 1.2 s: the controller, not the daemon.
-        if (0.4..1.0).contains(&sample.t_s) {
+        // From the contact's settling to the end of the scenario (the push at 0.6 s included).
+        if sample.t_s >= 0.4 {
             let d = (truth - sample.penetration_m.unwrap()).abs();
             worst = worst.max(d);
             sum += d;
@@ -49,6 +48,15 @@ fn the_daemons_loop_matches_the_cosimulation_of_its_scenario() {
         sum / n as f64
     );
     assert!(contact_at.is_some_and(|c| c < 500), "reaches Contact: {contact_at:?}");
+    // The daemon keeps holding the 10 N push for 4 s more: no fault, the penetration within a count or two.
+    let mut deepest = 0.0_f64;
+    for _ in 0..4000 {
+        rig.step();
+        assert_eq!(rig.core.mode(), Mode::Contact, "still in contact");
+        deepest = deepest.max(taud::sim::SimRig::true_penetration_m(&rig.dev.sim, &rig.walls).unwrap());
+    }
+    eprintln!("held 4 s more: deepest penetration {deepest:e} m");
+    assert!(deepest < 50e-6, "deepest penetration {deepest} m while holding");
     assert!(
         worst <= PENETRATION_TOLERANCE_M && sum / n as f64 <= PENETRATION_MEAN_TOLERANCE_M,
         "{worst} / {}",
