@@ -72,15 +72,21 @@ fn ramp_until(rig: &mut Rig, joints: &[usize], rad_per_cycle: f64, beyond: impl 
 }
 
 #[test]
-#[ignore = "open: the column ramp makes FK fail before the TCP leaves the box (FkNotConverged, not OutsideWorkspace); \
-            needs an injection that moves the reported pose consistently"]
 fn the_tcp_outside_the_workspace_beyond_the_margin_faults_in_the_same_cycle() {
     let mut rig = rig("workspace", "tcp_velocity_m_per_s_max = 100\nworkspace_margin_m = 0.005\n");
     let (c, h) = (rig.core.settings().safety.workspace.center_m, rig.core.settings().safety.workspace.half_extent_m);
-    ramp_until(&mut rig, &COLUMNS, 0.001, |r| {
+    // The reported TCP walks along +y at 0.2 mm per cycle (angles consistent with it, FK converging) until it is
+    // past the box's face and the margin.
+    rig.dev.kinematics = Some(rig.cycle.cycle().kinematics().clone());
+    rig.dev.shift_ramp_m = [0.0, 0.0002, 0.0];
+    let n = rig.cycles_until_fault(2_000);
+    let log = &rig.log[rig.log.len() - n..];
+    let beyond = |r: &tau_loop::CycleRecord| {
         r.fk_status == tau_loop::FkStatus::Converged
             && (0..3).any(|i| (r.tcp_position_m[i] - c[i]).abs() > h[i] + 0.005)
-    });
+    };
+    let first = log.iter().position(beyond).expect("the record of the faulting cycle shows the TCP outside");
+    assert_eq!(first, n - 1, "the fault comes in the first cycle that shows it (after {n} cycles)");
     rig.assert_zero_torque_for(50, Mode::Fault(FaultCause::OutsideWorkspace));
 }
 

@@ -30,6 +30,12 @@ pub struct Faulty {
     pub fail_write: Option<DeviceError>,
     /// `sync` takes this long on the manual clock (ns): deadline overruns.
     pub stall_ns: u64,
+    /// The reported pose moves by this much more at every fresh read (m per read), consistently: the angles
+    /// reported are the inverse kinematics of the shifted pose (needs `kinematics`).
+    pub shift_ramp_m: [f64; 3],
+    shift_m: [f64; 3],
+    /// For the pose shift.
+    pub kinematics: Option<tau_kinematics::Kinematics>,
     clock: Rc<ManualClock>,
 }
 
@@ -44,6 +50,9 @@ impl Faulty {
             fail_read: None,
             fail_write: None,
             stall_ns: 0,
+            shift_ramp_m: [0.0; 3],
+            shift_m: [0.0; 3],
+            kinematics: None,
             clock,
         }
     }
@@ -74,6 +83,19 @@ impl Device for Faulty {
             for j in 0..JOINTS {
                 self.offset_rad[j] += self.ramp_rad[j];
                 out.q_rad[j] += self.offset_rad[j];
+            }
+            if let Some(kin) = self.kinematics.as_ref().filter(|_| self.shift_ramp_m != [0.0; 3]) {
+                for i in 0..3 {
+                    self.shift_m[i] += self.shift_ramp_m[i];
+                }
+                let q = tau_kinematics::Joints::from_column_slice(&out.q_rad);
+                let true_pose = kin.forward(&q, &kin.geometry().home).expect("the simulated pose has FK").tcp;
+                let moved = tau_kinematics::Pose::new(
+                    true_pose.position_m + nalgebra::Vector3::from(self.shift_m),
+                    true_pose.orientation,
+                );
+                let reported = kin.inverse(&moved, &q).expect("the shifted pose is reachable");
+                out.q_rad.copy_from_slice(reported.as_slice());
             }
         }
         Ok(status)
