@@ -127,6 +127,15 @@ impl StateEstimator {
     }
 }
 
+/// The stages of [`Cycle::step_marked`], in order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    /// State estimate and forward kinematics.
+    Kinematics,
+    /// Collision, contact logic and the reference (projection and its inverse kinematics).
+    Rendering,
+}
+
 /// Why a cycle produced zero torques.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum CycleFault {
@@ -350,12 +359,20 @@ impl Cycle {
 
     /// One cycle from measured joint angles; `limit_scale` ∈ [0, 1] scales the torque limits (soft start).
     pub fn step(&mut self, q_measured: &Joints, limit_scale: f64) -> CycleOutput {
-        let (mut out, fk) = match self.measure(q_measured) {
+        self.step_marked(q_measured, limit_scale, &mut |_| {})
+    }
+
+    /// [`Cycle::step`], calling `mark` as each stage ends (for the daemon's per-phase timing); the same numbers.
+    pub fn step_marked(&mut self, q_measured: &Joints, limit_scale: f64, mark: &mut impl FnMut(Stage)) -> CycleOutput {
+        let measured = self.measure(q_measured);
+        mark(Stage::Kinematics);
+        let (mut out, fk) = match measured {
             Ok(m) => m,
             Err(out) => return out,
         };
         let measurement = Measurement::from_fk(&fk, *q_measured, out.q_dot_rad_s);
         let render = self.renderer.step(&self.kinematics, &measurement, &self.last_interaction_nm);
+        mark(Stage::Rendering);
         out.render = Some(render);
         if let Some(Err(e)) = render.integral_projector.map(|map| self.law.remap_integral(&map)) {
             out.fault = Some(CycleFault::Law(e));

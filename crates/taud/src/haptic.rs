@@ -10,7 +10,7 @@
 //!
 //! Not here: the cycle's numerics (`tau-cycle`), building it from the configuration (`sim.rs`).
 
-use tau_cycle::{Cycle, CycleFault};
+use tau_cycle::{Cycle, CycleFault, Stage};
 use tau_device::{EncoderSample, JOINTS};
 use tau_haptics::Mode as ContactMode;
 use tau_kinematics::{Joints, Pose};
@@ -49,7 +49,12 @@ impl CycleFn for HapticCycle {
             }
             self.cycle.reset(&q, &self.pose);
         }
-        let out = self.cycle.step(&q, rec.torque_scale);
+        let out = self.cycle.step_marked(&q, rec.torque_scale, &mut |stage| {
+            lap.mark(match stage {
+                Stage::Kinematics => Phase::Fk,
+                Stage::Rendering => Phase::Collide,
+            })
+        });
         lap.mark(Phase::Control);
         match out.fk {
             Some(fk) => {
