@@ -101,7 +101,17 @@ fn the_binary_reaches_contact_and_ends_on_sigterm_with_zero_torque() {
     assert_eq!(s["device_enabled"], false);
     let torques: Vec<f64> = s["final_torques_nm"].as_array().unwrap().iter().map(|t| t.as_f64().unwrap()).collect();
     assert_eq!(torques, vec![0.0; 6], "the last torque command is zero");
+    // The binary's last second in contact against the co-simulation's steady push (its last 0.2 s): the same
+    // penetration within PENETRATION_TOLERANCE_M, the force the controller renders within 10 % of the hand's.
     let w = &s["contact_window"];
     let pen = w["penetration_m"].as_f64().expect("a second with contact");
-    assert!((0.0..=1e-3).contains(&pen) && w["force_n"].as_f64().unwrap() > 1.0, "pushing on the wall: {w}");
+    let force = w["force_n"].as_f64().unwrap();
+    let setup = Setup::load(&crate::repo_config()).expect("setup");
+    let run = tau_cosim::run(&setup, &Scenario::load(&scenario).unwrap(), None).expect("cosim runs");
+    let tail: Vec<_> = run.samples.iter().filter(|x| x.t_s >= run.samples.last().unwrap().t_s - 0.2).collect();
+    let cosim_pen = tail.iter().map(|x| x.penetration_m.unwrap()).sum::<f64>() / tail.len() as f64;
+    let cosim_force = tail.iter().map(|x| x.force_normal_n.unwrap()).sum::<f64>() / tail.len() as f64;
+    eprintln!("binary: penetration {pen:e} m, force {force} N; co-simulation: {cosim_pen:e} m, {cosim_force} N");
+    assert!((pen - cosim_pen).abs() <= PENETRATION_TOLERANCE_M, "penetration {pen} vs co-simulation {cosim_pen}: {w}");
+    assert!((force - cosim_force).abs() <= 0.1 * cosim_force, "force {force} N vs co-simulation {cosim_force} N");
 }
