@@ -46,7 +46,7 @@ pub struct ControlSettings {
     /// (`tau_control::design_lqi_delayed`) and the law feeds back the previous command.
     pub transport_delay_periods: u32,
     /// With a transport delay and `> 0`: the LQR weighs each torque's change per period by this ((N·m)⁻²) and
-    /// the torque itself by `r_torque` (`tau_control::design_lqi_delayed_rate`); 0: the torque only.
+    /// the torque itself by `r_torque` (`tau_control::design_lqi_delayed` with `InputCost::TorqueRate`); 0: the torque only.
     pub r_torque_rate: f64,
     /// Joint-state observer (steady-state Kalman filter): joint acceleration not explained by the commanded torque
     /// (the hand, model error; rad/s², 1σ).

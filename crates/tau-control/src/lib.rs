@@ -50,8 +50,7 @@ pub use dare::{DareOptions, DareSolution, dare_residual_rel, solve_dare};
 pub use discretize::{Discrete, OUTPUT_MAP_CONDITION_MAX, OutputCoordinates, to_output_coordinates, zoh};
 pub use error::ControlError;
 pub use lqr::{
-    LqiDesign, Lqr, design_lqi, design_lqi_delayed, design_lqi_delayed_rate, design_lqi_with, dlqr, dlqr_with,
-    kalman_gain,
+    InputCost, LqiDesign, Lqr, design_lqi, design_lqi_delayed, design_lqi_with, dlqr, dlqr_with, kalman_gain,
 };
 pub use pbh::{PBH_RANK_RTOL, check_detectable, check_stabilizable};
 pub use weights::bryson_weights;

@@ -205,6 +205,17 @@ fn plant_dimensions(
     Ok((n, gamma.ncols(), c_q.nrows()))
 }
 
+/// What the delayed design's input weight `r` weighs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InputCost {
+    /// The torque `u_t` (the thesis's R).
+    Torque,
+    /// The torque's change per period `Δu_t = u_t − u_{t−1}`; the `u_{t−1}` block of `q` then weighs the torque.
+    /// Shrinks `l_u` where a torque-size cost makes it large: with `|l_u| > 1` a saturated drive turns
+    /// `u_t = −l_u u_{t−1}` into a full-scale period-2 oscillation.
+    TorqueRate,
+}
+
 /// LQR with integral action for a plant whose input acts one sampling period late (the command computed from
 /// the sample at `t` is applied over `[t + h, t + 2h)`: a drive that latches torques at the next SYNC):
 ///
@@ -212,14 +223,16 @@ fn plant_dimensions(
 /// [x; w; i]_{t+1} = [[Φ, Γ, 0], [0, 0, 0], [−h C_q, 0, I]] [x; w; i]_t + [[0], [I], [0]] u_t,   w_t = u_{t−1}
 /// ```
 ///
-/// The law is `u_t = −L x_t − l_u u_{t−1} − l_i i_t`; `q` is ((n+m+p)×(n+m+p)) over `[x; u_{t−1}; i]` (a zero
-/// block on `u_{t−1}` is fine: those modes sit at 0). `phi_aug`, `gamma_aug`, `p_riccati` and the eigenvalues
-/// are those of this (n+m+p)-state system. With the delay in the design the LQR's guarantees hold for the
-/// delayed loop; a delay-free design run behind a delay loses them (for the TAU the thesis's weights go from a
-/// spectral radius of 0.99 to 1.15).
+/// The law is `u_t = −L x_t − l_u u_{t−1} − l_i i_t`; `q` is ((n+m+p)×(n+m+p)) over `[x; u_{t−1}; i]` (with
+/// [`InputCost::Torque`] a zero block on `u_{t−1}` is fine: those modes sit at 0). With
+/// [`InputCost::TorqueRate`] the design input is `Δu` (`w⁺ = w + Δu`) weighted by `r`, and `l_u = K_w − I`.
+/// `phi_aug`, `gamma_aug`, `p_riccati` and the eigenvalues are those of this (n+m+p)-state system. With the delay
+/// in the design the LQR's guarantees hold for the delayed loop; a delay-free design run behind a delay loses
+/// them (for the TAU the thesis's weights go from a spectral radius of 0.99 to 1.15).
 ///
 /// # Errors
 /// As [`design_lqi_with`], with `Q` checked against n + m + p.
+#[allow(clippy::too_many_arguments)]
 pub fn design_lqi_delayed(
     phi: &DMatrix<f64>,
     gamma: &DMatrix<f64>,
@@ -227,43 +240,10 @@ pub fn design_lqi_delayed(
     period_s: f64,
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
+    cost: InputCost,
     opts: &DareOptions,
 ) -> Result<LqiDesign, ControlError> {
-    delayed(phi, gamma, c_q, period_s, q, r, opts, false)
-}
-
-/// As [`design_lqi_delayed`], but the cost weighs the torque's change per period instead of its size: the
-/// design's input is `Δu_t = u_t − u_{t−1}` (weight `r_rate`, m×m), and the `u_{t−1}` block of `q` weighs the
-/// torque itself (the thesis's R moves there). The law is the same, `u_t = −L x_t − l_u u_{t−1} − l_i i_t`,
-/// with `l_u = K_w − I`. Penalising the rate keeps `|l_u|` below one where a torque-size cost would not: with
-/// `|l_u| > 1` a saturated drive turns `u_t = −l_u u_{t−1}` into a full-scale period-2 oscillation.
-///
-/// # Errors
-/// As [`design_lqi_delayed`].
-pub fn design_lqi_delayed_rate(
-    phi: &DMatrix<f64>,
-    gamma: &DMatrix<f64>,
-    c_q: &DMatrix<f64>,
-    period_s: f64,
-    q: &DMatrix<f64>,
-    r_rate: &DMatrix<f64>,
-    opts: &DareOptions,
-) -> Result<LqiDesign, ControlError> {
-    delayed(phi, gamma, c_q, period_s, q, r_rate, opts, true)
-}
-
-/// The delayed design on `[x; w; i]`, `w = u_{t−1}`; with `rate` the input is `Δu` (`w⁺ = w + Δu`).
-#[allow(clippy::too_many_arguments)]
-fn delayed(
-    phi: &DMatrix<f64>,
-    gamma: &DMatrix<f64>,
-    c_q: &DMatrix<f64>,
-    period_s: f64,
-    q: &DMatrix<f64>,
-    r: &DMatrix<f64>,
-    opts: &DareOptions,
-    rate: bool,
-) -> Result<LqiDesign, ControlError> {
+    let rate = cost == InputCost::TorqueRate;
     let (n, m, _) = plant_dimensions(phi, gamma, c_q)?;
     let mut phi_d = DMatrix::<f64>::zeros(n + m, n + m);
     phi_d.view_mut((0, 0), (n, n)).copy_from(phi);

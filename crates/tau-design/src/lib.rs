@@ -8,7 +8,7 @@
 
 use nalgebra::{DMatrix, SMatrix};
 use tau_config::{Config, GainFile, OperatingPoint, gains::GAIN_FILE_VERSION, model_hash};
-use tau_control::{ControlError, DareOptions, Discrete, LqiDesign};
+use tau_control::{ControlError, DareOptions, Discrete, InputCost, LqiDesign};
 use tau_dynamics::{Dynamics, DynamicsError, LinearModel, LinearizeOptions};
 use tau_kinematics::Pose;
 
@@ -196,10 +196,9 @@ pub fn design_from_linear(linear: LinearModel, weights: &Weights) -> Result<Desi
     let (phi, gamma, h) = (&discrete.phi, &discrete.gamma, weights.period_s);
     let lqi = if weights.transport_delay_periods == 0 {
         tau_control::design_lqi(phi, gamma, &c_q, h, &weights.q(), &weights.r())?
-    } else if weights.weighs_rate() {
-        tau_control::design_lqi_delayed_rate(phi, gamma, &c_q, h, &weights.q(), &weights.r(), &DareOptions::default())?
     } else {
-        tau_control::design_lqi_delayed(phi, gamma, &c_q, h, &weights.q(), &weights.r(), &DareOptions::default())?
+        let cost = if weights.weighs_rate() { InputCost::TorqueRate } else { InputCost::Torque };
+        tau_control::design_lqi_delayed(phi, gamma, &c_q, h, &weights.q(), &weights.r(), cost, &DareOptions::default())?
     };
     let observer = design_observer(&linear, weights)?;
     Ok(Design { linear, discrete, lqi, observer, weights: *weights })

@@ -3,7 +3,7 @@
 //! Not here: the delay-free design (`lqi`), DARE properties (`dare`).
 
 use nalgebra::DMatrix;
-use tau_control::{DareOptions, design_lqi, design_lqi_delayed, kalman_gain};
+use tau_control::{DareOptions, InputCost, design_lqi, design_lqi_delayed, kalman_gain};
 
 use crate::support::{JOINTS, PERIOD_S, block_diag, joint_angle_selector, ok, tau_like_discrete, thesis_weights};
 
@@ -46,6 +46,7 @@ fn the_delay_aware_design_is_stable_behind_the_delay_and_the_delay_free_one_lose
         PERIOD_S,
         &q_delayed,
         &r,
+        InputCost::Torque,
         &DareOptions::default(),
     ));
     assert_eq!((aware.l.nrows(), aware.l.ncols(), aware.l_u.nrows(), aware.l_u.ncols()), (6, 12, 6, 6));
@@ -83,4 +84,33 @@ fn kalman_gain_rejects_an_undetectable_pair() {
     let c = DMatrix::from_row_slice(1, 2, &[0.0, 1.0]);
     let err = kalman_gain(&phi, &c, &DMatrix::identity(2, 2), &DMatrix::identity(1, 1), &DareOptions::default());
     assert!(err.is_err(), "{err:?}");
+}
+
+#[test]
+fn weighing_the_torque_rate_keeps_the_previous_command_gain_below_one_and_the_delayed_loop_stable() {
+    let plant = tau_like_discrete(true);
+    let i6 = DMatrix::identity(JOINTS, JOINTS);
+    // Stiff weights: q_angle 1e8. Torque cost (R on u) vs rate cost (R on Δu, the torque weight on u_prev).
+    let torque_cost = block_diag(&[i6.clone(), &i6 * 1e8, &i6 * 0.0, &i6 * 1e10]);
+    let rate_cost = block_diag(&[i6.clone(), &i6 * 1e8, i6.clone(), &i6 * 1e10]);
+    let design = |q: &DMatrix<f64>, r: DMatrix<f64>, cost| {
+        ok(design_lqi_delayed(
+            &plant.phi,
+            &plant.gamma,
+            &joint_angle_selector(),
+            PERIOD_S,
+            q,
+            &r,
+            cost,
+            &DareOptions::default(),
+        ))
+    };
+    let by_torque = design(&torque_cost, i6.clone(), InputCost::Torque);
+    let by_rate = design(&rate_cost, &i6 * 30.0, InputCost::TorqueRate);
+    let largest = |m: &DMatrix<f64>| m.complex_eigenvalues().iter().map(|e| e.norm()).fold(0.0, f64::max);
+    eprintln!("|eig(l_u)| max: torque cost {:.3}, rate cost {:.3}", largest(&by_torque.l_u), largest(&by_rate.l_u));
+    assert!(largest(&by_rate.l_u) < 1.0, "rate cost: {}", largest(&by_rate.l_u));
+    assert!(largest(&by_rate.l_u) < largest(&by_torque.l_u));
+    let radius = delayed_loop_radius(&plant.phi, &plant.gamma, &by_rate.l, &by_rate.l_u, &by_rate.l_i);
+    assert!(radius < 1.0 && (radius - by_rate.spectral_radius).abs() < 1e-9, "{radius} vs {}", by_rate.spectral_radius);
 }
