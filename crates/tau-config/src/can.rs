@@ -1,13 +1,16 @@
-//! The hook for `[device.can]`: reads a file holding that table (`config/can-classic.toml`,
-//! `config/can-fd.toml`), parses it with `tau-protocol`'s raw types and lowers it with [`tau_protocol::validate`],
-//! placing every error at its file, line, column and key like the rest of the configuration.
+//! The hook for `[device.can]`: lowers that table with [`tau_protocol::validate`], placing every error at its
+//! file, line, column and key like the rest of the configuration. The daemon's loader embeds it (`[device] kind =
+//! "can"`); [`load_can`] reads only the table from a file (`config/can-classic.toml`, `config/can-fd.toml`: full
+//! daemon configurations; the other sections are not looked at) for the tools that need the plan alone
+//! (`tau-simdev`, the HIL checks).
 //!
-//! Not here: the schema and the checks (`tau_protocol::config`), the daemon's `[device]` selection.
+//! Not here: the schema and the checks (`tau_protocol::config`), the daemon's `[device]` selection (`daemon.rs`).
 
 use std::path::Path;
 
+use serde::Deserialize;
 use tau_protocol::CanSettings;
-use tau_protocol::config::RawCanFile;
+use tau_protocol::config::RawCan;
 
 use crate::ConfigError;
 use crate::error::SourceMap;
@@ -23,11 +26,28 @@ pub fn load_can(path: &Path) -> Result<CanSettings, ConfigError> {
     parse_can(&text, path)
 }
 
-/// Validates `[device.can]` text; `name` is the file in messages. The first problem is returned.
+/// Any file with a `[device.can]` table; the other keys are ignored here (the full loader checks them).
+#[derive(Deserialize)]
+struct AnyWithCan {
+    device: AnyDevice,
+}
+
+#[derive(Deserialize)]
+struct AnyDevice {
+    can: RawCan,
+}
+
+/// Validates the `[device.can]` table of configuration text; `name` is the file in messages. The first problem
+/// is returned.
 pub fn parse_can(text: &str, name: &Path) -> Result<CanSettings, ConfigError> {
     let map = SourceMap::new(name, text);
-    let raw: RawCanFile = toml::from_str(text).map_err(|e| map.toml_error(&e))?;
-    tau_protocol::validate(&raw.device.can).map_err(|errors| {
+    let raw: AnyWithCan = toml::from_str(text).map_err(|e| map.toml_error(&e))?;
+    lower_can(&map, &raw.device.can)
+}
+
+/// Lowers a parsed `[device.can]` table; errors are placed in `map`'s text.
+pub(crate) fn lower_can(map: &SourceMap<'_>, raw: &RawCan) -> Result<CanSettings, ConfigError> {
+    tau_protocol::validate(raw).map_err(|errors| {
         let first = &errors[0];
         let mut e = map.error(&first.key, first.message.clone());
         if errors.len() > 1 {

@@ -119,6 +119,8 @@ pub struct SimDeviceSettings {
 pub enum DeviceSettings {
     /// The in-process simulated device.
     Sim(SimDeviceSettings),
+    /// The SocketCAN device (`[device.can]`: the frame plan, its worst-case bus load within the budget).
+    Can(Box<tau_protocol::CanSettings>),
 }
 
 impl Default for DeviceSettings {
@@ -304,13 +306,44 @@ impl Lower<'_> {
         })
     }
 
-    fn device(&self, d: &RawDevice, folder: &std::path::Path) -> Result<DeviceSettings> {
+    fn device(&self, d: &RawDevice, folder: &std::path::Path, control_period_s: f64) -> Result<DeviceSettings> {
         match d.kind {
-            RawDeviceKind::Can => Err(self.map.error(
-                "device.kind",
-                "\"can\" is not built into this daemon yet (the SocketCAN device comes with tau-can); \
-                 use kind = \"sim\" for the in-process simulated device",
-            )),
+            RawDeviceKind::Can => {
+                let s = &d.sim;
+                let sim_keys = [
+                    s.scenario.is_some(),
+                    s.counts_per_rev.is_some(),
+                    s.substeps.is_some(),
+                    s.quantization.is_some(),
+                    s.transport_delay.is_some(),
+                    s.torque_saturation.is_some(),
+                ];
+                if sim_keys.iter().any(|&k| k) {
+                    return Err(self.map.error(
+                        "device.sim",
+                        "[device.sim] keys are given but kind = \"can\"; remove them (the walls are [[wall]]) or set \
+                         kind = \"sim\"",
+                    ));
+                }
+                let Some(raw) = &d.can else {
+                    return Err(self.map.error(
+                        "device.kind",
+                        "\"can\" needs a [device.can] table (interface, bus, ids, field widths, six \
+                         [[device.can.axis]]; see config/can-classic.toml and docs/can-protocol.md)",
+                    ));
+                };
+                if (raw.period_s - control_period_s).abs() > 1e-12 {
+                    return Err(self.map.error(
+                        "device.can.period_s",
+                        format!(
+                            "{} s differs from [control] period_s = {control_period_s} s: the bus runs one cycle per \
+                             control period; set both to the same value",
+                            raw.period_s
+                        ),
+                    ));
+                }
+                Ok(DeviceSettings::Can(Box::new(crate::can::lower_can(self.map, raw)?)))
+            }
             RawDeviceKind::Sim => {
                 if d.can.is_some() {
                     return Err(self.map.error(
@@ -380,7 +413,7 @@ pub(crate) fn lower(
     Ok(DaemonSettings {
         rt: l.rt(&raw.rt)?,
         safety: l.safety(&raw.safety)?,
-        device: l.device(&raw.device, folder)?,
+        device: l.device(&raw.device, folder, raw.control.period_s)?,
         walls: l.walls(&raw.wall)?,
     })
 }

@@ -320,7 +320,7 @@ pub enum RawDeviceKind {
     /// The in-process simulated device (`tau-sim`).
     #[default]
     Sim,
-    /// The SocketCAN device (`tau-can`, not built into the daemon yet).
+    /// The SocketCAN device (`tau-can`; its settings in `[device.can]`).
     Can,
 }
 
@@ -334,8 +334,8 @@ pub struct RawDevice {
     /// `[device.sim]`.
     #[serde(default)]
     pub sim: RawSimDevice,
-    /// `[device.can]`: the SocketCAN device's settings (its schema comes with `tau-can`).
-    pub can: Option<RawCanDevice>,
+    /// `[device.can]`: the SocketCAN device's settings (the schema is `tau-protocol`'s, embedded as is).
+    pub can: Option<tau_protocol::config::RawCan>,
 }
 
 /// `[device.sim]`; every key optional: unset keys come from the scenario's `[simulation]`, else the defaults.
@@ -354,14 +354,6 @@ pub struct RawSimDevice {
     pub transport_delay: Option<bool>,
     /// The drives saturate at `[limits] torque_nm_max`.
     pub torque_saturation: Option<bool>,
-}
-
-/// `[device.can]`: the interface only, until `tau-can` brings the protocol settings.
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RawCanDevice {
-    /// SocketCAN interface name, e.g. `can0`.
-    pub interface: Option<String>,
 }
 
 /// `[[wall]]`: a virtual wall of the daemon's environment.

@@ -39,3 +39,19 @@ fn shipped_can_configs_are_valid() {
         assert!(settings.plan.bus_load().fraction() < settings.bus_load_budget);
     }
 }
+
+#[test]
+fn shipped_can_configs_are_complete_daemon_configs_with_tau_toml_model() {
+    let tau = std::fs::read_to_string(repo().join("config/tau.toml")).unwrap();
+    let model = &tau[tau.find("[geometry]").unwrap()..tau.find("\n# The device:").unwrap()];
+    for kind in ["classic", "fd"] {
+        let path = repo().join(format!("config/can-{kind}.toml"));
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.contains(model), "{}: the sections above [device] must be config/tau.toml's", path.display());
+        let c = tau_config::Config::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        let tau_config::DeviceSettings::Can(can) = &c.daemon.device else {
+            panic!("{}: kind = \"can\"", path.display())
+        };
+        assert_eq!(**can, load_can(&path).unwrap(), "the daemon and the tools read the same plan");
+    }
+}

@@ -40,7 +40,7 @@ fn overrides_are_taken_and_paths_resolved_against_the_file() {
     let d = &c.daemon;
     assert_eq!((d.rt.priority, d.rt.cpu, d.rt.required), (70, Some(1), false));
     assert_eq!((d.safety.auto_arm, d.safety.soft_start_s), (true, 0.2));
-    let DeviceSettings::Sim(s) = &d.device;
+    let DeviceSettings::Sim(s) = &d.device else { panic!("kind = \"sim\" is the sim") };
     assert_eq!(s.scenario.as_deref(), Some(Path::new("/etc/taud/scenarios/x.toml")));
     assert_eq!(
         (s.counts_per_rev, s.substeps, s.transport_delay, s.quantization),
@@ -83,9 +83,9 @@ fn rejections_name_file_line_and_key() {
             "`safety.overrun_window_cycles`: 5 is out of range; allowed 10 ..= 10000000",
         ),
         ("[safety]\nworkspace_margin_m = -0.1\n", 2, "`safety.workspace_margin_m`: -0.1 is not allowed; must be >= 0"),
-        ("[device]\nkind = \"can\"\n", 2, "`device.kind`: \"can\" is not built into this daemon yet"),
+        ("[device]\nkind = \"can\"\n", 2, "`device.kind`: \"can\" needs a [device.can] table"),
         ("[device]\nkind = \"usb\"\n", 2, "unknown variant `usb`, expected `sim` or `can`"),
-        ("[device.can]\ninterface = \"can0\"\n", 1, "`device.can`: [device.can] is given but kind = \"sim\""),
+        ("[device.can]\ninterface = \"can0\"\n", 1, "missing field `bus`"),
         ("[device.sim]\nsubsteps = 0\n", 2, "`device.sim.substeps`: 0 is out of range; allowed 1 ..= 1000"),
         ("[device.sim]\ncounts_per_rev = -1\n", 2, "`device.sim.counts_per_rev`: -1 is not allowed; must be > 0"),
         ("[device.sim]\nscenaro = \"x\"\n", 2, "`device.sim.scenaro`: unknown field `scenaro`"),
@@ -102,4 +102,56 @@ fn rejections_name_file_line_and_key() {
             "{extra:?}\n  got:      {got}\n  expected: {at}… {expected}"
         );
     }
+}
+
+/// The `[device.can]` table of the shipped classic plan (from `[device.can]` to the end of its axes).
+fn can_table() -> String {
+    let text = std::fs::read_to_string(repo().join("config/can-classic.toml")).unwrap();
+    let at = text.find("\n[device.can]").unwrap() + 1;
+    let end = text[at..].find("\n# Virtual walls").map_or(text.len(), |e| at + e);
+    text[at..end].to_string()
+}
+
+#[test]
+fn kind_can_embeds_the_protocol_schema_and_computes_the_bus_load() {
+    let c = parse(&format!("[device]\nkind = \"can\"\n{}", can_table())).unwrap();
+    let DeviceSettings::Can(can) = &c.daemon.device else { panic!("kind = \"can\" is the CAN device") };
+    assert_eq!(can.interface, "can0");
+    let load = can.plan.bus_load();
+    assert_eq!(load.frames_per_cycle(), 5, "SYNC + 2 torque + 2 encoder frames");
+    assert!(load.fraction() < can.bus_load_budget && can.bus_load_budget == 0.7);
+}
+
+#[test]
+fn kind_can_rejections_name_file_line_and_key() {
+    let base_lines = base().lines().count();
+    let table = can_table();
+    let line_of = |text: &str, key: &str| text.lines().position(|l| l.starts_with(key)).unwrap() + 1;
+    let cases = [
+        // Over the budget: the plan's load and the budget printed, at the budget's line.
+        (
+            table.replacen("bus_load_budget_pct = 70.0", "bus_load_budget_pct = 50.0", 1),
+            "bus_load_budget_pct",
+            "`device.can.bus_load_budget_pct`: the plan's worst-case bus load is 58.5 % (5 frames",
+        ),
+        (
+            table.replacen("period_s = 0.001 ", "period_s = 0.002 ", 1),
+            "period_s",
+            "`device.can.period_s`: 0.002 s differs from [control] period_s = 0.001 s",
+        ),
+        (table.replacen("torque_ids = [0x201, 0x202]", "torque_ids = [0x201, 0x181]", 1), "torque_ids", "0x181"),
+        (table.replacen("bus = \"classic\"", "bus = \"clasic\"", 1), "bus =", "`device.can.bus`: unknown variant"),
+    ];
+    for (t, key, expected) in cases {
+        let extra = format!("[device]\nkind = \"can\"\n{t}");
+        let got = parse(&extra).expect_err(&extra);
+        let at = format!("/etc/taud/t.toml:{}:", base_lines + 2 + line_of(&t, key));
+        assert!(
+            got.starts_with(&at) && got.contains(expected),
+            "{key}\n  got:      {got}\n  expected: {at}… {expected}"
+        );
+    }
+    let sim_keys = format!("[device]\nkind = \"can\"\n[device.sim]\nsubsteps = 5\n{table}");
+    let got = parse(&sim_keys).unwrap_err();
+    assert!(got.contains("`device.sim`: [device.sim] keys are given but kind = \"can\""), "{got}");
 }

@@ -61,7 +61,8 @@ fn shipped_config_is_g0() {
     assert_eq!(config.control.period_s, 1e-3);
     assert_eq!(
         (config.control.q_velocity, config.control.q_angle, config.control.q_integral, config.control.r_torque),
-        (1.0, 1e6, 1e8, 1.0)
+        (1.0, 3e7, 3e9, 1.0),
+        "the shipped weights (commit cc3a539: q_angle 3e7 with the delay and the torque-rate weight)"
     );
     let t3 = Geometry::table3_joints();
     assert!((config.kinematics.home_joints() - t3).amax() < 1e-11);

@@ -82,6 +82,18 @@ fn main() -> ExitCode {
             rt.required,
             cfg.tau.daemon.safety.auto_arm
         );
+        if let tau_config::DeviceSettings::Can(can) = &cfg.tau.daemon.device {
+            let load = can.plan.bus_load();
+            eprintln!(
+                "taud: device: SocketCAN on {}, {} frames per {:.0} µs cycle, worst-case bus load {:.1} % \
+                 (stuff bits included), budget {:.0} %",
+                can.interface,
+                load.frames_per_cycle(),
+                load.period_s * 1e6,
+                load.fraction() * 100.0,
+                can.bus_load_budget * 100.0
+            );
+        }
         return code(exit::OK);
     }
     let link = Arc::new(tau_loop::Link::new());

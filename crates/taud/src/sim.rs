@@ -46,7 +46,9 @@ impl SimRig {
 
 /// Builds the simulated device and the cycle from a validated configuration.
 pub fn build(cfg: &DaemonConfig) -> Result<SimRig, SimError> {
-    let DeviceSettings::Sim(dev) = &cfg.tau.daemon.device;
+    let DeviceSettings::Sim(dev) = &cfg.tau.daemon.device else {
+        return Err(SimError("the simulated device needs [device] kind = \"sim\"".into()));
+    };
     let scenario = match &dev.scenario {
         Some(path) => Some(Scenario::load(path).map_err(|e| SimError(format!("[device.sim] scenario: {e}")))?),
         None => None,
