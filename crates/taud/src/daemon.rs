@@ -1,4 +1,5 @@
-//! The daemon's run, wired: the configured device (the in-process simulated TAU, `sim.rs`) + the control cycle
+//! The daemon's run, wired: the configured device (the in-process simulated TAU, `sim.rs`, or the SocketCAN
+//! device, `can.rs`) + the control cycle
 //! (`haptic.rs`) → `tau_loop::Driver` on the real-time thread; supervisor thread on the other end of the ring; the real-time report logged once; a summary at
 //! the end. `main` and the tests call [`run`].
 //!
@@ -6,12 +7,14 @@
 
 use std::sync::Arc;
 
+use tau_config::DeviceSettings;
 use tau_device::{Device, DisableOnPanic, JOINTS};
 use tau_loop::{Clock, Driver, Link, LoopCore, Mode, Phase, StepEnd, Timing};
-use tau_sim::SimDevice;
 
+use crate::can::{self, CanRig};
 use crate::clock::MonotonicClock;
 use crate::config::DaemonConfig;
+use crate::haptic::HapticCycle;
 use crate::rt::{self, RtError, RtReport};
 use crate::sim::{self, SimRig};
 use crate::supervisor::{self, SupervisorConfig, SupervisorReport, us};
@@ -68,16 +71,59 @@ pub enum RunError {
     Setup(#[from] sim::SimError),
 }
 
-struct LoopResult {
+struct LoopResult<D> {
     end: StepEnd,
     core: LoopCore,
-    dev: SimDevice,
+    dev: D,
     overruns: u64,
     skipped: u64,
 }
 
 /// Runs the daemon against the configured device until `link` asks it to stop (or `run_seconds` pass).
 pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<RunOutcome, RunError> {
+    match &cfg.tau.daemon.device {
+        DeviceSettings::Sim(_) => {
+            let SimRig { device, cycle, walls, scenario } = sim::build(cfg)?;
+            match &scenario {
+                Some(sc) => tracing::info!(
+                    "device: simulated TAU, scenario {} ({}), {} wall(s)",
+                    sc.name,
+                    sc.description,
+                    walls.len()
+                ),
+                None => tracing::info!("device: simulated TAU, no scenario (no hand), {} wall(s)", walls.len()),
+            }
+            run_device(cfg, opts, link, device, cycle, move |d| SimRig::true_penetration_m(d, &walls))
+        }
+        DeviceSettings::Can(settings) => {
+            let CanRig { device, cycle, walls } = can::build(cfg, settings)?;
+            let load = settings.plan.bus_load();
+            tracing::info!(
+                "device: SocketCAN on {}, {} frames per cycle, worst-case bus load {:.1} % (budget {:.0} %), {} wall(s)",
+                settings.interface,
+                load.frames_per_cycle(),
+                load.fraction() * 100.0,
+                settings.bus_load_budget * 100.0,
+                walls.len()
+            );
+            run_device(cfg, opts, link, device, cycle, |d: &tau_can::CanDevice<tau_can::SocketBus>| {
+                tracing::info!("CAN device counters: {:?}", d.stats());
+                None
+            })
+        }
+    }
+}
+
+/// The run over one device; `after` gives the true penetration (m) from the device once the loop ended (`None`:
+/// not known, e.g. real drives).
+fn run_device<D: Device + Send + 'static>(
+    cfg: &DaemonConfig,
+    opts: &RunOptions,
+    link: Arc<Link>,
+    mut dev: D,
+    mut law: HapticCycle,
+    after: impl FnOnce(&D) -> Option<f64>,
+) -> Result<RunOutcome, RunError> {
     let s = &cfg.tau.daemon;
     let mut loop_settings = cfg.loop_settings();
     if let Some(a) = opts.auto_arm {
@@ -85,13 +131,6 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<Run
     }
     let period_ns = cfg.period_ns;
     let period_s = period_ns as f64 * 1e-9;
-    let SimRig { device: mut dev, cycle: mut law, walls, scenario } = sim::build(cfg)?;
-    match &scenario {
-        Some(sc) => {
-            tracing::info!("device: simulated TAU, scenario {} ({}), {} wall(s)", sc.name, sc.description, walls.len())
-        }
-        None => tracing::info!("device: simulated TAU, no scenario (no hand), {} wall(s)", walls.len()),
-    }
     let max_cycles = opts.run_seconds.map(|t| (t / period_s).round() as u64);
     let (mut tx, rx) = tau_loop::ring::ring(s.rt.ring_capacity);
     let sup = supervisor::spawn(rx, Arc::clone(&link), opts.supervisor.clone().unwrap_or_default())
@@ -136,7 +175,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<Run
         mode: r.core.mode(),
         final_torques_nm: r.dev.commanded_torques_nm(),
         device_enabled: r.dev.is_enabled(),
-        true_penetration_m: SimRig::true_penetration_m(&r.dev, &walls),
+        true_penetration_m: after(&r.dev),
         supervisor,
     };
     log_summary(&outcome);

@@ -9,6 +9,7 @@
 //! Not here: the cycle's logic (`tau-loop`), the hardware (`tau-device`, `tau-can`), IPC (`tau-ipc`).
 
 pub mod bench;
+pub mod can;
 pub mod clock;
 pub mod config;
 pub mod daemon;

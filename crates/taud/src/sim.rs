@@ -53,25 +53,11 @@ pub fn build(cfg: &DaemonConfig) -> Result<SimRig, SimError> {
         Some(path) => Some(Scenario::load(path).map_err(|e| SimError(format!("[device.sim] scenario: {e}")))?),
         None => None,
     };
-    let setup = Setup::load(&cfg.tau.source).map_err(|e| SimError(e.to_string()))?;
+    let Control { setup, gains, walls, origin, sim } = control(cfg, scenario.as_ref())?;
     let period_s = cfg.period_ns as f64 * 1e-9;
-    let sim = scenario.as_ref().map(|s| s.simulation.clone()).unwrap_or_default();
-    let gains = setup.gains_for(period_s, &sim.weight_overrides()).map_err(|e| SimError(e.to_string()))?;
-
-    let origin = setup.origin();
     let offset = |o: [f64; 3]| origin.position_m + Vector3::from(o);
     let start_offset_m = scenario.as_ref().map_or([0.0; 3], |s| s.start_offset_m);
     let start_tcp = Pose::new(offset(start_offset_m), origin.orientation);
-    let wall_offsets: Vec<([f64; 3], [f64; 3])> = if cfg.tau.daemon.walls.is_empty() {
-        scenario.iter().flat_map(|s| &s.wall).map(|w| (w.point_offset_m, w.normal)).collect()
-    } else {
-        cfg.tau.daemon.walls.iter().map(|w| (w.point_offset_m, w.normal)).collect()
-    };
-    let walls = wall_offsets
-        .into_iter()
-        .map(|(p, n)| Wall::new(offset(p), n.into()))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| SimError(format!("{}: wall: {e}", cfg.tau.source.display())))?;
     let hand = scenario.as_ref().map_or_else(Hand::default, |s| s.hand.to_world(&origin.position_m.into()));
 
     // Keep the integration step at STEP_S_MAX or finer whatever the period (as the co-simulator does).
@@ -94,4 +80,40 @@ pub fn build(cfg: &DaemonConfig) -> Result<SimRig, SimError> {
     let cycle = Cycle::build(model, &walls, contact, &gains, sim.estimator_kind(), &q0, &start_tcp)
         .map_err(|e| SimError(format!("the control cycle: {e}")))?;
     Ok(SimRig { device: SimDevice::new(plant), cycle: HapticCycle::new(cycle, start_tcp), walls, scenario })
+}
+
+/// What every device's control cycle is built from: the model and gains (`tau_cosim::Setup`, redesigned for the
+/// loop period and the scenario's weights), the walls (`[[wall]]`, else the scenario's), the operating point.
+pub(crate) struct Control {
+    /// The model and the hash-checked gain file.
+    pub setup: Setup,
+    /// The gains for this period and these weights.
+    pub gains: tau_cycle::Tuning,
+    /// The walls rendered (world frame).
+    pub walls: Vec<Wall>,
+    /// The operating point.
+    pub origin: Pose,
+    /// The scenario's `[simulation]` (defaults without one): estimator, weight overrides, plant realism.
+    pub sim: tau_cosim::Simulation,
+}
+
+/// Builds the [`Control`] parts from the configuration and the optional scenario.
+pub(crate) fn control(cfg: &DaemonConfig, scenario: Option<&Scenario>) -> Result<Control, SimError> {
+    let setup = Setup::load(&cfg.tau.source).map_err(|e| SimError(e.to_string()))?;
+    let period_s = cfg.period_ns as f64 * 1e-9;
+    let sim = scenario.map(|s| s.simulation.clone()).unwrap_or_default();
+    let gains = setup.gains_for(period_s, &sim.weight_overrides()).map_err(|e| SimError(e.to_string()))?;
+    let origin = setup.origin();
+    let offset = |o: [f64; 3]| origin.position_m + Vector3::from(o);
+    let wall_offsets: Vec<([f64; 3], [f64; 3])> = if cfg.tau.daemon.walls.is_empty() {
+        scenario.iter().flat_map(|s| &s.wall).map(|w| (w.point_offset_m, w.normal)).collect()
+    } else {
+        cfg.tau.daemon.walls.iter().map(|w| (w.point_offset_m, w.normal)).collect()
+    };
+    let walls = wall_offsets
+        .into_iter()
+        .map(|(p, n)| Wall::new(offset(p), n.into()))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| SimError(format!("{}: wall: {e}", cfg.tau.source.display())))?;
+    Ok(Control { setup, gains, walls, origin, sim })
 }

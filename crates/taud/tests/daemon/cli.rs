@@ -221,3 +221,34 @@ fn without_real_time_privileges_it_refuses_or_degrades_as_configured() {
     assert_eq!(err.matches("running degraded").count(), 1, "said once: {err}");
     assert!(err.contains("stopped (Stopped) in safe-stop"), "{err}");
 }
+
+#[test]
+fn check_prints_the_can_plans_bus_load_and_budget() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/can-classic.toml");
+    let o = taud(&["--check", "--config", path.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o)
+            .contains("5 frames per 1000 µs cycle, worst-case bus load 58.5 % (stuff bits included), budget 70 %"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn a_can_interface_that_cannot_be_opened_is_a_clear_error_before_any_cycle() {
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/can-classic.toml"))
+        .unwrap()
+        .replacen("interface = \"can0\"", "interface = \"taunocan9\"", 1)
+        .replacen("\nrequired = true ", "\nrequired = false ", 1)
+        .replacen(
+            "gain_file = \"gains.json\"",
+            &format!("gain_file = {:?}", repo_config().parent().unwrap().join("gains.json").display().to_string()),
+            1,
+        );
+    let path = temp_dir("can-missing").join("can.toml");
+    std::fs::write(&path, text).unwrap();
+    let o = taud(&["--config", path.to_str().unwrap(), "--run-seconds", "0.1"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("[device.can] interface `taunocan9`: cannot open it"), "{}", stderr(&o));
+}
