@@ -1,7 +1,8 @@
 //! `taud`, the TAU's real-time daemon, as a library for its binary and its tests: the real-time thread
 //! ([`rt`]), the clock ([`clock`]), signals ([`shutdown`]), logging ([`logging`]), systemd notification
 //! ([`notify`]) and supervision ([`supervisor`]), the daemon's own settings ([`settings`], [`config`]), the run
-//! ([`daemon`]), the benchmark ([`mod@bench`]) and a stand-in cycle function ([`demo`]).
+//! ([`daemon`]) over the configured device ([`sim`] or [`can`]), the benchmark ([`mod@bench`]) and a stand-in
+//! cycle function ([`demo`]).
 //!
 //! Threads: `taud-rt` (SCHED_FIFO, the loop, never logs, never allocates after set-up), `taud-supervisor`
 //! (drains records, logs, notifies systemd), ctrlc's `ctrl-c` (signals), and `main` (waits).

@@ -2,9 +2,11 @@
 //! emulated in software, so boots are few); each test leaves its logs in its own folder of the results share
 //! (`target/hil/<test>/`: `candump.log`, `simdev.log`, `report.txt`), and the host checks them here.
 //!
-//! The daemon's side of the bus is the script's `drive_loop` function, today `tau-hil-driver run` (a hold loop
-//! over `tau-can` with the loop's own encoder fault detectors). When `taud` drives a CAN device, `drive_loop`
-//! becomes `taud --config <can config> …` and the checks stay.
+//! The daemon's side of the bus is the script's `drive_loop` function, `tau-hil-driver run` (a hold loop over
+//! `tau-can` with the loop's own encoder fault detectors, waiting for each answer), for the tests that need a
+//! fault within a stated number of cycles: under TCG the plant runs at about 1/25 of real time, and `taud`'s
+//! fixed period cannot wait for it (see [`TAUD_GUEST_PERIOD_S`]). `taud-stale` runs `taud` itself over vcan
+//! (`--config target/hil-config/taud-classic.toml`, written from `config/can-classic.toml` for the guest).
 //!
 //! | test | what is checked |
 //! |---|---|
@@ -16,6 +18,7 @@
 //! | `fault-flood` | 20 junk frames per cycle: the loop holds, junk counted |
 //! | `watchdog` | the driver SIGKILLed with torque on: the drives zero it within their watchdog (+ one tick) |
 //! | `random-flood` | `cangen` random ids, lengths and data while running: the loop holds, torques within limits |
+//! | `taud-stale` | `taud` itself (the full cycle, 10 ms period) over vcan, the drives silent from the first SYNC: Fault (stale) within `stale_cycles_max` + 1 cycles, only zero torques on the bus, then none, SYNCs going on |
 //!
 //! Not here: the guest itself (`guest`), timing (the guest is not real time: judge that on the host).
 
@@ -43,6 +46,17 @@ const GUEST_WATCHDOG_S: f64 = 0.5;
 /// Slack on the watchdog in the guest: the drives check it between plant periods, and one period of the plant
 /// takes up to about 20 ms of the emulated CPU (s). On time-true hardware the bound is one tick (`SimDrive` tests).
 const WATCHDOG_SLACK_S: f64 = 0.025;
+
+/// The loop period of `taud` in the guest (s): 10 ms, the longest the daemon's loop supports (the guest runs it
+/// at about 100 cycles/s with a few overruns). A closed loop with the drives is out of reach under TCG whatever
+/// the period: the plant runs in the same emulated CPU at roughly 1/25 of real time (25 lockstep cycles/s at
+/// 1 ms, about 2.5 at 10 ms since the plant's step is 0.1 ms at most), and `taud`'s period is fixed, so the
+/// drives answer too late and the daemon faults stale (observed: `cycle 4: init → fault (encoder data stale)`).
+/// The daemon's own test here is therefore one whose outcome TCG cannot change: the drives silent from the
+/// first SYNC.
+const TAUD_GUEST_PERIOD_S: f64 = 0.01;
+/// How long `taud` runs in its test (s of wall time).
+const TAUD_RUN_S: f64 = 3.0;
 
 /// SYNCs that must follow the zero torques of a fault in the log.
 const AFTER_FAULT_SYNCS_MIN: usize = 20;
@@ -75,11 +89,15 @@ pub fn main(args: &[String]) -> Result<()> {
     let root = workspace_root();
     let image = guest::prepare(&guest::default_cache_dir())?;
     let bins = build(&root)?;
+    let taud_config = write_taud_config(&root)?;
     let results_dir = root.join("target/hil");
     if results_dir.exists() {
         std::fs::remove_dir_all(&results_dir).with_context(|| format!("clearing {}", results_dir.display()))?;
     }
-    let mut job = GuestJob::new(script(&bins), HIL_TIMEOUT, &results_dir);
+    // `TAU_HIL_ONLY=name,name`: only those tests (a developer's shortcut; CI runs them all).
+    let only: Option<Vec<String>> =
+        std::env::var("TAU_HIL_ONLY").ok().map(|v| v.split(',').map(|n| n.trim().to_owned()).collect());
+    let mut job = GuestJob::new(select(&script(&bins), only.as_deref()), HIL_TIMEOUT, &results_dir);
     job.workdir = root.clone();
     job.vcan = vec!["vcan0".to_owned()];
     let outcome = guest::run(&image, job)?;
@@ -92,7 +110,15 @@ pub fn main(args: &[String]) -> Result<()> {
     }
     let classic = tau_config::can::load_can(&root.join("config/can-classic.toml"))?;
     let fd = tau_config::can::load_can(&root.join("config/can-fd.toml"))?;
-    let results = check_all(&outcome.results_dir, &classic, &fd);
+    let taud_can = tau_config::can::load_can(&taud_config)?;
+    let mut results = check_all(&outcome.results_dir, &classic, &fd);
+    results.push(TestResult {
+        name: "taud-stale".into(),
+        outcome: check_taud_stale(&outcome.results_dir.join("taud-stale"), &taud_can),
+    });
+    if let Some(only) = &only {
+        results.retain(|r| only.contains(&r.name));
+    }
     report(&results, started.elapsed(), &outcome.results_dir);
     let failed: Vec<&str> = results.iter().filter(|r| r.outcome.is_err()).map(|r| r.name.as_str()).collect();
     if !failed.is_empty() {
@@ -104,12 +130,13 @@ pub fn main(args: &[String]) -> Result<()> {
 struct Binaries {
     simdev: PathBuf,
     driver: PathBuf,
+    taud: PathBuf,
 }
 
 /// Builds the guest's binaries (release: the plant runs in an emulated CPU).
 fn build(root: &Path) -> Result<Binaries> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let args = ["build", "--release", "--locked", "-p", "tau-simdev", "--bins"];
+    let args = ["build", "--release", "--locked", "-p", "tau-simdev", "-p", "taud", "-p", "tau", "--bins"];
     eprintln!("hil: $ cargo {}", args.join(" "));
     let status = Command::new(&cargo).args(args).current_dir(root).status().context("starting cargo")?;
     if !status.success() {
@@ -117,7 +144,11 @@ fn build(root: &Path) -> Result<Binaries> {
     }
     let target = std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from).unwrap_or_else(|| root.join("target"));
     let target = if target.is_absolute() { target } else { root.join(target) };
-    Ok(Binaries { simdev: target.join("release/tau-simdev"), driver: target.join("release/tau-hil-driver") })
+    Ok(Binaries {
+        simdev: target.join("release/tau-simdev"),
+        driver: target.join("release/tau-hil-driver"),
+        taud: target.join("release/taud"),
+    })
 }
 
 fn workspace_root() -> PathBuf {
@@ -132,6 +163,8 @@ fn script(bins: &Binaries) -> String {
 R="$TAU_HIL_RESULTS"
 SIMDEV={simdev}
 DRIVER={driver}
+TAUD={taud}
+TAUD_CAN={taud_can}
 CLASSIC=config/can-classic.toml
 FD=config/can-fd.toml
 
@@ -178,6 +211,8 @@ end() {{ echo "$1" >"$T/exit"; echo "=== hil test done, exit $1"; }}
         simdev = shell_quote(&bins.simdev.to_string_lossy()),
         watchdog_s = GUEST_WATCHDOG_S,
         driver = shell_quote(&bins.driver.to_string_lossy()),
+        taud = shell_quote(&bins.taud.to_string_lossy()),
+        taud_can = TAUD_CONFIG,
     );
     for (name, can) in [("conformance-classic", "$CLASSIC"), ("conformance-fd", "$FD")] {
         let _ = write!(
@@ -234,10 +269,128 @@ gen2=$!
 wait $DRV; rc=$?
 kill $gen1 $gen2 2>/dev/null; wait $gen1 $gen2 2>/dev/null
 stop_dump; stop_sim; grep -E "^(mode|fault|max_abs|stats)" "$T/report.txt"; end $rc
-exit 0
+
 "#,
     );
+    let _ = write!(
+        s,
+        r#"begin taud-stale
+start_sim "$T" --can $TAUD_CAN --fault silent@1 && start_dump "$T"
+"$TAUD" --config $TAUD_CAN --run-seconds {TAUD_RUN_S} --summary-json "$T/summary.json" >"$T/taud.log" 2>&1
+rc=$?; stop_dump; stop_sim; tail -n 4 "$T/taud.log"; end $rc
+exit 0
+"#
+    );
     s
+}
+
+/// The script with only the tests named in `only` (`None`: all); the set-up before the first test stays.
+fn select(script: &str, only: Option<&[String]>) -> String {
+    let Some(only) = only else { return script.to_owned() };
+    let mut blocks = script.split("\nbegin ");
+    let mut out = blocks.next().unwrap_or_default().to_owned();
+    for b in blocks {
+        let name = b.split_whitespace().next().unwrap_or_default();
+        if only.iter().any(|n| n == name) {
+            out.push_str("\nbegin ");
+            out.push_str(b.strip_suffix("exit 0\n").unwrap_or(b));
+        }
+    }
+    out.push_str("exit 0\n");
+    out
+}
+
+/// The daemon's configuration in the guest, relative to the workspace root (written by [`write_taud_config`]).
+const TAUD_CONFIG: &str = "target/hil-config/taud-classic.toml";
+
+/// `config/can-classic.toml` for the guest: `vcan0`, the guest period with gains designed for it (`tau design`;
+/// the gain file's hash covers the period), armed by itself, degraded real time allowed, the guest's drive
+/// watchdog.
+fn write_taud_config(root: &Path) -> Result<PathBuf> {
+    let text = std::fs::read_to_string(root.join("config/can-classic.toml")).context("config/can-classic.toml")?;
+    let path = root.join(TAUD_CONFIG);
+    let gains = path.with_file_name("gains.json");
+    let period = format!("period_s = {TAUD_GUEST_PERIOD_S} ");
+    let edits = [
+        ("interface = \"can0\"", "interface = \"vcan0\"".to_owned()),
+        ("period_s = 0.001 ", period.clone()),
+        ("period_s = 0.001 ", period),
+        ("gain_file = \"gains.json\"", format!("gain_file = {:?}", gains.display().to_string())),
+        ("\nrequired = true ", "\nrequired = false ".to_owned()),
+        ("\nauto_arm = false ", "\nauto_arm = true ".to_owned()),
+        ("drive_watchdog_s = 0.02 ", format!("drive_watchdog_s = {GUEST_WATCHDOG_S} ")),
+    ];
+    let mut text = text;
+    for (from, to) in edits {
+        if !text.contains(from) {
+            bail!("config/can-classic.toml: `{from}` not found for the guest's copy");
+        }
+        text = text.replacen(from, &to, 1);
+    }
+    std::fs::create_dir_all(path.parent().unwrap_or(root))?;
+    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+    // The gains for the guest period (the gain file's hash covers the period): `tau design`, well under a second.
+    let o = Command::new(tau_binary(root))
+        .args(["design", "--config"])
+        .arg(&path)
+        .arg("--out")
+        .arg(&gains)
+        .output()
+        .context("running tau design")?;
+    if !o.status.success() {
+        bail!("tau design for the guest period failed: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    Ok(path)
+}
+
+fn tau_binary(root: &Path) -> PathBuf {
+    let target = std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from).unwrap_or_else(|| root.join("target"));
+    let target = if target.is_absolute() { target } else { root.join(target) };
+    target.join("release/tau")
+}
+
+/// `taud` itself over vcan with the drives silent from the first SYNC: Fault (stale encoder) within
+/// `safety.stale_cycles_max` + 1 cycles; on the bus only zero torques (sent while enabled before the fault), then
+/// none, and the SYNCs going on.
+fn check_taud_stale(dir: &Path, settings: &CanSettings) -> Result<String, String> {
+    let log = read(&dir.join("taud.log")).unwrap_or_default();
+    let tail = || log.lines().rev().take(4).collect::<Vec<_>>().join(" | ");
+    let text = read(&dir.join("summary.json")).map_err(|e| format!("{e}; taud.log: {}", tail()))?;
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| format!("summary.json: {e}"))?;
+    let transitions: Vec<(u64, String)> = v["transitions"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|t| Some((t[0].as_u64()?, t[1].as_str()?.to_owned())))
+        .collect();
+    let Some((cycle, mode)) = transitions.iter().find(|(_, m)| m.starts_with("fault")) else {
+        return Err(format!("taud never faulted with the drives silent: {transitions:?}"));
+    };
+    let bound = STALE_CYCLES_MAX + 1;
+    if !mode.contains("stale") || *cycle > bound {
+        return Err(format!("`{mode}` at cycle {cycle}; expected a stale-encoder fault by cycle {bound}"));
+    }
+    let dump = Log::parse(&read(&dir.join("candump.log"))?);
+    let plan = &settings.plan;
+    let mut torque_frames = 0;
+    for f in &dump.frames {
+        if let Ok(Message::Torque(fields)) = plan.decode(f.id, f.extended, f.fd, &f.data) {
+            torque_frames += 1;
+            let mut t = [0.0; 6];
+            torques_of(plan, &fields, &mut t);
+            if t.iter().any(|x| *x != 0.0) {
+                return Err(format!("a torque frame with {t:?} N·m on the bus"));
+            }
+        }
+    }
+    let syncs = torques_after_fault(&dump, plan)?;
+    Ok(format!(
+        "{mode} at cycle {cycle} (bound {bound}); {torque_frames} torque frames on the bus, all zero, then {syncs} \
+         SYNCs and none; {} cycles in {TAUD_RUN_S} s at a {} ms period, {} overruns",
+        v["cycles"],
+        TAUD_GUEST_PERIOD_S * 1e3,
+        v["overruns"],
+    ))
 }
 
 /// One test's verdict: what was measured, or why it failed.
@@ -710,7 +863,11 @@ mod tests {
 
     #[test]
     fn the_script_runs_every_test_with_the_host_binaries() {
-        let script = script(&Binaries { simdev: "/w/t/tau-simdev".into(), driver: "/w/t/tau-hil-driver".into() });
+        let script = script(&Binaries {
+            simdev: "/w/t/tau-simdev".into(),
+            driver: "/w/t/tau-hil-driver".into(),
+            taud: "/w/t/taud".into(),
+        });
         assert!(script.contains("SIMDEV=/w/t/tau-simdev\n"));
         for (name, fault, _) in FAULTS {
             assert!(
