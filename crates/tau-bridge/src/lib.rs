@@ -4,8 +4,8 @@
 //! - [`RingSource`]: the loop's SPSC ring of records as a [`StateSource`] for [`tau_ipc::publisher::spawn`],
 //!   with the per-phase histograms of the statistics service.
 //! - [`command_queue`]: the lock-free SPSC queue from the command server ([`CommandSender`], a
-//!   [`CommandSink`]) to the loop ([`CommandReceiver`]), emptied at a cycle boundary: `ClearFault` and
-//!   `SetOutput(true)` become the loop's own [`Commands`]; the others go to the cycle function (walls,
+//!   [`CommandSink`]) to the loop ([`CommandReceiver`]), emptied at a cycle boundary: `ClearFault`,
+//!   `SetOutput(true)` and `SetOutput(false)` become the loop's own [`Commands`]; the others go to the cycle function (walls,
 //!   stiffness) through a callback. The loop side allocates nothing, takes no lock and handles a bounded
 //!   number of commands per cycle.
 //!
@@ -136,9 +136,10 @@ impl CommandSink for CommandSender {
 
 impl CommandReceiver {
     /// At a cycle boundary: takes up to [`COMMANDS_PER_CYCLE_MAX`] commands in order. `ClearFault` sets
-    /// `commands.clear`, `SetOutput(true)` sets `commands.arm`; every other command (walls, stiffness,
-    /// `SetOutput(false)`) is passed to `apply`, which must not allocate, lock or block. Returns how many were
-    /// taken. Allocation-free and lock-free.
+    /// `commands.clear`, `SetOutput(true)` sets `commands.arm` (and cancels an earlier disarm of the same
+    /// boundary), `SetOutput(false)` sets `commands.disarm` (and cancels an earlier arm); every other command
+    /// (walls, stiffness) is passed to `apply`, which must not allocate, lock or block. Every command taken is
+    /// also passed to `taken` (e.g. to record it). Returns how many were taken. Allocation-free and lock-free.
     pub fn take(&mut self, commands: &mut Commands, mut apply: impl FnMut(Command)) -> usize {
         let mut n = 0;
         while n < COMMANDS_PER_CYCLE_MAX {
@@ -146,7 +147,8 @@ impl CommandReceiver {
             n += 1;
             match cmd {
                 Command::ClearFault => commands.clear = true,
-                Command::SetOutput(true) => commands.arm = true,
+                Command::SetOutput(true) => (commands.arm, commands.disarm) = (true, false),
+                Command::SetOutput(false) => (commands.arm, commands.disarm) = (false, true),
                 other => apply(other),
             }
         }
@@ -231,12 +233,12 @@ mod tests {
         let mut commands = Commands::default();
         let mut other = Vec::new();
         assert_eq!(rx.take(&mut commands, |c| other.push(c)), COMMANDS_PER_CYCLE_MAX);
-        assert!(commands.clear && commands.arm && !commands.shutdown);
+        assert!(commands.clear && commands.arm && !commands.disarm && !commands.shutdown);
         assert_eq!(other, vec![Command::RemoveWall { index: 1 }, Command::SetStiffnessScale(0.5)]);
         let mut commands = Commands::default();
         assert_eq!(rx.take(&mut commands, |c| other.push(c)), 1);
-        assert_eq!(commands, Commands::default());
-        assert_eq!(other.last(), Some(&Command::SetOutput(false)));
+        assert_eq!(commands, Commands { disarm: true, ..Commands::default() });
+        assert_eq!(other.len(), 2, "disable goes to the loop, not to the cycle function");
         assert!(rx.is_empty());
     }
 }

@@ -43,6 +43,9 @@ pub struct Commands {
     pub shutdown: bool,
     /// Stop now: zero torque, disable, leave the loop without a further cycle (second signal).
     pub force: bool,
+    /// Output off (Free/Contact → Ready, torque zero); latched until the next `arm`, so `auto_arm` does not
+    /// re-arm by itself.
+    pub disarm: bool,
 }
 
 /// What the driver tells the cycle.
@@ -115,6 +118,7 @@ pub struct LoopCore {
     rec: CycleRecord,
     timing: Timing,
     cycle: u64,
+    output_off: bool,
 }
 
 const ZERO: [f64; JOINTS] = [0.0; JOINTS];
@@ -137,6 +141,7 @@ impl LoopCore {
             rec: CycleRecord::default(),
             timing: Timing::new(),
             cycle: 0,
+            output_off: false,
         }
     }
 
@@ -158,6 +163,11 @@ impl LoopCore {
     /// Per-phase histograms since start.
     pub fn timing(&self) -> &Timing {
         &self.timing
+    }
+
+    /// Whether the output was switched off ([`Commands::disarm`]) and not switched on again since.
+    pub fn output_off(&self) -> bool {
+        self.output_off
     }
 
     /// Cycles run.
@@ -249,7 +259,14 @@ impl LoopCore {
                 mode = transition(mode, Event::DeviceReady);
             }
         }
-        if mode == Mode::Ready && mode_before == Mode::Ready && (self.settings.auto_arm || input.commands.arm) {
+        if input.commands.disarm {
+            self.output_off = true;
+            mode = transition(mode, Event::Disarm);
+        } else if input.commands.arm {
+            self.output_off = false;
+        }
+        let arm = input.commands.arm || (self.settings.auto_arm && !self.output_off);
+        if mode == Mode::Ready && mode_before == Mode::Ready && arm && !input.commands.disarm {
             mode = transition(mode, Event::Arm);
             if mode == Mode::Free {
                 self.ramp.restart(t_start);

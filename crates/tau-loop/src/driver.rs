@@ -8,7 +8,7 @@
 use tau_device::Device;
 
 use crate::ring::Producer;
-use crate::{Clock, CycleFn, CycleInput, CycleRecord, Link, LoopCore, Mode, Scheduler};
+use crate::{Clock, Commands, CycleFn, CycleInput, CycleRecord, Link, LoopCore, Mode, Scheduler};
 
 /// How a step (or a run) ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -48,16 +48,34 @@ impl Driver {
         link: &Link,
         tx: &mut Producer<CycleRecord>,
     ) -> StepEnd {
+        self.step_with(core, dev, f, clock, link, tx, &mut |_: &mut Commands, _: &mut F| {})
+    }
+
+    /// [`Driver::step`] with a cycle-boundary hook: after the [`Link`]'s requests are taken and before the
+    /// cycle runs, `boundary` may add to the cycle's [`Commands`] and change the cycle function (e.g. apply
+    /// queued IPC commands). `boundary` must not allocate, lock, log or block.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_with<D: Device, F: CycleFn, C: Clock, B: FnMut(&mut Commands, &mut F)>(
+        &mut self,
+        core: &mut LoopCore,
+        dev: &mut D,
+        f: &mut F,
+        clock: &C,
+        link: &Link,
+        tx: &mut Producer<CycleRecord>,
+        boundary: &mut B,
+    ) -> StepEnd {
         let deadline_ns = self.sched.deadline_ns();
         clock.sleep_until_ns(deadline_ns);
         let wakeup_ns = self.sched.wakeup_latency_ns(clock.now_ns());
-        let commands = link.take_commands();
+        let mut commands = link.take_commands();
         if commands.force {
             core.emergency_stop(dev);
             link.publish(core.record(), self.sched.overruns());
             link.mark_zeroed();
             return StepEnd::Forced;
         }
+        boundary(&mut commands, f);
         let input =
             CycleInput { deadline_ns, wakeup_ns, overran: self.overran, overruns: self.sched.overruns(), commands };
         let rec = core.cycle(dev, f, clock, &input);
@@ -83,11 +101,27 @@ impl Driver {
         tx: &mut Producer<CycleRecord>,
         max_cycles: Option<u64>,
     ) -> StepEnd {
+        self.run_with(core, dev, f, clock, link, tx, max_cycles, &mut |_: &mut Commands, _: &mut F| {})
+    }
+
+    /// [`Driver::run`] with the cycle-boundary hook of [`Driver::step_with`].
+    #[allow(clippy::too_many_arguments)]
+    pub fn run_with<D: Device, F: CycleFn, C: Clock, B: FnMut(&mut Commands, &mut F)>(
+        &mut self,
+        core: &mut LoopCore,
+        dev: &mut D,
+        f: &mut F,
+        clock: &C,
+        link: &Link,
+        tx: &mut Producer<CycleRecord>,
+        max_cycles: Option<u64>,
+        boundary: &mut B,
+    ) -> StepEnd {
         loop {
             if max_cycles.is_some_and(|n| core.cycles() >= n) {
                 link.request_shutdown();
             }
-            match self.step(core, dev, f, clock, link, tx) {
+            match self.step_with(core, dev, f, clock, link, tx, boundary) {
                 StepEnd::Running => {}
                 end => return end,
             }

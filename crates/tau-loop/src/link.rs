@@ -68,6 +68,7 @@ impl Link {
             clear: self.clear.swap(false, Ordering::AcqRel),
             shutdown: self.shutdown.load(Ordering::Acquire),
             force: self.force.load(Ordering::Acquire),
+            disarm: false,
         }
     }
 
@@ -145,8 +146,14 @@ mod tests {
         link.request_arm();
         link.request_clear();
         link.request_shutdown();
-        assert_eq!(link.take_commands(), Commands { arm: true, clear: true, shutdown: true, force: false });
-        assert_eq!(link.take_commands(), Commands { arm: false, clear: false, shutdown: true, force: false });
+        assert_eq!(
+            link.take_commands(),
+            Commands { arm: true, clear: true, shutdown: true, force: false, disarm: false }
+        );
+        assert_eq!(
+            link.take_commands(),
+            Commands { arm: false, clear: false, shutdown: true, force: false, disarm: false }
+        );
         link.request_force();
         assert!(link.take_commands().force);
         assert!(!link.snapshot().zeroed);

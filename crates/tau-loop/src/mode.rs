@@ -3,7 +3,8 @@
 //!
 //! ```text
 //!  Init ──DeviceReady──► Ready ──Arm──► Free ◄──ContactLeft── Contact
-//!   ▲                                    └──ContactEntered──►─┘
+//!   ▲                       ▲            └──ContactEntered──►─┘
+//!   │                       └──Disarm── Free | Contact (output off: torque zero, bumpless re-arm)
 //!   └──ClearRequested{still}── Fault(cause) ◄──FaultDetected── Init | Ready | Free | Contact
 //!  every mode ──ShutdownRequested──► SafeStop (terminal)
 //! ```
@@ -208,6 +209,9 @@ pub enum Event {
     ContactEntered,
     /// The cycle function reports that contact ended.
     ContactLeft,
+    /// Output off (an explicit command): back to `Ready`, torque zero; the next `Arm` starts bumplessly from the
+    /// present pose (every `Ready` cycle re-arms the cycle function).
+    Disarm,
     /// A detector fired.
     FaultDetected(FaultCause),
     /// The operator asks to clear a fault; `device_still` says whether the joints were still long enough.
@@ -235,9 +239,10 @@ pub fn transition(mode: Mode, event: Event) -> Mode {
         (M::Ready, E::Arm) => M::Free,
         (M::Free, E::ContactEntered) => M::Contact,
         (M::Contact, E::ContactLeft) => M::Free,
+        (M::Free | M::Contact, E::Disarm) => M::Ready,
         (
             m @ (M::Init | M::Ready | M::Free | M::Contact | M::Fault(_)),
-            E::DeviceReady | E::Arm | E::ContactEntered | E::ContactLeft | E::ClearRequested { .. },
+            E::DeviceReady | E::Arm | E::ContactEntered | E::ContactLeft | E::ClearRequested { .. } | E::Disarm,
         ) => m,
     }
 }
@@ -269,6 +274,7 @@ mod tests {
             Event::ClearRequested { device_still: true } => 5,
             Event::ClearRequested { device_still: false } => 6,
             Event::ShutdownRequested => 7,
+            Event::Disarm => 8,
         }
     }
 
@@ -277,14 +283,14 @@ mod tests {
     /// The table: one row per mode, one column per event. The `fault` row applies to every latched cause,
     /// the fault column to every detected cause.
     #[rustfmt::skip]
-    const TABLE: [(&str, [To; 8]); 6] = [
-        //            DeviceReady     Arm             ContactEntered     ContactLeft     FaultDetected Clear{still}   Clear{moving} Shutdown
-        ("init",      [M(Mode::Ready), Same,           Same,              Same,           FaultOfEvent, Same,          Same,         STOP]),
-        ("ready",     [Same,           M(Mode::Free),  Same,              Same,           FaultOfEvent, Same,          Same,         STOP]),
-        ("free",      [Same,           Same,           M(Mode::Contact),  Same,           FaultOfEvent, Same,          Same,         STOP]),
-        ("contact",   [Same,           Same,           Same,              M(Mode::Free),  FaultOfEvent, Same,          Same,         STOP]),
-        ("fault",     [Same,           Same,           Same,              Same,           Same,         M(Mode::Init), Same,         STOP]),
-        ("safe-stop", [Same,           Same,           Same,              Same,           Same,         Same,          Same,         Same]),
+    const TABLE: [(&str, [To; 9]); 6] = [
+        //            DeviceReady     Arm             ContactEntered     ContactLeft     FaultDetected Clear{still}   Clear{moving} Shutdown Disarm
+        ("init",      [M(Mode::Ready), Same,           Same,              Same,           FaultOfEvent, Same,          Same,         STOP,    Same]),
+        ("ready",     [Same,           M(Mode::Free),  Same,              Same,           FaultOfEvent, Same,          Same,         STOP,    Same]),
+        ("free",      [Same,           Same,           M(Mode::Contact),  Same,           FaultOfEvent, Same,          Same,         STOP,    M(Mode::Ready)]),
+        ("contact",   [Same,           Same,           Same,              M(Mode::Free),  FaultOfEvent, Same,          Same,         STOP,    M(Mode::Ready)]),
+        ("fault",     [Same,           Same,           Same,              Same,           Same,         M(Mode::Init), Same,         STOP,    Same]),
+        ("safe-stop", [Same,           Same,           Same,              Same,           Same,         Same,          Same,         Same,    Same]),
     ];
 
     fn modes() -> Vec<Mode> {
@@ -303,6 +309,7 @@ mod tests {
             Event::ClearRequested { device_still: true },
             Event::ClearRequested { device_still: false },
             Event::ShutdownRequested,
+            Event::Disarm,
         ];
         e.extend(FaultCause::ALL.map(Event::FaultDetected));
         e
@@ -328,8 +335,8 @@ mod tests {
                 pairs += 1;
             }
         }
-        // 16 modes (4 + 11 faulted + SafeStop) × 18 events (7 without a cause + 11 fault causes).
-        assert_eq!(pairs, 16 * 18);
+        // 16 modes (4 + 11 faulted + SafeStop) × 19 events (8 without a cause + 11 fault causes).
+        assert_eq!(pairs, 16 * 19);
     }
 
     #[test]

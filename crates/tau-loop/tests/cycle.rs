@@ -7,8 +7,8 @@
 use tau_device::{Device, DeviceError, EncoderSample, JOINTS, LoopbackDevice, LoopbackParams};
 use tau_loop::ring::{Consumer, Producer, ring};
 use tau_loop::{
-    Clock, CycleFn, CycleRecord, Driver, FaultCause, FkStatus, Lap, Link, LoopCore, LoopSettings, ManualClock, Mode,
-    Phase, SafetyLimits, StepEnd, WorkspaceBox,
+    Clock, Commands, CycleFn, CycleRecord, Driver, FaultCause, FkStatus, Lap, Link, LoopCore, LoopSettings,
+    ManualClock, Mode, Phase, SafetyLimits, StepEnd, WorkspaceBox,
 };
 
 const PERIOD_NS: u64 = 1_000_000;
@@ -393,6 +393,41 @@ fn without_auto_arm_the_loop_waits_in_ready_with_zero_torque() {
     rig.link.request_arm();
     rig.steps(&mut law, 1);
     assert_eq!(rig.core.mode(), Mode::Free);
+}
+
+#[test]
+fn disarm_goes_to_ready_with_zero_torque_stays_there_despite_auto_arm_and_rearms_bumplessly() {
+    let clock = ManualClock::new(0);
+    let (mut rig, mut law) = armed_rig(&clock, settings());
+    let mut disarm = true;
+    let end = rig.driver.step_with(
+        &mut rig.core,
+        &mut rig.dev,
+        &mut law,
+        &clock,
+        &rig.link,
+        &mut rig.tx,
+        &mut |c: &mut Commands, _: &mut TestLaw<'_>| c.disarm = std::mem::take(&mut disarm),
+    );
+    assert_eq!(end, StepEnd::Running);
+    while let Some(r) = rig.rx.pop() {
+        rig.log.push(r);
+    }
+    assert_eq!(rig.core.mode(), Mode::Ready, "Free → Ready in the disarming cycle");
+    assert_eq!(rig.last().torque_nm, [0.0; JOINTS], "no torque in the disarming cycle");
+    assert!(rig.core.output_off());
+    // auto_arm is on, but the output stays off until an explicit arm.
+    rig.steps(&mut law, 50);
+    assert_eq!(rig.core.mode(), Mode::Ready);
+    assert!(rig.log.iter().rev().take(50).all(|r| r.torque_nm == [0.0; JOINTS] && r.rearm));
+    assert!(rig.dev.is_enabled(), "disarmed, not faulted: the device stays enabled");
+    let rearms = law.rearms;
+    rig.link.request_arm();
+    rig.steps(&mut law, 2);
+    assert_eq!(rig.core.mode(), Mode::Free);
+    assert!(!rig.core.output_off());
+    assert_eq!(law.rearms, rearms + 1, "the cycle function re-armed from the present pose");
+    assert_eq!(rig.log[rig.log.len() - 2].torque_scale, 0.0, "the soft start restarts: bumpless");
 }
 
 #[test]

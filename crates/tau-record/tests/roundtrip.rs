@@ -196,7 +196,13 @@ fn input(f: &Frame) -> CycleInput {
         wakeup_ns: f.wakeup_ns,
         overran: f.overran,
         overruns: f.overruns,
-        commands: Commands { arm: c & 1 != 0, clear: c & 2 != 0, shutdown: c & 4 != 0, force: c & 8 != 0 },
+        commands: Commands {
+            arm: c & 1 != 0,
+            clear: c & 2 != 0,
+            shutdown: c & 4 != 0,
+            force: c & 8 != 0,
+            disarm: c & 16 != 0,
+        },
     }
 }
 
