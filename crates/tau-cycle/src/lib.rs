@@ -271,6 +271,16 @@ impl Cycle {
         &mut self.renderer
     }
 
+    /// The control law, e.g. to change its stiffness scale at a cycle boundary.
+    pub fn law_mut(&mut self) -> &mut ControlLaw {
+        &mut self.law
+    }
+
+    /// The renderer (walls, thresholds).
+    pub fn renderer(&self) -> &Renderer {
+        &self.renderer
+    }
+
     /// The kinematic model.
     pub fn kinematics(&self) -> &Kinematics {
         &self.kinematics

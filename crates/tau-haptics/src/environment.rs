@@ -106,6 +106,28 @@ impl Environment {
         Ok(env)
     }
 
+    /// The same workspace boundary with `walls` as the virtual walls (at a cycle boundary: no allocation).
+    ///
+    /// # Errors
+    /// [`EnvironmentError::TooManyWalls`] beyond [`MAX_WALLS`]; [`EnvironmentError::EmptyFreeSpace`] when no
+    /// point of the box is in free space.
+    pub fn with_walls(&self, walls: &[Wall]) -> Result<Environment, EnvironmentError> {
+        if walls.len() > MAX_WALLS {
+            return Err(EnvironmentError::TooManyWalls { given: walls.len(), max: MAX_WALLS });
+        }
+        let mut boundary = [self.planes[0]; BOUNDARY_WALLS];
+        boundary.copy_from_slice(&self.planes[self.virtual_walls..self.count]);
+        let filler = Wall::new(Vector3::zeros(), Vector3::z()).map_err(|_| EnvironmentError::InvalidWorkspace)?;
+        let mut planes = [filler; MAX_PLANES];
+        planes[..walls.len()].copy_from_slice(walls);
+        planes[walls.len()..walls.len() + BOUNDARY_WALLS].copy_from_slice(&boundary);
+        // The box centre: the mean of the six faces' points (each face's point is the centre moved along one axis).
+        let centre_m = boundary.iter().fold(Vector3::zeros(), |acc, w| acc + w.point_m()) / BOUNDARY_WALLS as f64;
+        let env = Environment { planes, count: walls.len() + BOUNDARY_WALLS, virtual_walls: walls.len() };
+        env.project(&centre_m, WallSet::EMPTY).map_err(EnvironmentError::EmptyFreeSpace)?;
+        Ok(env)
+    }
+
     /// Every plane: the virtual walls, then the six boundary faces.
     pub fn planes(&self) -> &[Wall] {
         &self.planes[..self.count]

@@ -161,6 +161,13 @@ impl Renderer {
         &self.environment
     }
 
+    /// Replaces the environment (walls moved, added or removed at a cycle boundary) and starts every plane free,
+    /// as [`Renderer::reset`] (plane indices may have changed). No allocation.
+    pub fn set_environment(&mut self, environment: Environment) {
+        self.environment = environment;
+        self.reset();
+    }
+
     /// The thresholds.
     pub fn config(&self) -> &ContactConfig {
         &self.config

@@ -101,6 +101,9 @@ pub struct Torques {
 #[derive(Clone, Debug)]
 pub struct ControlLaw {
     l: SMatrix<f64, JOINTS, STATES>,
+    /// The designed gain; `l` is this with its angle columns scaled by `stiffness_scale`.
+    l_designed: SMatrix<f64, JOINTS, STATES>,
+    stiffness_scale: f64,
     l_i: Matrix6<f64>,
     l_u: Matrix6<f64>,
     period_s: f64,
@@ -120,8 +123,11 @@ impl ControlLaw {
     /// As [`Gains::validate`].
     pub fn new(gains: &Gains) -> Result<ControlLaw, GainsError> {
         gains.validate()?;
+        let l = SMatrix::from_fn(|r, c| gains.l[r][c]);
         Ok(ControlLaw {
-            l: SMatrix::from_fn(|r, c| gains.l[r][c]),
+            l,
+            l_designed: l,
+            stiffness_scale: 1.0,
             l_i: Matrix6::from_fn(|r, c| gains.l_i[r][c]),
             l_u: Matrix6::from_fn(|r, c| gains.l_u[r][c]),
             period_s: gains.period_s,
@@ -219,6 +225,31 @@ impl ControlLaw {
         });
         out.fault = Some(fault);
         out
+    }
+
+    /// Scales the position stiffness: the gain's joint-angle columns become `scale` × the designed ones (the
+    /// velocity, integral and delay gains stay). Call it between cycles; no allocation.
+    ///
+    /// # Errors
+    /// `scale` must be finite and in `(0, 1]` (a scale above the design is not offered); otherwise nothing
+    /// changes and the scale in force is returned.
+    pub fn set_stiffness_scale(&mut self, scale: f64) -> Result<(), f64> {
+        if !(scale.is_finite() && scale > 0.0 && scale <= 1.0) {
+            return Err(self.stiffness_scale);
+        }
+        self.stiffness_scale = scale;
+        self.l = self.l_designed;
+        for c in JOINTS..STATES {
+            for r in 0..JOINTS {
+                self.l[(r, c)] *= scale;
+            }
+        }
+        Ok(())
+    }
+
+    /// The position stiffness scale in force (1: as designed).
+    pub fn stiffness_scale(&self) -> f64 {
+        self.stiffness_scale
     }
 
     /// Back to free space: integrator zero, next reference is an entry.

@@ -115,3 +115,21 @@ fn configuration_errors() {
     assert_eq!(e, EnvironmentError::EmptyFreeSpace(ProjectionError::Infeasible));
     assert!(e.to_string().contains("no free space"), "{e}");
 }
+
+/// Replacing the walls keeps the boundary faces and gives the same planes as building from scratch.
+#[test]
+fn with_walls_equals_a_fresh_environment_with_the_same_boundary() {
+    let ws = workspace();
+    let two = [floor(), side()];
+    let start = Environment::new(&two, &ws).unwrap();
+    for walls in [&[][..], &[floor()][..], &[side(), floor()][..]] {
+        let replaced = start.with_walls(walls).unwrap();
+        assert_eq!(replaced, Environment::new(walls, &ws).unwrap(), "{} walls", walls.len());
+        assert_eq!(replaced.virtual_walls().len(), walls.len());
+    }
+    let too_many = [floor(); MAX_WALLS + 1];
+    assert_eq!(
+        start.with_walls(&too_many),
+        Err(EnvironmentError::TooManyWalls { given: MAX_WALLS + 1, max: MAX_WALLS })
+    );
+}

@@ -104,3 +104,24 @@ fn invalid_gains_are_rejected_with_the_offending_value() {
     assert_eq!(wrong, Err(GainsError::Shape { matrix: "L", rows: 6, cols: 6, expected_rows: 6, expected_cols: 12 }));
     assert!(wrong.is_err_and(|e| e.to_string().contains("must be 6×12")));
 }
+
+/// The stiffness scale multiplies the angle feedback only, and out-of-range scales change nothing.
+#[test]
+fn stiffness_scale_scales_the_angle_feedback_and_refuses_out_of_range() {
+    let m = JointState { q_rad: Vector6::zeros(), q_dot_rad_s: Vector6::zeros() };
+    let r = JointReference { q_rad: Vector6::repeat(1e-4), q_dot_rad_s: Vector6::zeros() };
+    let first = |scale: f64| {
+        let mut law = ControlLaw::new(&simple_gains(3.0)).expect("valid");
+        law.set_stiffness_scale(scale).expect("in range");
+        law.update(&m, Some(&r), &Vector6::zeros(), 1.0).command_nm
+    };
+    let (full, half) = (first(1.0), first(0.5));
+    assert!(full.amax() > 0.0);
+    assert!((half - full * 0.5).amax() <= 1e-12 * full.amax(), "{half:?} vs {full:?}");
+    let mut law = ControlLaw::new(&simple_gains(3.0)).expect("valid");
+    law.set_stiffness_scale(0.5).unwrap();
+    for bad in [0.0, -0.1, 1.5, f64::NAN] {
+        assert_eq!(law.set_stiffness_scale(bad), Err(0.5), "{bad}");
+    }
+    assert_eq!(law.stiffness_scale(), 0.5);
+}
