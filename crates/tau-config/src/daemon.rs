@@ -147,6 +147,8 @@ pub struct DaemonSettings {
     pub device: DeviceSettings,
     /// `[[wall]]` (empty: the scenario's walls, if any).
     pub walls: Vec<WallSettings>,
+    /// `[ipc]`.
+    pub ipc: crate::ipc::IpcSettings,
 }
 
 struct Lower<'a> {
@@ -382,5 +384,6 @@ pub(crate) fn lower(
         safety: l.safety(&raw.safety)?,
         device: l.device(&raw.device, folder)?,
         walls: l.walls(&raw.wall)?,
+        ipc: crate::ipc::lower(map, &raw.ipc)?,
     })
 }

@@ -8,6 +8,7 @@ pub mod can;
 mod daemon;
 mod error;
 pub mod gains;
+pub mod ipc;
 mod lower;
 pub mod raw;
 
@@ -18,6 +19,7 @@ pub use daemon::{
 };
 pub use error::ConfigError;
 pub use gains::{GainFile, OperatingPoint, model_hash};
+pub use ipc::IpcSettings;
 use tau_kinematics::Kinematics;
 
 /// Default observer process noise (rad/s², 1σ): see `config/tau.toml`.

@@ -35,6 +35,9 @@ pub struct RawConfig {
     /// The daemon's virtual walls (`[[wall]]`).
     #[serde(default)]
     pub wall: Vec<RawWall>,
+    /// The daemon's inter-process interface.
+    #[serde(default)]
+    pub ipc: crate::ipc::RawIpc,
 }
 
 /// A rigid body's mass properties.

@@ -1,0 +1,79 @@
+//! `[ipc]`: the daemon's inter-process interface (the iceoryx2 services of `tau-ipc`) — whether it runs, the
+//! instance name that prefixes the services, and the limits the command channel enforces that are not already
+//! in another section (the wall box is the `[workspace]` box, the wall count `tau_haptics::MAX_WALLS`).
+//!
+//! Not here: the services themselves (`tau-ipc`), what the daemon does with them (`taud`).
+
+use serde::Deserialize;
+
+use crate::ConfigError;
+use crate::error::SourceMap;
+
+/// `[ipc]` as written (every key optional).
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawIpc {
+    /// Create the services and serve commands.
+    pub enabled: Option<bool>,
+    /// Service name prefix (`<instance>/state`, …).
+    pub instance: Option<String>,
+    /// Smallest stiffness scale a command may set.
+    pub stiffness_scale_min: Option<f64>,
+    /// Largest stiffness scale a command may set.
+    pub stiffness_scale_max: Option<f64>,
+}
+
+/// `[ipc]`, validated.
+#[derive(Clone, Debug, PartialEq)]
+pub struct IpcSettings {
+    /// Create the services and serve commands (false: no iceoryx2 at all).
+    pub enabled: bool,
+    /// Service name prefix: 1 ..= 32 of `A-Z a-z 0-9 _ -`.
+    pub instance: String,
+    /// Smallest stiffness scale a command may set (0 < min ≤ max).
+    pub stiffness_scale_min: f64,
+    /// Largest stiffness scale a command may set (≤ 1: the designed gains).
+    pub stiffness_scale_max: f64,
+}
+
+impl Default for IpcSettings {
+    fn default() -> Self {
+        IpcSettings { enabled: true, instance: "taud".into(), stiffness_scale_min: 0.1, stiffness_scale_max: 1.0 }
+    }
+}
+
+/// Longest instance name.
+pub const INSTANCE_CHARS_MAX: usize = 32;
+
+pub(crate) fn lower(map: &SourceMap<'_>, raw: &RawIpc) -> Result<IpcSettings, ConfigError> {
+    let d = IpcSettings::default();
+    let instance = raw.instance.clone().unwrap_or(d.instance);
+    let ok_char = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == '-';
+    if instance.is_empty() || instance.len() > INSTANCE_CHARS_MAX || !instance.chars().all(ok_char) {
+        return Err(map.error(
+            "ipc.instance",
+            format!("{instance:?} is not allowed; must be 1 ..= {INSTANCE_CHARS_MAX} of A-Z a-z 0-9 _ -"),
+        ));
+    }
+    let scale = |v: Option<f64>, key: &str, default: f64| -> Result<f64, ConfigError> {
+        let x = v.unwrap_or(default);
+        if !(x.is_finite() && x > 0.0 && x <= 1.0) {
+            return Err(map.error(key, format!("{x} is out of range; allowed 0 < scale <= 1")));
+        }
+        Ok(x)
+    };
+    let min = scale(raw.stiffness_scale_min, "ipc.stiffness_scale_min", d.stiffness_scale_min)?;
+    let max = scale(raw.stiffness_scale_max, "ipc.stiffness_scale_max", d.stiffness_scale_max)?;
+    if min > max {
+        return Err(map.error(
+            "ipc.stiffness_scale_max",
+            format!("{max} is below stiffness_scale_min = {min}; allowed stiffness_scale_min ..= 1"),
+        ));
+    }
+    Ok(IpcSettings {
+        enabled: raw.enabled.unwrap_or(d.enabled),
+        instance,
+        stiffness_scale_min: min,
+        stiffness_scale_max: max,
+    })
+}
