@@ -1,6 +1,8 @@
 //! The daemon's run, wired: the configured device (the in-process simulated TAU, `sim.rs`) + the control cycle
-//! (`haptic.rs`) → `tau_loop::Driver` on the real-time thread; supervisor thread on the other end of the ring; the real-time report logged once; a summary at
-//! the end. `main` and the tests call [`run`].
+//! (`haptic.rs`) → `tau_loop::Driver` on the real-time thread; with `[ipc] enabled` the state publisher on the
+//! other end of the ring (tapping every record on to the supervisor) and the command server, whose queue the
+//! loop empties at each cycle boundary (`ipc.rs`); without, the supervisor on the ring directly; the real-time
+//! report logged once; a summary at the end. `main` and the tests call [`run`].
 //!
 //! Not here: argument parsing and exit codes (`main.rs`), signal installation (`shutdown.rs`, from `main`).
 
@@ -12,6 +14,7 @@ use tau_sim::SimDevice;
 
 use crate::clock::MonotonicClock;
 use crate::config::DaemonConfig;
+use crate::ipc::{self, IpcReport};
 use crate::rt::{self, RtError, RtReport};
 use crate::sim::{self, SimRig};
 use crate::supervisor::{self, SupervisorConfig, SupervisorReport, us};
@@ -52,6 +55,12 @@ pub struct RunOutcome {
     pub true_penetration_m: Option<f64>,
     /// What the supervisor saw.
     pub supervisor: SupervisorReport,
+    /// What the inter-process interface did (`None`: `[ipc] enabled = false`).
+    pub ipc: Option<IpcReport>,
+    /// IPC commands the cycle function applied and refused at cycle boundaries.
+    pub commands_applied: (u64, u64),
+    /// The virtual walls at the end.
+    pub walls_at_end: usize,
 }
 
 /// Why a run failed.
@@ -66,12 +75,16 @@ pub enum RunError {
     /// The device or the control cycle could not be built from the configuration.
     #[error(transparent)]
     Setup(#[from] sim::SimError),
+    /// The inter-process interface could not be started.
+    #[error("[ipc]: {0}")]
+    Ipc(#[from] tau_ipc::IpcError),
 }
 
 struct LoopResult {
     end: StepEnd,
     core: LoopCore,
     dev: SimDevice,
+    law: crate::haptic::HapticCycle,
     overruns: u64,
     skipped: u64,
 }
@@ -94,7 +107,19 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<Run
     }
     let max_cycles = opts.run_seconds.map(|t| (t / period_s).round() as u64);
     let (mut tx, rx) = tau_loop::ring::ring(s.rt.ring_capacity);
-    let sup = supervisor::spawn(rx, Arc::clone(&link), opts.supervisor.clone().unwrap_or_default())
+    // The publisher (and its shared memory) before the loop's mlockall(MCL_CURRENT | MCL_FUTURE): locked too.
+    let (ipc, records, mut cmd_rx) = if s.ipc.enabled {
+        let started = ipc::start(cfg, rx, s.rt.ring_capacity, walls.len())?;
+        tracing::info!(
+            "ipc: services {0}/state, {0}/stats, {0}/faults, {0}/commands (iceoryx2 0.10.0)",
+            s.ipc.instance
+        );
+        (Some(started.ipc), started.records, Some(started.commands))
+    } else {
+        tracing::info!("ipc: off ([ipc] enabled = false)");
+        (None, rx, None)
+    };
+    let sup = supervisor::spawn(records, Arc::clone(&link), opts.supervisor.clone().unwrap_or_default())
         .map_err(|e| RunError::Thread(format!("cannot spawn the supervisor: {e}")))?;
 
     let rt_link = Arc::clone(&link);
@@ -103,15 +128,27 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<Run
         let mut core = LoopCore::new(loop_settings);
         let mut driver = Driver::new(period_ns, clock.now_ns());
         let mut guarded = DisableOnPanic::new(&mut dev);
-        let end = driver.run(&mut core, &mut *guarded, &mut law, &clock, &rt_link, &mut tx, max_cycles);
+        // The cycle boundary: queued IPC commands (at most COMMANDS_PER_CYCLE_MAX), no allocation, no lock.
+        let mut boundary = |c: &mut tau_loop::Commands, f: &mut crate::haptic::HapticCycle| {
+            if let Some(q) = cmd_rx.as_mut() {
+                q.take(c, |cmd| {
+                    f.apply(cmd);
+                });
+            }
+        };
+        let end =
+            driver.run_with(&mut core, &mut *guarded, &mut law, &clock, &rt_link, &mut tx, max_cycles, &mut boundary);
         drop(guarded);
         let (overruns, skipped) = (driver.scheduler().overruns(), driver.scheduler().skipped());
-        LoopResult { end, core, dev, overruns, skipped }
+        LoopResult { end, core, dev, law, overruns, skipped }
     });
     let thread = match started {
         Ok(t) => t,
         Err(e) => {
             link.mark_zeroed(); // nothing ran: let the supervisor go
+            if let Some(i) = ipc {
+                i.stop();
+            }
             let _ = sup.join();
             return Err(e.into());
         }
@@ -124,6 +161,8 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<Run
     }
     let joined = thread.join();
     link.mark_zeroed();
+    // After the loop returned: the publisher's final drain feeds the supervisor's tap, then the supervisor ends.
+    let ipc = ipc.map(ipc::Ipc::stop);
     let supervisor = sup.join().map_err(|_| RunError::Thread("the supervisor panicked".into()))?;
     let r = joined.map_err(RunError::Thread)?;
     let outcome = RunOutcome {
@@ -138,6 +177,9 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<Run
         device_enabled: r.dev.is_enabled(),
         true_penetration_m: SimRig::true_penetration_m(&r.dev, &walls),
         supervisor,
+        ipc,
+        commands_applied: r.law.command_counts(),
+        walls_at_end: r.law.walls().len(),
     };
     log_summary(&outcome);
     Ok(outcome)
@@ -172,6 +214,19 @@ pub fn summary_json(o: &RunOutcome) -> serde_json::Value {
         "records": o.supervisor.records,
         "dropped": o.supervisor.dropped,
         "real_time_complete": o.report.complete(),
+        "ipc": o.ipc.map(|i| serde_json::json!({
+            "published": i.publisher.published,
+            "publish_failed": i.publisher.publish_failed,
+            "ring_dropped": i.publisher.ring_dropped,
+            "fault_events": i.publisher.fault_events,
+            "stats_published": i.publisher.stats_published,
+            "commands_accepted": i.server.accepted,
+            "commands_rejected": i.server.rejected,
+            "commands_busy": i.server.busy,
+        })),
+        "commands_applied": o.commands_applied.0,
+        "commands_refused_at_boundary": o.commands_applied.1,
+        "walls_at_end": o.walls_at_end,
         "timing": timing,
     })
 }

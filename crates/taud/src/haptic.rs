@@ -8,11 +8,16 @@
 //! `tau-cycle` runs as one step, so its time is charged to the `control` phase; `fk`, `collide` and `ik` stay
 //! empty (a split needs marks inside `tau-cycle`).
 //!
+//! [`HapticCycle::apply`] applies a validated IPC command (move / add / remove a wall, the stiffness scale) at a
+//! cycle boundary, in place: the walls live in a fixed array of `MAX_WALLS`, the renderer gets a new
+//! environment built on the stack; nothing allocates.
+//!
 //! Not here: the cycle's numerics (`tau-cycle`), building it from the configuration (`sim.rs`).
 
 use tau_cycle::{Cycle, CycleFault};
 use tau_device::{EncoderSample, JOINTS};
-use tau_haptics::Mode as ContactMode;
+use tau_haptics::{MAX_WALLS, Mode as ContactMode, Wall};
+use tau_ipc::Command;
 use tau_kinematics::{Joints, Pose};
 use tau_loop::{CycleFn, CycleRecord, FkStatus, Lap, Phase};
 
@@ -25,12 +30,93 @@ pub const FAULT_LAW: u8 = 2;
 pub struct HapticCycle {
     cycle: Cycle,
     pose: Pose,
+    walls: [Wall; MAX_WALLS],
+    n_walls: usize,
+    applied: u64,
+    refused: u64,
 }
 
 impl HapticCycle {
     /// Wraps `cycle`, whose last known TCP pose is `pose` (the start pose).
     pub fn new(cycle: Cycle, pose: Pose) -> HapticCycle {
-        HapticCycle { cycle, pose }
+        let current = cycle.renderer().environment().virtual_walls();
+        let filler = cycle.renderer().environment().planes()[0]; // only a placeholder
+        let mut walls = [filler; MAX_WALLS];
+        walls[..current.len()].copy_from_slice(current);
+        HapticCycle { n_walls: current.len(), cycle, pose, walls, applied: 0, refused: 0 }
+    }
+
+    /// The virtual walls rendered now (world frame).
+    pub fn walls(&self) -> &[Wall] {
+        &self.walls[..self.n_walls]
+    }
+
+    /// Commands applied, and commands the cycle refused at the boundary (a wall set without free space, an
+    /// index or scale that no longer fits; the server validated them against its own view).
+    pub fn command_counts(&self) -> (u64, u64) {
+        (self.applied, self.refused)
+    }
+
+    /// At a cycle boundary: applies a wall or stiffness command in place (the loop's own commands — output
+    /// on/off, clear — never reach here). Returns whether it changed anything. No allocation, no lock.
+    pub fn apply(&mut self, cmd: Command) -> bool {
+        let before = (self.walls, self.n_walls);
+        let walls_changed = match cmd {
+            Command::MoveWall { index, wall } if index < self.n_walls => {
+                match Wall::new(wall.point_m.into(), wall.normal.into()) {
+                    Ok(w) => {
+                        self.walls[index] = w;
+                        true
+                    }
+                    Err(_) => false,
+                }
+            }
+            Command::AddWall(wall) if self.n_walls < MAX_WALLS => {
+                match Wall::new(wall.point_m.into(), wall.normal.into()) {
+                    Ok(w) => {
+                        self.walls[self.n_walls] = w;
+                        self.n_walls += 1;
+                        true
+                    }
+                    Err(_) => false,
+                }
+            }
+            Command::RemoveWall { index } if index < self.n_walls => {
+                self.walls.copy_within(index + 1..self.n_walls, index);
+                self.n_walls -= 1;
+                true
+            }
+            Command::SetStiffnessScale(s) => {
+                let ok = self.cycle.law_mut().set_stiffness_scale(s).is_ok();
+                self.count(ok);
+                return ok;
+            }
+            _ => false,
+        };
+        if !walls_changed {
+            self.count(false);
+            return false;
+        }
+        match self.cycle.renderer().environment().with_walls(&self.walls[..self.n_walls]) {
+            Ok(env) => {
+                self.cycle.renderer_mut().set_environment(env);
+                self.count(true);
+                true
+            }
+            Err(_) => {
+                (self.walls, self.n_walls) = before;
+                self.count(false);
+                false
+            }
+        }
+    }
+
+    fn count(&mut self, ok: bool) {
+        if ok {
+            self.applied += 1;
+        } else {
+            self.refused += 1;
+        }
     }
 
     /// The wrapped cycle.

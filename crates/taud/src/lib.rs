@@ -4,7 +4,8 @@
 //! ([`daemon`]), the benchmark ([`mod@bench`]) and a stand-in cycle function ([`demo`]).
 //!
 //! Threads: `taud-rt` (SCHED_FIFO, the loop, never logs, never allocates after set-up), `taud-supervisor`
-//! (drains records, logs, notifies systemd), ctrlc's `ctrl-c` (signals), and `main` (waits).
+//! (drains records, logs, notifies systemd), `taud-ipc-pub` / `taud-ipc-cmd` (iceoryx2: [`ipc`]), ctrlc's
+//! `ctrl-c` (signals), and `main` (waits).
 //!
 //! Not here: the cycle's logic (`tau-loop`), the hardware (`tau-device`, `tau-can`), IPC (`tau-ipc`).
 
@@ -13,6 +14,7 @@ pub mod clock;
 pub mod config;
 pub mod daemon;
 pub mod haptic;
+pub mod ipc;
 pub mod logging;
 pub mod notify;
 pub mod rt;

@@ -44,6 +44,12 @@ struct Args {
     /// With --bench-seconds: skip cyclictest.
     #[arg(long)]
     no_cyclictest: bool,
+    /// IPC service prefix, overriding `ipc.instance`.
+    #[arg(long, value_name = "NAME")]
+    ipc_instance: Option<String>,
+    /// No IPC services, overriding `ipc.enabled`.
+    #[arg(long)]
+    no_ipc: bool,
 }
 
 fn code(c: i32) -> ExitCode {
@@ -71,6 +77,12 @@ fn main() -> ExitCode {
     }
     if let Some(p) = args.priority {
         cfg.tau.daemon.rt.priority = p;
+    }
+    if let Some(i) = &args.ipc_instance {
+        cfg.tau.daemon.ipc.instance = i.clone();
+    }
+    if args.no_ipc {
+        cfg.tau.daemon.ipc.enabled = false;
     }
     if args.check {
         let rt = &cfg.tau.daemon.rt;

@@ -4,13 +4,16 @@
 //! the real control cycle (`tau-cycle`: estimator, FK, rendering, gravity, LQR-I) as `taud` builds them, Free →
 //! Contact, a fault (the injected stale encoder or the joint-speed fault of the diverging loop), an injected stale-encoder fault, a clear request (refused: the simulated device falls without torque,
 //! so it is never still — the clear and re-arm paths allocate nothing either: tau-loop's tests run them on the
-//! loopback device), a full ring dropping records, and the shutdown to SafeStop. Counted: allocations, reallocations and frees, all of which must be zero.
+//! loopback device), a full ring dropping records, IPC commands applied at the cycle boundary (walls moved,
+//! added and removed through the renderer, the stiffness scale, output off and on, clear — pushed by another
+//! thread into the same lock-free queue the command server fills), and the shutdown to SafeStop. Counted: allocations, reallocations and frees, all of which must be zero.
 //!
 //! Not here: the logic of those paths (tau-loop's tests).
 
 use std::sync::Arc;
 
-use tau_loop::{Clock, Driver, Link, LoopCore, ManualClock, Mode, StepEnd};
+use tau_ipc::{Command, CommandSink, WallSpec};
+use tau_loop::{Clock, Commands, Driver, Link, LoopCore, ManualClock, Mode, StepEnd};
 use taud::clock::MonotonicClock;
 use taud::config::DaemonConfig;
 
@@ -31,6 +34,12 @@ struct Seen {
     cycles: u64,
     dropped: u64,
     cycle_fn_cycles: u64,
+    /// Commands the cycle function applied during the counted cycles.
+    applied: u64,
+    /// Commands taken from the queue over the whole run (all kinds).
+    taken: u64,
+    /// Counted cycles with the output switched off.
+    output_off_cycles: u64,
 }
 
 #[test]
@@ -63,17 +72,56 @@ fn the_real_time_cycle_does_not_allocate() {
         n
     });
 
+    // The command server's stand-in: batches of every command kind, pushed while the loop runs.
+    let (mut cmd_tx, mut cmd_rx) = tau_bridge::command_queue(taud::ipc::COMMAND_QUEUE);
+    let walls0 = rig.walls.len();
+    let point_m: [f64; 3] = rig.walls.first().map_or([0.14, 0.0, 0.0], |w| w.point_m().into());
+    let commands_link = Arc::clone(&link);
+    let commander = std::thread::spawn(move || {
+        let spec = WallSpec { point_m, normal: [0.0, 0.0, 1.0] };
+        let mut pushed = 0u64;
+        // From 50 counted cycles on (the output off lets the simulated device fall: a fault soon after).
+        while commands_link.snapshot().cycle < WARMUP_CYCLES + 50 {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        while !commands_link.snapshot().zeroed {
+            for c in [
+                Command::SetStiffnessScale(0.5),
+                Command::AddWall(spec),
+                Command::MoveWall { index: walls0, wall: spec },
+                Command::RemoveWall { index: walls0 },
+                Command::SetOutput(false),
+            ] {
+                pushed += u64::from(cmd_tx.push(c));
+            }
+            std::thread::sleep(std::time::Duration::from_millis(100));
+            for c in [Command::SetStiffnessScale(1.0), Command::SetOutput(true), Command::ClearFault] {
+                pushed += u64::from(cmd_tx.push(c));
+            }
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+        pushed
+    });
+
     let thread = taud::rt::start(&cfg.tau.daemon.rt, move || {
         let clock = MonotonicClock;
         let mut dev = Faulty::new(sim, std::rc::Rc::new(ManualClock::new(0)));
         let mut core = LoopCore::new(settings);
         let mut driver = Driver::new(PERIOD_NS, clock.now_ns());
+        let mut taken = 0u64;
+        let mut boundary = |c: &mut Commands, f: &mut taud::haptic::HapticCycle| {
+            taken += cmd_rx.take(c, |cmd| {
+                f.apply(cmd);
+            }) as u64;
+        };
         for _ in 0..WARMUP_CYCLES {
-            driver.step(&mut core, &mut dev, &mut law, &clock, &rt_link, &mut tx);
+            driver.step_with(&mut core, &mut dev, &mut law, &clock, &rt_link, &mut tx, &mut boundary);
         }
         let mut modes = 0u32;
         let mut fault = None;
         let mut cycle_fn_cycles = 0u64;
+        let mut output_off_cycles = 0u64;
+        let (applied0, _) = law.command_counts();
         tau_testkit::arm();
         for i in 0..COUNTED_CYCLES {
             match i {
@@ -82,24 +130,42 @@ fn the_real_time_cycle_does_not_allocate() {
                 10_300 => rt_link.request_clear(),
                 _ => {}
             }
-            driver.step(&mut core, &mut dev, &mut law, &clock, &rt_link, &mut tx);
+            driver.step_with(&mut core, &mut dev, &mut law, &clock, &rt_link, &mut tx, &mut boundary);
             cycle_fn_cycles += u64::from(core.record().cycle_fn_ran);
+            output_off_cycles += u64::from(core.output_off());
             modes |= 1 << core.mode().code();
             if matches!(core.mode(), Mode::Fault(_)) {
                 fault = Some(core.mode());
             }
         }
         rt_link.request_shutdown();
-        let end = driver.step(&mut core, &mut dev, &mut law, &clock, &rt_link, &mut tx);
+        let end = driver.step_with(&mut core, &mut dev, &mut law, &clock, &rt_link, &mut tx, &mut boundary);
         modes |= 1 << core.mode().code();
         tau_testkit::disarm();
         let dropped = tx.dropped();
-        Seen { events: tau_testkit::events(), modes, fault, end, cycles: core.cycles(), dropped, cycle_fn_cycles }
+        let applied = law.command_counts().0 - applied0;
+        Seen {
+            events: tau_testkit::events(),
+            modes,
+            fault,
+            end,
+            cycles: core.cycles(),
+            dropped,
+            cycle_fn_cycles,
+            applied,
+            taken,
+            output_off_cycles,
+        }
     })
     .expect("the real-time thread starts (degraded if not permitted)");
     eprintln!("real-time: {}", thread.report);
     let seen = thread.join().expect("the loop ran");
     let received = consumer.join().unwrap();
+    let pushed = commander.join().unwrap();
+    eprintln!(
+        "commands: {pushed} pushed, {} taken, {} applied by the cycle function in the counted cycles, output off in {} cycles",
+        seen.taken, seen.applied, seen.output_off_cycles
+    );
 
     assert_eq!(seen.events, 0, "allocations, reallocations or frees on the real-time thread after warm-up");
     assert_eq!(seen.end, StepEnd::Stopped);
@@ -112,6 +178,12 @@ fn the_real_time_cycle_does_not_allocate() {
     for m in [Mode::Contact, Mode::SafeStop] {
         assert!(seen.modes & (1 << m.code()) != 0, "mode {m} was exercised (seen {:#b})", seen.modes);
     }
+    assert!(seen.applied >= 4 * 40, "wall and stiffness commands were applied in the counted cycles: {}", seen.applied);
+    assert!(seen.taken > seen.applied, "the loop's own commands (output, clear) were taken too");
+    assert!(
+        seen.output_off_cycles > 0 && seen.output_off_cycles < COUNTED_CYCLES,
+        "the output was switched off and on again"
+    );
     assert!(
         seen.dropped > 0 && received > 0,
         "both the push and the drop paths ran ({received} received, {} dropped)",
