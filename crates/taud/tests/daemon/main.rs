@@ -6,6 +6,7 @@
 mod alloc;
 mod cli;
 mod faults;
+mod ipc;
 mod main_job;
 mod rig;
 mod systemd;
