@@ -137,27 +137,48 @@ fn demo() -> Result<()> {
     // of delay, saturating drives): the hand brings the tool to a wall and pushes with 10 N.
     tau(&["cosim", "config/scenarios/wall-push-10n.toml", "--out", "target/demo/wall-push-10n"])?;
     eprintln!("xtask: the cycle-by-cycle CSV, metrics.json and plots are in target/demo/wall-push-10n");
-    // The daemon itself, 3 s in real time against the in-process simulated device with the same scenario: its
-    // per-second log line shows the mode, penetration and force. Runs without root (rt.required = false).
+    // The daemon itself in real time against the in-process simulated device with the same scenario, and
+    // tau-monitor attached to it over iceoryx2 for 3 s (every 250th state shown), then SIGTERM. Runs without root
+    // (rt.required = false); terminates by itself.
     let config = std::fs::read_to_string("config/tau.toml")?
         .replacen("\nrequired = true ", "\nrequired = false", 1)
         .replacen("\nauto_arm = false ", "\nauto_arm = true  ", 1)
         .replacen("scenario = \"scenarios/", "scenario = \"../../config/scenarios/", 1)
-        .replacen("gain_file = \"gains.json\"", "gain_file = \"../../config/gains.json\"", 1);
+        .replacen("gain_file = \"gains.json\"", "gain_file = \"../../config/gains.json\"", 1)
+        .replacen("instance = \"taud\"", "instance = \"taud-demo\"", 1);
     std::fs::create_dir_all("target/demo")?;
     std::fs::write("target/demo/taud.toml", config)?;
-    cargo(&[
-        "run",
-        "--release",
-        "--locked",
-        "-p",
-        "taud",
-        "--",
-        "--config",
-        "target/demo/taud.toml",
-        "--run-seconds",
-        "3",
-    ])?;
+    cargo(&["build", "--release", "--locked", "-p", "taud", "-p", "tau-monitor"])?;
+    let mut taud = Command::new("target/release/taud")
+        .args(["--config", "target/demo/taud.toml", "--run-seconds", "30"])
+        .spawn()
+        .context("starting target/release/taud")?;
+    let monitor = Command::new("target/release/tau-monitor")
+        .args(["--instance", "taud-demo", "--json", "--count", "3000"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .context("starting target/release/tau-monitor");
+    let shown = monitor.and_then(|mut m| {
+        use std::io::BufRead;
+        let out = m.stdout.take().context("the monitor's stdout")?;
+        let mut n = 0usize;
+        for line in std::io::BufReader::new(out).lines() {
+            let line = line?;
+            if n % 250 == 0 {
+                println!("tau-monitor: {line}");
+            }
+            n += 1;
+        }
+        m.wait()?;
+        Ok(n)
+    });
+    run("kill", &["-TERM", &taud.id().to_string()])?;
+    let status = taud.wait()?;
+    let shown = shown?;
+    eprintln!("xtask: tau-monitor read {shown} states from taud; taud stopped on SIGTERM ({status})");
+    if !status.success() || shown < 3000 {
+        bail!("the demo did not run through: taud {status}, {shown} states");
+    }
     Ok(())
 }
 

@@ -54,3 +54,30 @@ fn the_exposure_stays_at_or_below_the_documented_value() {
         std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../docs/realtime.md")).unwrap();
     assert!(docs.contains(&format!("exposure {EXPOSURE_MAX:.1}")), "docs/realtime.md states the ceiling");
 }
+
+/// iceoryx2's shared memory works under the unit: `/tmp/iceoryx2` and `/dev/shm` are the host's (no private
+/// ones), nothing removes the segments on stop, the group can open them, and the publisher's segments may be
+/// locked (docs/ipc.md, "Permissions model").
+#[test]
+fn the_unit_keeps_iceoryx2_shared_memory_working() {
+    let unit = unit_text();
+    let value = |key: &str| {
+        unit.lines()
+            .filter_map(|l| l.trim().strip_prefix(key)?.strip_prefix('='))
+            .next_back()
+            .map(str::trim)
+            .map(str::to_string)
+    };
+    for (key, allowed) in [
+        ("PrivateTmp", "no"),
+        ("PrivateDevices", "no"),
+        ("RemoveIPC", "no"),
+        ("UMask", "0007"),
+        ("LimitMEMLOCK", "infinity"),
+    ] {
+        assert_eq!(value(key).as_deref(), Some(allowed), "{key}= must be {allowed}");
+    }
+    for key in ["DynamicUser"] {
+        assert!(value(key).is_none_or(|v| v == "no"), "{key}= removes the shared memory on stop");
+    }
+}
