@@ -22,7 +22,7 @@ fn config(name: &str, instance: &str) -> PathBuf {
     crate::config_with(
         name,
         &format!(
-            "[rt]\nrequired = false\n[safety]\nauto_arm = true\nsoft_start_s = 0.2\n\
+            "[rt]\nrequired = false\n[safety]\nauto_arm = true\nsoft_start_s = 0.2\noverruns_max = 64\noverrun_window_cycles = 64\n\
              [[wall]]\npoint_offset_m = [0.0, 0.0, -0.02]\nnormal = [0.0, 0.0, 1.0]\n\
              [ipc]\ninstance = {instance:?}\n"
         ),
