@@ -77,7 +77,5 @@ fn the_unit_keeps_iceoryx2_shared_memory_working() {
     ] {
         assert_eq!(value(key).as_deref(), Some(allowed), "{key}= must be {allowed}");
     }
-    for key in ["DynamicUser"] {
-        assert!(value(key).is_none_or(|v| v == "no"), "{key}= removes the shared memory on stop");
-    }
+    assert!(value("DynamicUser").is_none_or(|v| v == "no"), "DynamicUser= removes the shared memory on stop");
 }
