@@ -149,6 +149,8 @@ pub struct DaemonSettings {
     pub device: DeviceSettings,
     /// `[[wall]]` (empty: the scenario's walls, if any).
     pub walls: Vec<WallSettings>,
+    /// `[ipc]`.
+    pub ipc: crate::ipc::IpcSettings,
 }
 
 struct Lower<'a> {
@@ -415,5 +417,6 @@ pub(crate) fn lower(
         safety: l.safety(&raw.safety)?,
         device: l.device(&raw.device, folder, raw.control.period_s)?,
         walls: l.walls(&raw.wall)?,
+        ipc: crate::ipc::lower(map, &raw.ipc)?,
     })
 }

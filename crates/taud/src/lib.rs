@@ -5,7 +5,8 @@
 //! cycle function ([`demo`]).
 //!
 //! Threads: `taud-rt` (SCHED_FIFO, the loop, never logs, never allocates after set-up), `taud-supervisor`
-//! (drains records, logs, notifies systemd), ctrlc's `ctrl-c` (signals), and `main` (waits).
+//! (drains records, logs, notifies systemd), `taud-ipc-pub` / `taud-ipc-cmd` (iceoryx2: [`ipc`]), ctrlc's
+//! `ctrl-c` (signals), and `main` (waits).
 //!
 //! Not here: the cycle's logic (`tau-loop`), the hardware (`tau-device`, `tau-can`), IPC (`tau-ipc`).
 
@@ -15,6 +16,7 @@ pub mod clock;
 pub mod config;
 pub mod daemon;
 pub mod haptic;
+pub mod ipc;
 pub mod logging;
 pub mod notify;
 pub mod rt;

@@ -6,7 +6,9 @@
 mod alloc;
 mod cli;
 mod faults;
+mod ipc;
 mod main_job;
+mod python;
 mod rig;
 mod systemd;
 
