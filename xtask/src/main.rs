@@ -164,7 +164,7 @@ fn demo() -> Result<()> {
         let mut n = 0usize;
         for line in std::io::BufReader::new(out).lines() {
             let line = line?;
-            if n % 250 == 0 {
+            if n.is_multiple_of(250) {
                 println!("tau-monitor: {line}");
             }
             n += 1;
