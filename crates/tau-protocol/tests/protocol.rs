@@ -19,7 +19,15 @@ fn repo() -> PathBuf {
 }
 
 fn settings_from(text: &str) -> Result<CanSettings, Vec<tau_protocol::KeyError>> {
-    let raw: RawCanFile = toml::from_str(text).expect("parses");
+    // The shipped files are complete daemon configurations: only their [device] table is the protocol's.
+    let mut file: toml::Table = toml::from_str(text).expect("parses");
+    let mut device = toml::Table::new();
+    let mut table = file.remove("device").expect("a [device] table");
+    if let Some(t) = table.as_table_mut() {
+        t.remove("kind"); // the daemon's device selection, not part of the plan
+    }
+    device.insert("device".into(), table);
+    let raw: RawCanFile = toml::Value::Table(device).try_into().expect("a [device] table of the CAN schema");
     validate(&raw.device.can)
 }
 
@@ -93,7 +101,8 @@ fn a_plan_above_the_budget_is_refused_with_load_and_budget() {
     assert!(errors[0].message.contains("114.5 %"), "{}", errors[0].message);
     assert!(errors[0].message.contains("budget of 70 %"), "{}", errors[0].message);
     // The same plan at 10 ms fits.
-    let slow = with(&text, "period_s = 0.001", "period_s = 0.01");
+    let slow =
+        with(&text, "period_s = 0.001             # cycle period", "period_s = 0.01              # cycle period");
     assert!(settings_from(&slow).is_ok());
 }
 
