@@ -115,7 +115,9 @@ fn test() -> Result<()> {
     hil::smoke::main(&[])?;
     // The HIL tests: one guest boot running every test against tau-simdev on vcan0.
     hil::suite::main(&[])?;
-    let (passed, failed) = cargo_test_counted(&["test", "--workspace", "--locked"])?;
+    // One test at a time: the daemon tests run real-time loops (several `taud` processes at once on the two cores
+    // of the CI machine starve each other's loops and fault them on timing, not on the code).
+    let (passed, failed) = cargo_test_counted(&["test", "--workspace", "--locked", "--", "--test-threads=1"])?;
     println!("{passed} passed, {failed} failed");
     if failed > 0 {
         bail!("{failed} tests failed");
