@@ -75,6 +75,33 @@ pub struct SweepPoint {
     pub design_error: Option<String>,
 }
 
+impl SweepPoint {
+    /// A point that ran, from its metrics.
+    fn measured(
+        method: &'static str,
+        period_s: f64,
+        q_angle: Option<f64>,
+        commanded_stiffness_n_per_m: Option<f64>,
+        stable: bool,
+        penetration_ripple_m: Option<f64>,
+        m: &Metrics,
+    ) -> SweepPoint {
+        SweepPoint {
+            method,
+            period_s,
+            q_angle,
+            commanded_stiffness_n_per_m,
+            stable,
+            oscillation: flag(m, "oscillation"),
+            stiffness_static_n_per_m: number(m, "stiffness_static_n_per_m"),
+            stiffness_dynamic_n_per_m: number(m, "stiffness_dynamic_n_per_m"),
+            penetration_peak_m: number(m, "penetration_peak_m"),
+            penetration_ripple_m,
+            design_error: None,
+        }
+    }
+}
+
 fn number(m: &Metrics, key: &str) -> Option<f64> {
     match m.get(key) {
         Some(Value::Number(v)) if v.is_finite() => Some(*v),
@@ -141,19 +168,7 @@ pub fn sweep(setup: &Setup, base: &Scenario, settings: &SweepSettings) -> Result
             sc.controller = Controller::Position;
             sc.simulation.period_s = Some(period_s);
             let (stable, ripple, m) = point(setup, &sc, Some(&gains))?;
-            points.push(SweepPoint {
-                method: "position",
-                period_s,
-                q_angle: Some(q_angle),
-                commanded_stiffness_n_per_m: None,
-                stable,
-                oscillation: flag(&m, "oscillation"),
-                stiffness_static_n_per_m: number(&m, "stiffness_static_n_per_m"),
-                stiffness_dynamic_n_per_m: number(&m, "stiffness_dynamic_n_per_m"),
-                penetration_peak_m: number(&m, "penetration_peak_m"),
-                penetration_ripple_m: ripple,
-                design_error: None,
-            });
+            points.push(SweepPoint::measured("position", period_s, Some(q_angle), None, stable, ripple, &m));
         }
         for &k in &settings.stiffnesses_n_per_m {
             let mut sc = base.clone();
@@ -162,19 +177,7 @@ pub fn sweep(setup: &Setup, base: &Scenario, settings: &SweepSettings) -> Result
                 Some(SpringDamperSpec { stiffness_n_per_m: k, damping_n_s_per_m: settings.damping_n_s_per_m });
             sc.simulation.period_s = Some(period_s);
             let (stable, ripple, m) = point(setup, &sc, Some(&setup.gains))?;
-            points.push(SweepPoint {
-                method: "spring-damper",
-                period_s,
-                q_angle: None,
-                commanded_stiffness_n_per_m: Some(k),
-                stable,
-                oscillation: flag(&m, "oscillation"),
-                stiffness_static_n_per_m: number(&m, "stiffness_static_n_per_m"),
-                stiffness_dynamic_n_per_m: number(&m, "stiffness_dynamic_n_per_m"),
-                penetration_peak_m: number(&m, "penetration_peak_m"),
-                penetration_ripple_m: ripple,
-                design_error: None,
-            });
+            points.push(SweepPoint::measured("spring-damper", period_s, None, Some(k), stable, ripple, &m));
         }
     }
     Ok(points)
