@@ -8,13 +8,17 @@
 //!   `SetOutput(true)` and `SetOutput(false)` become the loop's own [`Commands`]; the others go to the cycle function (walls,
 //!   stiffness) through a callback. The loop side allocates nothing, takes no lock and handles a bounded
 //!   number of commands per cycle.
+//! - [`recorded_command`] / [`replayed_command`]: a command the cycle function applied, as the recording's
+//!   plain numbers and back (`taud --record`, `tau replay`).
 //!
 //! Not here: iceoryx2 (only `tau-ipc` links it; nothing here calls it on the loop's thread), threads.
 
+use tau_ipc::command::kind;
 use tau_ipc::state::{PHASES, flags};
-use tau_ipc::{Command, CommandSink, PhaseSummary, State, StateSource};
+use tau_ipc::{Command, CommandSink, PhaseSummary, State, StateSource, WallSpec};
 use tau_loop::ring::{Consumer, Producer};
 use tau_loop::{Commands, CycleRecord, Phase, Timing};
+use tau_record::RecordedCommand;
 
 const _: () = assert!(PHASES == Phase::COUNT);
 
@@ -166,6 +170,43 @@ impl CommandReceiver {
     }
 }
 
+/// A command the cycle function applied, as the recording stores it (the kind codes of `tau_ipc::command::kind`).
+pub fn recorded_command(cmd: &Command) -> RecordedCommand {
+    let wall = |kind, index: usize, w: &WallSpec| RecordedCommand {
+        kind,
+        index: u32::try_from(index).unwrap_or(u32::MAX),
+        point_m: w.point_m,
+        normal: w.normal,
+        value: 0.0,
+    };
+    match *cmd {
+        Command::MoveWall { index, wall: w } => wall(kind::MOVE_WALL, index, &w),
+        Command::AddWall(w) => wall(kind::ADD_WALL, 0, &w),
+        Command::RemoveWall { index } => {
+            RecordedCommand { kind: kind::REMOVE_WALL, index: index as u32, ..Default::default() }
+        }
+        Command::SetStiffnessScale(s) => RecordedCommand { kind: kind::SET_STIFFNESS, value: s, ..Default::default() },
+        Command::SetOutput(on) => {
+            RecordedCommand { kind: kind::SET_OUTPUT, value: f64::from(u8::from(on)), ..Default::default() }
+        }
+        Command::ClearFault => RecordedCommand { kind: kind::CLEAR_FAULT, ..Default::default() },
+    }
+}
+
+/// The command a recording holds; `None` for a kind code no command has.
+pub fn replayed_command(r: &RecordedCommand) -> Option<Command> {
+    let wall = WallSpec { point_m: r.point_m, normal: r.normal };
+    Some(match r.kind {
+        kind::MOVE_WALL => Command::MoveWall { index: r.index as usize, wall },
+        kind::ADD_WALL => Command::AddWall(wall),
+        kind::REMOVE_WALL => Command::RemoveWall { index: r.index as usize },
+        kind::SET_STIFFNESS => Command::SetStiffnessScale(r.value),
+        kind::SET_OUTPUT => Command::SetOutput(r.value != 0.0),
+        kind::CLEAR_FAULT => Command::ClearFault,
+        _ => return None,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -240,5 +281,25 @@ mod tests {
         assert_eq!(commands, Commands { disarm: true, ..Commands::default() });
         assert_eq!(other.len(), 2, "disable goes to the loop, not to the cycle function");
         assert!(rx.is_empty());
+    }
+
+    #[test]
+    fn commands_survive_the_recording() {
+        let w = WallSpec { point_m: [0.1, -0.2, 0.3], normal: [0.0, -0.0, 1.0] };
+        for cmd in [
+            Command::MoveWall { index: 3, wall: w },
+            Command::AddWall(w),
+            Command::RemoveWall { index: 15 },
+            Command::SetStiffnessScale(0.37),
+            Command::SetOutput(true),
+            Command::SetOutput(false),
+            Command::ClearFault,
+        ] {
+            let r = recorded_command(&cmd);
+            let back = tau_record::Frame { commands: [r; 4], n_commands: 1, ..Default::default() };
+            let back = tau_record::Frame::decode(&back.encode(), 0, 0).unwrap();
+            assert_eq!(replayed_command(&back.commands[0]), Some(cmd), "{cmd:?}");
+        }
+        assert_eq!(replayed_command(&RecordedCommand { kind: 99, ..Default::default() }), None);
     }
 }

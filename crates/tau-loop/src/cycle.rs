@@ -24,7 +24,8 @@ pub struct LoopSettings {
     pub period_ns: u64,
     /// Per-joint torque limits at full scale (N·m).
     pub torque_nm_max: [f64; JOINTS],
-    /// Soft-start duration of the torque limits after each arming (ns).
+    /// Soft-start duration of the torque limits after each arming (ns), measured on the cycles' deadlines (not the
+    /// clock read at the start of the cycle), so a replay of the same inputs ramps bit for bit alike.
     pub soft_start_ns: u64,
     /// Arm automatically one cycle after `Ready` (otherwise wait for [`Commands::arm`]).
     pub auto_arm: bool,
@@ -227,7 +228,7 @@ impl LoopCore {
         let cycle_fn_ran = fault.is_none() && matches!(mode_before, Mode::Ready | Mode::Free | Mode::Contact);
         if cycle_fn_ran {
             self.rec.rearm = mode_before == Mode::Ready;
-            self.rec.torque_scale = if mode_before.applies_torque() { self.ramp.scale(t_start) } else { 0.0 };
+            self.rec.torque_scale = if mode_before.applies_torque() { self.ramp.scale(input.deadline_ns) } else { 0.0 };
             request = f.run(&self.sample, &mut self.rec, &mut lap);
             lap.mark(Phase::Control);
             fault = fault.or(check_outputs(&self.rec, &request, limits));
@@ -269,7 +270,7 @@ impl LoopCore {
         if mode == Mode::Ready && mode_before == Mode::Ready && arm && !input.commands.disarm {
             mode = transition(mode, Event::Arm);
             if mode == Mode::Free {
-                self.ramp.restart(t_start);
+                self.ramp.restart(input.deadline_ns);
             }
         }
         if cycle_fn_ran {
@@ -283,7 +284,7 @@ impl LoopCore {
         // Torque: clamped to the soft-started limits in Free/Contact, zero otherwise.
         let (mut torque, mut scale, mut limited) = (ZERO, 0.0, false);
         if mode.applies_torque() {
-            scale = self.ramp.scale(t_start);
+            scale = self.ramp.scale(input.deadline_ns);
             (torque, limited) = clamp(&request, &self.settings.torque_nm_max, scale);
         }
         if matches!(mode, Mode::Fault(_) | Mode::SafeStop) {

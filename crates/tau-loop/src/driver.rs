@@ -10,6 +10,23 @@ use tau_device::Device;
 use crate::ring::Producer;
 use crate::{Clock, Commands, CycleFn, CycleInput, CycleRecord, Link, LoopCore, Mode, Scheduler};
 
+/// What the owner of the loop does at each cycle boundary, on the real-time thread (so: no allocation, no lock,
+/// no logging, bounded): [`CycleHooks::before`] may add requests and change the cycle function (e.g. commands
+/// from another process), [`CycleHooks::after`] sees the cycle's record, the requests it ran with and the device
+/// (e.g. to record the cycle). A closure `FnMut(&mut Commands, &mut F)` is a `before` hook.
+pub trait CycleHooks<F, D> {
+    /// Before the cycle: the requests taken from the [`Link`] may be extended; `f` may be changed.
+    fn before(&mut self, commands: &mut Commands, f: &mut F);
+    /// After the cycle: its record, the requests it ran with, the cycle function and the device.
+    fn after(&mut self, _rec: &CycleRecord, _input: &CycleInput, _f: &F, _dev: &D) {}
+}
+
+impl<F, D, T: FnMut(&mut Commands, &mut F)> CycleHooks<F, D> for T {
+    fn before(&mut self, commands: &mut Commands, f: &mut F) {
+        self(commands, f);
+    }
+}
+
 /// How a step (or a run) ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum StepEnd {
@@ -51,11 +68,12 @@ impl Driver {
         self.step_with(core, dev, f, clock, link, tx, &mut |_: &mut Commands, _: &mut F| {})
     }
 
-    /// [`Driver::step`] with a cycle-boundary hook: after the [`Link`]'s requests are taken and before the
-    /// cycle runs, `boundary` may add to the cycle's [`Commands`] and change the cycle function (e.g. apply
-    /// queued IPC commands). `boundary` must not allocate, lock, log or block.
+    /// [`Driver::step`] with cycle-boundary hooks: after the [`Link`]'s requests are taken and before the
+    /// cycle runs, `boundary.before` may add to the cycle's [`Commands`] and change the cycle function (e.g. apply
+    /// queued IPC commands); after it, `boundary.after` sees its record (e.g. to record it). Neither may
+    /// allocate, lock, log or block.
     #[allow(clippy::too_many_arguments)]
-    pub fn step_with<D: Device, F: CycleFn, C: Clock, B: FnMut(&mut Commands, &mut F)>(
+    pub fn step_with<D: Device, F: CycleFn, C: Clock, B: CycleHooks<F, D>>(
         &mut self,
         core: &mut LoopCore,
         dev: &mut D,
@@ -75,10 +93,11 @@ impl Driver {
             link.mark_zeroed();
             return StepEnd::Forced;
         }
-        boundary(&mut commands, f);
+        boundary.before(&mut commands, f);
         let input =
             CycleInput { deadline_ns, wakeup_ns, overran: self.overran, overruns: self.sched.overruns(), commands };
         let rec = core.cycle(dev, f, clock, &input);
+        boundary.after(rec, &input, f, dev);
         tx.push(*rec);
         link.publish(rec, self.sched.overruns());
         self.overran = self.sched.finish(clock.now_ns()).overrun;
@@ -106,7 +125,7 @@ impl Driver {
 
     /// [`Driver::run`] with the cycle-boundary hook of [`Driver::step_with`].
     #[allow(clippy::too_many_arguments)]
-    pub fn run_with<D: Device, F: CycleFn, C: Clock, B: FnMut(&mut Commands, &mut F)>(
+    pub fn run_with<D: Device, F: CycleFn, C: Clock, B: CycleHooks<F, D>>(
         &mut self,
         core: &mut LoopCore,
         dev: &mut D,

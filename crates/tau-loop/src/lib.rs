@@ -25,7 +25,7 @@ pub mod torque;
 
 pub use cycle::{Commands, CycleFn, CycleInput, Lap, LoopCore, LoopSettings};
 pub use detect::{SafetyLimits, WorkspaceBox};
-pub use driver::{Driver, StepEnd};
+pub use driver::{CycleHooks, Driver, StepEnd};
 pub use hist::{BUCKETS, Histogram, Phase, Summary, Timing};
 pub use link::{Link, LinkSnapshot};
 pub use mode::{Event, FaultCause, Mode, transition};

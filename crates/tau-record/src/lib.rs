@@ -6,22 +6,30 @@
 //! same cycle code and compares the torques bit for bit ([`first_difference`]).
 //!
 //! Layout (all little-endian): header 64 bytes — magic `TAUREC\0\0`, format version u32, frame size u32,
-//! period_ns u64, config_hash u64, 32 reserved zero bytes. Frame [`FRAME_BYTES`] bytes — see [`Frame::encode`].
+//! period_ns u64, config_hash u64, flags u8 (bit 0: the loop armed by itself), 31 reserved zero bytes. Frame
+//! [`FRAME_BYTES`] bytes — see [`Frame::encode`].
+//!
+//! The device's side of a cycle is captured by [`RecordingDevice`] (a wrapper the daemon always runs its device
+//! in) and played back by [`ReplayDevice`]: what `read` returned, which call failed with which error, and what
+//! every `is_enabled` answered — everything the loop's decisions depend on.
 //!
 //! Not here: the daemon's recorder thread and the replay command (`taud`, `tau`), iceoryx2.
 
 use std::io::{Read, Write};
 
-use tau_loop::CycleRecord;
+use tau_loop::{Commands, CycleRecord};
+
+mod device;
+pub use device::{DeviceCalls, RecordingDevice, ReplayDevice};
 
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"TAUREC\0\0";
 /// Format version written and read.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 /// Header size in bytes.
 pub const HEADER_BYTES: usize = 64;
 /// Frame size in bytes.
-pub const FRAME_BYTES: usize = 464;
+pub const FRAME_BYTES: usize = 472;
 /// Most commands recorded per cycle (the loop takes at most this many per cycle).
 pub const COMMANDS_PER_FRAME: usize = 4;
 const JOINTS: usize = 6;
@@ -33,6 +41,8 @@ pub struct Header {
     pub period_ns: u64,
     /// Hash of the configuration the daemon ran with (replay refuses another configuration).
     pub config_hash: u64,
+    /// The loop armed by itself (`safety.auto_arm` or `taud --auto-arm`).
+    pub auto_arm: bool,
 }
 
 /// How the cycle's `Device::read` went.
@@ -75,7 +85,7 @@ pub struct Frame {
     pub encoder_counter: u32,
     /// How the read went.
     pub read: ReadOutcome,
-    /// The loop's own requests taken this cycle: bit 0 arm, 1 clear, 2 shutdown, 3 force.
+    /// The loop's requests this cycle ([`commands_bits`]): bit 0 arm, 1 clear, 2 shutdown, 3 force, 4 disarm.
     pub loop_commands: u8,
     /// The previous cycle overran.
     pub overran: bool,
@@ -99,6 +109,8 @@ pub struct Frame {
     pub torque_nm: [f64; JOINTS],
     /// Torques the cycle function asked for (N·m).
     pub torque_request_nm: [f64; JOINTS],
+    /// The device calls' results other than the sample.
+    pub calls: DeviceCalls,
 }
 
 /// Why a recording could not be read or written.
@@ -151,8 +163,38 @@ pub enum RecordError {
     },
 }
 
+/// FNV-1a 64 of `bytes`, continuing from `h` (start with [`FNV_OFFSET`]): the frames' checksum, and the
+/// configuration hash of the header.
+pub fn fnv1a_from(h: u64, bytes: &[u8]) -> u64 {
+    bytes.iter().fold(h, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
+}
+
+/// FNV-1a 64's offset basis.
+pub const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
 fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
+    fnv1a_from(FNV_OFFSET, bytes)
+}
+
+/// The loop's requests of a cycle as the frame's `loop_commands` bits (bit 0 arm, 1 clear, 2 shutdown, 3 force,
+/// 4 disarm).
+pub fn commands_bits(c: &Commands) -> u8 {
+    u8::from(c.arm)
+        | u8::from(c.clear) << 1
+        | u8::from(c.shutdown) << 2
+        | u8::from(c.force) << 3
+        | u8::from(c.disarm) << 4
+}
+
+/// Inverse of [`commands_bits`].
+pub fn commands_of(bits: u8) -> Commands {
+    Commands {
+        arm: bits & 1 != 0,
+        clear: bits & 2 != 0,
+        shutdown: bits & 4 != 0,
+        force: bits & 8 != 0,
+        disarm: bits & 16 != 0,
+    }
 }
 
 struct Put<'a> {
@@ -209,7 +251,7 @@ impl Get<'_> {
 
 impl Frame {
     /// The inputs and outputs a [`CycleRecord`] carries. Not in the record (the daemon fills them when it
-    /// records): `sample_t_ns`, a read *error*'s code (a fault with cause 9 tells it), `loop_commands`, and
+    /// records, [`Frame::with_device`]): `sample_t_ns`, a read *error*'s code, `calls`, `loop_commands`, and
     /// `commands`.
     pub fn from_record(r: &CycleRecord) -> Frame {
         Frame {
@@ -233,9 +275,10 @@ impl Frame {
     /// The frame's bytes: cycle u64 @0, deadline_ns u64 @8, sample_t_ns u64 @16, encoder_counter u32 @24,
     /// read u8 @28 (0 fresh, 1 stale, 2 error), read error code u8 @29, loop_commands u8 @30, overran u8 @31,
     /// overruns u64 @32, wakeup_ns u64 @40, q_rad 6×f64 @48, n_commands u8 @96, mode u8 @97, fault u8 @98,
-    /// fault_detail u8 @99, 4 zero bytes, 4 commands × 64 bytes @104 (kind u32, index u32, point_m 3×f64,
-    /// normal 3×f64, value f64), torque_nm 6×f64 @360, torque_request_nm 6×f64 @408, FNV-1a 64 of bytes
-    /// 0..456 @456. Floats are stored as their bits, so NaN payloads and −0 survive.
+    /// fault_detail u8 @99, enable / write / sync error codes u8 @100..103 (0: no error), is_enabled calls u8
+    /// @103, 4 commands × 64 bytes @104 (kind u32, index u32, point_m 3×f64, normal 3×f64, value f64),
+    /// torque_nm 6×f64 @360, torque_request_nm 6×f64 @408, is_enabled answers u8 @456 (bit k: call k), 7 zero
+    /// bytes, FNV-1a 64 of bytes 0..464 @464. Floats are stored as their bits, so NaN payloads and −0 survive.
     pub fn encode(&self) -> [u8; FRAME_BYTES] {
         let mut buf = [0u8; FRAME_BYTES];
         let mut p = Put { buf: &mut buf, at: 0 };
@@ -259,7 +302,10 @@ impl Frame {
         p.u8(self.mode);
         p.u8(self.fault);
         p.u8(self.fault_detail);
-        p.bytes(&[0; 4]);
+        p.u8(self.calls.enable_error);
+        p.u8(self.calls.write_error);
+        p.u8(self.calls.sync_error);
+        p.u8(self.calls.enabled_calls);
         for c in &self.commands {
             p.u32(c.kind);
             p.u32(c.index);
@@ -269,6 +315,8 @@ impl Frame {
         }
         p.f64s(&self.torque_nm);
         p.f64s(&self.torque_request_nm);
+        p.u8(self.calls.enabled_answers);
+        p.bytes(&[0; 7]);
         debug_assert_eq!(p.at, FRAME_BYTES - 8);
         let sum = fnv1a(&buf[..FRAME_BYTES - 8]);
         buf[FRAME_BYTES - 8..].copy_from_slice(&sum.to_le_bytes());
@@ -310,7 +358,10 @@ impl Frame {
         f.mode = g.u8();
         f.fault = g.u8();
         f.fault_detail = g.u8();
-        let _ = g.take::<4>();
+        f.calls.enable_error = g.u8();
+        f.calls.write_error = g.u8();
+        f.calls.sync_error = g.u8();
+        f.calls.enabled_calls = g.u8();
         for c in &mut f.commands {
             *c = RecordedCommand {
                 kind: g.u32(),
@@ -322,6 +373,7 @@ impl Frame {
         }
         f.torque_nm = g.f64s();
         f.torque_request_nm = g.f64s();
+        f.calls.enabled_answers = g.u8();
         Ok(f)
     }
 }
@@ -345,6 +397,7 @@ impl<W: Write> RecordWriter<W> {
         p.u32(FRAME_BYTES as u32);
         p.u64(header.period_ns);
         p.u64(header.config_hash);
+        p.u8(u8::from(header.auto_arm));
         out.write_all(&buf)?;
         Ok(RecordWriter { out, frames: 0 })
     }
@@ -402,7 +455,8 @@ impl<R: Read> RecordReader<R> {
         if frame as usize != FRAME_BYTES {
             return Err(RecordError::FrameSize { found: frame });
         }
-        let header = Header { period_ns: g.u64(), config_hash: g.u64() };
+        let header = Header { period_ns: g.u64(), config_hash: g.u64(), auto_arm: false };
+        let header = Header { auto_arm: g.u8() & 1 != 0, ..header };
         Ok(RecordReader { input, header, index: 0 })
     }
 

@@ -2,14 +2,14 @@
 //! files with errors that say where, and a recorded run replayed through the same loop code gives
 //! bit-identical torques — while a changed law is caught at its first differing cycle and joint.
 
-use tau_device::{Device, DeviceError, EncoderSample, JOINTS, LoopbackDevice, LoopbackParams, ReadStatus};
-use tau_loop::{Commands, CycleInput, CycleRecord, LoopCore, LoopSettings, ManualClock, SafetyLimits, WorkspaceBox};
+use tau_device::{EncoderSample, JOINTS, LoopbackDevice, LoopbackParams};
+use tau_loop::{CycleInput, CycleRecord, LoopCore, LoopSettings, ManualClock, SafetyLimits, WorkspaceBox};
 use tau_record::{
     FRAME_BYTES, Frame, HEADER_BYTES, Header, ReadOutcome, RecordError, RecordReader, RecordWriter, RecordedCommand,
-    first_difference,
+    RecordingDevice, ReplayDevice, commands_bits, commands_of, first_difference,
 };
 
-const HEADER: Header = Header { period_ns: 1_000_000, config_hash: 0x1234_5678_9abc_def0 };
+const HEADER: Header = Header { period_ns: 1_000_000, config_hash: 0x1234_5678_9abc_def0, auto_arm: true };
 
 fn odd_frame(i: u64) -> Frame {
     let mut f = Frame {
@@ -68,6 +68,15 @@ fn frames_round_trip_bit_for_bit() {
 }
 
 #[test]
+fn loop_requests_round_trip_as_bits() {
+    for bits in 0..32u8 {
+        assert_eq!(commands_bits(&commands_of(bits)), bits);
+    }
+    let c = commands_of(0b10010);
+    assert!(c.clear && c.disarm && !c.arm && !c.shutdown && !c.force);
+}
+
+#[test]
 fn damaged_files_are_refused_saying_where() {
     let mut w = RecordWriter::new(Vec::new(), HEADER).unwrap();
     for i in 1..=3 {
@@ -106,7 +115,7 @@ fn damaged_files_are_refused_saying_where() {
     assert!(msg(&magic).starts_with("recording: not a taud recording"));
     let mut version = good.clone();
     version[8] = 9;
-    assert_eq!(msg(&version), "recording: format version 9 is not supported (allowed: 1)");
+    assert_eq!(msg(&version), "recording: format version 9 is not supported (allowed: 2)");
     assert_eq!(msg(&good), "no error");
     assert!(matches!(RecordReader::new(&good[..10]), Err(RecordError::Io(_))));
 }
@@ -147,77 +156,31 @@ fn law(gain: f64) -> impl FnMut(&EncoderSample, &mut CycleRecord) -> [f64; JOINT
     }
 }
 
-/// Plays the recorded samples back as a device.
-struct ReplayDevice {
-    sample: EncoderSample,
-    next: ReadOutcome,
-    enabled: bool,
-    torques_nm: [f64; JOINTS],
-}
-
-impl Device for ReplayDevice {
-    fn enable(&mut self) -> Result<(), DeviceError> {
-        self.enabled = true;
-        Ok(())
-    }
-    fn disable(&mut self) -> Result<(), DeviceError> {
-        self.enabled = false;
-        Ok(())
-    }
-    fn is_enabled(&self) -> bool {
-        self.enabled
-    }
-    fn read(&mut self, out: &mut EncoderSample) -> Result<ReadStatus, DeviceError> {
-        match self.next {
-            ReadOutcome::Fresh => {
-                *out = self.sample;
-                Ok(ReadStatus::Fresh)
-            }
-            ReadOutcome::Stale => Ok(ReadStatus::Stale),
-            ReadOutcome::Error(code) => Err(DeviceError::from_code(code).unwrap_or(DeviceError::from_code(1).unwrap())),
-        }
-    }
-    fn write_torques(&mut self, torques_nm: &[f64; JOINTS]) -> Result<(), DeviceError> {
-        self.torques_nm = *torques_nm;
-        Ok(())
-    }
-    fn sync(&mut self) -> Result<(), DeviceError> {
-        Ok(())
-    }
-    fn commanded_torques_nm(&self) -> [f64; JOINTS] {
-        self.torques_nm
-    }
-}
-
 fn input(f: &Frame) -> CycleInput {
-    let c = f.loop_commands;
     CycleInput {
         deadline_ns: f.deadline_ns,
         wakeup_ns: f.wakeup_ns,
         overran: f.overran,
         overruns: f.overruns,
-        commands: Commands {
-            arm: c & 1 != 0,
-            clear: c & 2 != 0,
-            shutdown: c & 4 != 0,
-            force: c & 8 != 0,
-            disarm: c & 16 != 0,
-        },
+        commands: commands_of(f.loop_commands),
     }
 }
 
 /// Records a live run (loopback plant) and returns the file.
 fn record_run(cycles: u64) -> Vec<u8> {
     let mut core = LoopCore::new(settings());
-    let mut dev = LoopbackDevice::new(LoopbackParams::default());
+    let mut dev = RecordingDevice::new(LoopbackDevice::new(LoopbackParams::default()));
     let clock = ManualClock::new(0);
     let mut f = law(3.0);
     let mut w = RecordWriter::new(Vec::new(), HEADER).unwrap();
     for k in 0..cycles {
-        clock.advance_ns(if k == 0 { 0 } else { PERIOD_NS });
+        // A jittery wake-up: the clock at the start of a cycle is not its deadline (the soft start must not care).
+        clock.advance_ns(k * PERIOD_NS + (k * 7919) % 23_000 - tau_loop::Clock::now_ns(&clock));
         let inp = CycleInput { deadline_ns: k * PERIOD_NS, ..CycleInput::default() };
         let rec = *core.cycle(&mut dev, &mut f, &clock, &inp);
-        w.write(&Frame::from_record(&rec)).unwrap();
+        let mut frame = Frame::from_record(&rec);
+        dev.fill(&mut frame);
+        w.write(&frame).unwrap();
     }
     w.finish().unwrap()
 }
@@ -226,20 +189,12 @@ fn record_run(cycles: u64) -> Vec<u8> {
 fn replay(file: &[u8], gain: f64) -> (u64, Option<(u64, usize, f64, f64)>) {
     let mut r = RecordReader::new(file).unwrap();
     let mut core = LoopCore::new(settings());
-    let mut dev = ReplayDevice {
-        sample: EncoderSample::default(),
-        next: ReadOutcome::Stale,
-        enabled: false,
-        torques_nm: [0.0; JOINTS],
-    };
-    let clock = ManualClock::new(0);
+    let mut dev = ReplayDevice::new();
+    let clock = ManualClock::new(0); // the replay's clock stands still: only the phase timings read it
     let mut f = law(gain);
     let mut n = 0;
     while let Some(frame) = r.next_frame().unwrap() {
-        // The clock reads what the live loop's did at the start of the cycle.
-        clock.advance_ns(frame.deadline_ns + frame.wakeup_ns - tau_loop::Clock::now_ns(&clock));
-        dev.sample = EncoderSample { q_rad: frame.q_rad, counter: frame.encoder_counter, t_ns: frame.sample_t_ns };
-        dev.next = frame.read;
+        dev.play(&frame);
         let rec = core.cycle(&mut dev, &mut f, &clock, &input(&frame));
         n += 1;
         if let Some((j, a, b)) = first_difference(&frame.torque_nm, &rec.torque_nm) {

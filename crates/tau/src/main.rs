@@ -6,6 +6,7 @@
 mod cosim;
 mod kin;
 mod model;
+mod replay;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -29,6 +30,8 @@ enum Command {
     Model(model::ModelCommand),
     /// Co-simulate a scenario (or, with --sweep, the stiffness sweep).
     Cosim(cosim::CosimArgs),
+    /// Replay a `taud --record` recording through the daemon's cycle code; checks the torques bit for bit.
+    Replay(replay::ReplayArgs),
 }
 
 /// Options shared by every subcommand that reads the device configuration.
@@ -83,6 +86,7 @@ fn main() -> ExitCode {
         Command::Kin(cmd) => kin::run(cmd),
         Command::Model(cmd) => model::run(cmd),
         Command::Cosim(args) => cosim::run(args),
+        Command::Replay(args) => replay::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

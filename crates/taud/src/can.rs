@@ -26,13 +26,19 @@ pub struct CanRig {
     pub walls: Vec<Wall>,
 }
 
-/// Opens the configured interface and builds the cycle.
-pub fn build(cfg: &DaemonConfig, settings: &CanSettings) -> Result<CanRig, SimError> {
+/// The control cycle of a CAN device, and its walls (no socket: `tau replay` builds it offline too).
+pub fn cycle(cfg: &DaemonConfig) -> Result<(HapticCycle, Vec<Wall>), SimError> {
     let sim::Control { setup, gains, walls, origin, sim } = sim::control(cfg, None)?;
     let q0 = cfg.tau.kinematics.home_joints();
     let cycle =
         Cycle::build(setup.model.clone(), &walls, Default::default(), &gains, sim.estimator_kind(), &q0, &origin)
             .map_err(|e| SimError(format!("the control cycle: {e}")))?;
+    Ok((HapticCycle::new(cycle, origin), walls))
+}
+
+/// Opens the configured interface and builds the cycle.
+pub fn build(cfg: &DaemonConfig, settings: &CanSettings) -> Result<CanRig, SimError> {
+    let (cycle, walls) = cycle(cfg)?;
     let device = tau_can::open(settings).map_err(|e| {
         SimError(format!(
             "{}: [device.can] interface `{}`: cannot open it: {e} (is the interface up? `ip link set {} up type can \
@@ -43,5 +49,5 @@ pub fn build(cfg: &DaemonConfig, settings: &CanSettings) -> Result<CanRig, SimEr
             settings.plan.spec().nominal_bitrate_bps
         ))
     })?;
-    Ok(CanRig { device, cycle: HapticCycle::new(cycle, origin), walls })
+    Ok(CanRig { device, cycle, walls })
 }

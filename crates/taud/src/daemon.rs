@@ -6,17 +6,20 @@
 //!
 //! Not here: argument parsing and exit codes (`main.rs`), signal installation (`shutdown.rs`, from `main`).
 
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use tau_config::DeviceSettings;
 use tau_device::{Device, DisableOnPanic, JOINTS};
 use tau_loop::{Clock, Driver, Link, LoopCore, Mode, Phase, StepEnd, Timing};
+use tau_record::{Header, RecordingDevice};
 
 use crate::can::{self, CanRig};
 use crate::clock::MonotonicClock;
 use crate::config::DaemonConfig;
 use crate::haptic::HapticCycle;
 use crate::ipc::{self, IpcReport};
+use crate::record::{self, LoopHooks, RecordReport, RecordSetupError, Recorder};
 use crate::rt::{self, RtError, RtReport};
 use crate::sim::{self, SimRig};
 use crate::supervisor::{self, SupervisorConfig, SupervisorReport, us};
@@ -30,6 +33,8 @@ pub struct RunOptions {
     pub auto_arm: Option<bool>,
     /// Supervisor settings (`None`: defaults).
     pub supervisor: Option<SupervisorConfig>,
+    /// Record every cycle to this file (`taud --record`).
+    pub record: Option<PathBuf>,
 }
 
 /// What a run did.
@@ -63,6 +68,8 @@ pub struct RunOutcome {
     pub commands_applied: (u64, u64),
     /// The virtual walls at the end.
     pub walls_at_end: usize,
+    /// What the recorder did (`None`: not recording).
+    pub record: Option<RecordReport>,
 }
 
 /// Why a run failed.
@@ -80,12 +87,15 @@ pub enum RunError {
     /// The inter-process interface could not be started.
     #[error("[ipc]: {0}")]
     Ipc(#[from] tau_ipc::IpcError),
+    /// The recording could not be started.
+    #[error(transparent)]
+    Record(#[from] RecordSetupError),
 }
 
 struct LoopResult<D> {
     end: StepEnd,
     core: LoopCore,
-    dev: D,
+    dev: RecordingDevice<D>,
     law: HapticCycle,
     overruns: u64,
     skipped: u64,
@@ -132,7 +142,7 @@ fn run_device<D: Device + Send + 'static>(
     cfg: &DaemonConfig,
     opts: &RunOptions,
     link: Arc<Link>,
-    mut dev: D,
+    dev: D,
     mut law: HapticCycle,
     after: impl FnOnce(&D) -> Option<f64>,
 ) -> Result<RunOutcome, RunError> {
@@ -141,12 +151,25 @@ fn run_device<D: Device + Send + 'static>(
     if let Some(a) = opts.auto_arm {
         loop_settings.auto_arm = a;
     }
+    // Every device runs wrapped, so that a recording knows what each call returned (a few byte stores a cycle).
+    let mut dev = RecordingDevice::new(dev);
+    let record_header = match &opts.record {
+        Some(path) => Some((
+            path,
+            Header {
+                period_ns: cfg.period_ns,
+                config_hash: record::config_hash(cfg)?,
+                auto_arm: loop_settings.auto_arm,
+            },
+        )),
+        None => None,
+    };
     let period_ns = cfg.period_ns;
     let period_s = period_ns as f64 * 1e-9;
     let max_cycles = opts.run_seconds.map(|t| (t / period_s).round() as u64);
     let (mut tx, rx) = tau_loop::ring::ring(s.rt.ring_capacity);
     // The publisher (and its shared memory) before the loop's mlockall(MCL_CURRENT | MCL_FUTURE): locked too.
-    let (ipc, records, mut cmd_rx) = if s.ipc.enabled {
+    let (ipc, records, cmd_rx) = if s.ipc.enabled {
         let started = ipc::start(cfg, rx, s.rt.ring_capacity, law.walls().len())?;
         tracing::info!(
             "ipc: services {0}/state, {0}/stats, {0}/faults, {0}/commands (iceoryx2 0.10.0)",
@@ -160,22 +183,37 @@ fn run_device<D: Device + Send + 'static>(
     let sup = supervisor::spawn(records, Arc::clone(&link), opts.supervisor.clone().unwrap_or_default())
         .map_err(|e| RunError::Thread(format!("cannot spawn the supervisor: {e}")))?;
 
+    let (record_tx, recorder) = match record_header {
+        Some((path, header)) => {
+            let (tx, rx) = tau_loop::ring::ring(record::RECORD_RING);
+            let recorder = match Recorder::start(path, header, rx) {
+                Ok(r) => r,
+                Err(e) => {
+                    link.mark_zeroed(); // nothing ran: let the supervisor go
+                    if let Some(i) = ipc {
+                        i.stop();
+                    }
+                    let _ = sup.join();
+                    return Err(e.into());
+                }
+            };
+            tracing::info!("recording every cycle to {} (config hash {:016x})", path.display(), header.config_hash);
+            (Some(tx), Some(recorder))
+        }
+        None => (None, None),
+    };
+
     let rt_link = Arc::clone(&link);
     let started = rt::start(&s.rt, move || {
         let clock = MonotonicClock;
         let mut core = LoopCore::new(loop_settings);
         let mut driver = Driver::new(period_ns, clock.now_ns());
         let mut guarded = DisableOnPanic::new(&mut dev);
-        // The cycle boundary: queued IPC commands (at most COMMANDS_PER_CYCLE_MAX), no allocation, no lock.
-        let mut boundary = |c: &mut tau_loop::Commands, f: &mut HapticCycle| {
-            if let Some(q) = cmd_rx.as_mut() {
-                q.take(c, |cmd| {
-                    f.apply(cmd);
-                });
-            }
-        };
+        // The cycle boundary: queued IPC commands in (at most COMMANDS_PER_CYCLE_MAX), the recorded frame out; no
+        // allocation, no lock.
+        let mut hooks = LoopHooks::new(cmd_rx, record_tx);
         let end =
-            driver.run_with(&mut core, &mut *guarded, &mut law, &clock, &rt_link, &mut tx, max_cycles, &mut boundary);
+            driver.run_with(&mut core, &mut *guarded, &mut law, &clock, &rt_link, &mut tx, max_cycles, &mut hooks);
         drop(guarded);
         let (overruns, skipped) = (driver.scheduler().overruns(), driver.scheduler().skipped());
         LoopResult { end, core, dev, law, overruns, skipped }
@@ -186,6 +224,9 @@ fn run_device<D: Device + Send + 'static>(
             link.mark_zeroed(); // nothing ran: let the supervisor go
             if let Some(i) = ipc {
                 i.stop();
+            }
+            if let Some(r) = recorder {
+                let _ = r.finish();
             }
             let _ = sup.join();
             return Err(e.into());
@@ -202,6 +243,7 @@ fn run_device<D: Device + Send + 'static>(
     // After the loop returned: the publisher's final drain feeds the supervisor's tap, then the supervisor ends.
     let ipc = ipc.map(ipc::Ipc::stop);
     let supervisor = sup.join().map_err(|_| RunError::Thread("the supervisor panicked".into()))?;
+    let record = recorder.map(Recorder::finish).transpose().map_err(RunError::Thread)?;
     let r = joined.map_err(RunError::Thread)?;
     let outcome = RunOutcome {
         end: r.end,
@@ -212,12 +254,13 @@ fn run_device<D: Device + Send + 'static>(
         skipped: r.skipped,
         mode: r.core.mode(),
         final_torques_nm: r.dev.commanded_torques_nm(),
-        device_enabled: r.dev.is_enabled(),
-        true_penetration_m: after(&r.dev),
+        device_enabled: r.dev.inner().is_enabled(),
+        true_penetration_m: after(r.dev.inner()),
         supervisor,
         ipc,
         commands_applied: r.law.command_counts(),
         walls_at_end: r.law.walls().len(),
+        record,
     };
     log_summary(&outcome);
     Ok(outcome)
@@ -265,6 +308,7 @@ pub fn summary_json(o: &RunOutcome) -> serde_json::Value {
         "commands_applied": o.commands_applied.0,
         "commands_refused_at_boundary": o.commands_applied.1,
         "walls_at_end": o.walls_at_end,
+        "record": o.record,
         "timing": timing,
     })
 }

@@ -19,6 +19,8 @@ pub mod haptic;
 pub mod ipc;
 pub mod logging;
 pub mod notify;
+pub mod record;
+pub mod replay;
 pub mod rt;
 pub mod shutdown;
 pub mod sim;

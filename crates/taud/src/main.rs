@@ -50,6 +50,10 @@ struct Args {
     /// No IPC services, overriding `ipc.enabled`.
     #[arg(long)]
     no_ipc: bool,
+    /// Record every cycle's inputs and outputs to this file (written from a non-real-time thread); `tau replay
+    /// FILE --config <this config>` replays it bit for bit.
+    #[arg(long, value_name = "FILE")]
+    record: Option<PathBuf>,
 }
 
 fn code(c: i32) -> ExitCode {
@@ -122,7 +126,12 @@ fn main() -> ExitCode {
             }
         };
     }
-    let opts = RunOptions { run_seconds: args.run_seconds, auto_arm: args.auto_arm.then_some(true), supervisor: None };
+    let opts = RunOptions {
+        run_seconds: args.run_seconds,
+        auto_arm: args.auto_arm.then_some(true),
+        supervisor: None,
+        record: args.record.clone(),
+    };
     match taud::daemon::run(&cfg, &opts, link) {
         Ok(o) => {
             if let Some(path) = &args.summary_json {

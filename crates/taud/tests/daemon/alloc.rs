@@ -6,14 +6,18 @@
 //! so it is never still — the clear and re-arm paths allocate nothing either: tau-loop's tests run them on the
 //! loopback device), a full ring dropping records, IPC commands applied at the cycle boundary (walls moved,
 //! added and removed through the renderer, the stiffness scale, output off and on, clear — pushed by another
-//! thread into the same lock-free queue the command server fills), and the shutdown to SafeStop. Counted: allocations, reallocations and frees, all of which must be zero.
+//! thread into the same lock-free queue the command server fills), every cycle recorded (`taud --record`: the
+//! daemon's own `LoopHooks` and recorder thread), and the shutdown to SafeStop. Counted: allocations,
+//! reallocations and frees, all of which must be zero. Then the recording of this run — commands of every kind, a
+//! fault, a clear, the output toggled — is replayed offline (`taud::replay`) and must be bit-identical.
 //!
 //! Not here: the logic of those paths (tau-loop's tests).
 
 use std::sync::Arc;
 
 use tau_ipc::{Command, CommandSink, WallSpec};
-use tau_loop::{Clock, Commands, Driver, Link, LoopCore, ManualClock, Mode, StepEnd};
+use tau_loop::{Clock, Driver, Link, LoopCore, ManualClock, Mode, StepEnd};
+use tau_record::{Header, RecordingDevice};
 use taud::clock::MonotonicClock;
 use taud::config::DaemonConfig;
 
@@ -74,9 +78,19 @@ fn the_real_time_cycle_does_not_allocate() {
     });
 
     // The command server's stand-in: batches of every command kind, pushed while the loop runs.
-    let (mut cmd_tx, mut cmd_rx) = tau_bridge::command_queue(taud::ipc::COMMAND_QUEUE);
+    let (mut cmd_tx, cmd_rx) = tau_bridge::command_queue(taud::ipc::COMMAND_QUEUE);
     let walls0 = rig.walls.len();
     let point_m: [f64; 3] = rig.walls.first().map_or([0.14, 0.0, 0.0], |w| w.point_m().into());
+    // The recorder, as `taud --record` starts it.
+    let record_path = std::env::temp_dir().join(format!("taud-alloc-{}.taurec", std::process::id()));
+    let header = Header {
+        period_ns: cfg.period_ns,
+        config_hash: taud::record::config_hash(&cfg).expect("hash"),
+        auto_arm: settings.auto_arm,
+    };
+    let (record_tx, record_rx) = tau_loop::ring::ring(taud::record::RECORD_RING);
+    let recorder = taud::record::Recorder::start(&record_path, header, record_rx).expect("the recorder starts");
+
     let commands_link = Arc::clone(&link);
     let commander = std::thread::spawn(move || {
         let spec = WallSpec { point_m, normal: [0.0, 0.0, 1.0] };
@@ -113,15 +127,10 @@ fn the_real_time_cycle_does_not_allocate() {
 
     let thread = taud::rt::start(&cfg.tau.daemon.rt, move || {
         let clock = MonotonicClock;
-        let mut dev = Faulty::new(sim, std::rc::Rc::new(ManualClock::new(0)));
+        let mut dev = RecordingDevice::new(Faulty::new(sim, std::rc::Rc::new(ManualClock::new(0))));
         let mut core = LoopCore::new(settings);
         let mut driver = Driver::new(PERIOD_NS, clock.now_ns());
-        let mut taken = 0u64;
-        let mut boundary = |c: &mut Commands, f: &mut taud::haptic::HapticCycle| {
-            taken += cmd_rx.take(c, |cmd| {
-                f.apply(cmd);
-            }) as u64;
-        };
+        let mut boundary = taud::record::LoopHooks::new(Some(cmd_rx), Some(record_tx));
         for _ in 0..WARMUP_CYCLES {
             driver.step_with(&mut core, &mut dev, &mut law, &clock, &rt_link, &mut tx, &mut boundary);
         }
@@ -134,8 +143,8 @@ fn the_real_time_cycle_does_not_allocate() {
         tau_testkit::arm();
         for i in 0..COUNTED_CYCLES {
             match i {
-                10_200 => dev.freeze = true,
-                10_210 => dev.freeze = false,
+                10_200 => dev.inner_mut().freeze = true,
+                10_210 => dev.inner_mut().freeze = false,
                 10_300 => rt_link.request_clear(),
                 _ => {}
             }
@@ -164,7 +173,7 @@ fn the_real_time_cycle_does_not_allocate() {
             cycle_fn_cycles,
             first_fault_at,
             applied,
-            taken,
+            taken: boundary.taken(),
             output_off_cycles,
         }
     })
@@ -207,4 +216,14 @@ fn the_real_time_cycle_does_not_allocate() {
         "both the push and the drop paths ran ({received} received, {} dropped)",
         seen.dropped
     );
+
+    // The recording holds every cycle and replays bit for bit.
+    let recorded = recorder.finish().expect("the recorder ends");
+    assert_eq!((recorded.frames, recorded.dropped, recorded.error.as_deref()), (seen.cycles, 0, None), "{recorded:?}");
+    let replayed = taud::replay::replay(&cfg, &record_path).expect("the recording replays");
+    let _ = std::fs::remove_file(&record_path);
+    eprintln!("replay: {replayed:?}");
+    assert_eq!(replayed.difference, None, "bit-identical");
+    assert_eq!((replayed.cycles, replayed.truncated), (seen.cycles, None));
+    assert!(replayed.torque_cycles >= 10_000, "torque was applied in {} replayed cycles", replayed.torque_cycles);
 }

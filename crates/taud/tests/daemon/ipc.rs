@@ -2,7 +2,8 @@
 //! `rt.required = false`): a subscriber receives ≥ 99.9 % of the cycles over 10 s with consecutive counters
 //! (the gaps are the daemon's own drop count); 20 `tau-monitor`s attaching and detaching leave the overrun
 //! count where a run without monitors has it; a monitor killed with SIGKILL is followed by one that attaches;
-//! every command is accepted and applied, every kind of bad request rejected with its message.
+//! every command is accepted and applied, every kind of bad request rejected with its message; that run is
+//! recorded (`taud --record`) and its replay is bit-identical.
 //!
 //! Not here: the IPC crates' own tests (in-process, `tau-ipc`, `tau-monitor`), the Python reader
 //! (`examples/python`, run by `cargo xtask test`).
@@ -32,20 +33,26 @@ fn config(name: &str, instance: &str) -> PathBuf {
 struct Daemon {
     child: Child,
     summary: PathBuf,
+    config: PathBuf,
 }
 
 impl Daemon {
     fn start(name: &str, instance: &str, seconds: f64) -> Daemon {
+        Daemon::start_with(name, instance, seconds, &[])
+    }
+
+    fn start_with(name: &str, instance: &str, seconds: f64, args: &[&str]) -> Daemon {
         let path = config(name, instance);
         let summary = path.with_file_name("summary.json");
         let child = Command::new(env!("CARGO_BIN_EXE_taud"))
             .args(["--config", path.to_str().unwrap(), "--summary-json", summary.to_str().unwrap()])
             .args(["--run-seconds", &seconds.to_string()])
+            .args(args)
             .env_remove("NOTIFY_SOCKET")
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
-        Daemon { child, summary }
+        Daemon { child, summary, config: path }
     }
 
     /// Waits for the exit (code 0) and returns the summary.
@@ -197,7 +204,9 @@ fn wait_mode(r: &mut Reader<State>, mode: u8) -> State {
 #[test]
 fn every_command_is_accepted_and_applied_and_every_bad_request_rejected_with_its_message() {
     let inst = instance("cmd");
-    let daemon = Daemon::start("ipc-cmd", &inst, 8.0);
+    let recording = std::env::temp_dir().join(format!("taud-ipc-cmd-{}.taurec", std::process::id()));
+    let daemon = Daemon::start_with("ipc-cmd", &inst, 8.0, &["--record", recording.to_str().unwrap()]);
+    let config = daemon.config.clone();
     let mut r = reader(&inst, "cmd-test-rx");
     let mut c = CommandClient::new(ServiceNames::new(&inst).unwrap(), "cmd-test").unwrap();
     let s = wait_mode(&mut r, 2); // free
@@ -269,4 +278,17 @@ fn every_command_is_accepted_and_applied_and_every_bad_request_rejected_with_its
     assert_eq!(s["commands_refused_at_boundary"], 0);
     assert_eq!(s["walls_at_end"], 16);
     assert_eq!(s["ipc"]["commands_rejected"], 8);
+
+    // The run was recorded (`--record`): every cycle, and its replay — the commands applied at the same cycle
+    // boundaries — is bit-identical.
+    assert_eq!(s["record"]["frames"], s["cycles"], "{}", s["record"]);
+    assert_eq!((s["record"]["dropped"].as_u64(), s["record"]["error"].is_null()), (Some(0), true));
+    let cfg = taud::config::DaemonConfig::load(&config).unwrap();
+    let replayed = taud::replay::replay(&cfg, &recording).expect("the recording replays");
+    let _ = std::fs::remove_file(&recording);
+    eprintln!("replay: {replayed:?}");
+    assert_eq!(replayed.difference, None, "bit-identical");
+    assert_eq!(Some(replayed.cycles), s["cycles"].as_u64());
+    // Torque flows from arming until the output goes off (the device then falls and faults, as designed).
+    assert!(replayed.torque_cycles > 100, "torque was applied in {} cycles", replayed.torque_cycles);
 }

@@ -1,0 +1,45 @@
+//! `tau replay FILE [--config C]`: feeds a `taud --record` recording through the daemon's own loop and cycle
+//! code offline (`taud::replay`) and checks that every torque is bit-identical. Prints the outcome as JSON;
+//! exit 0 identical, 1 with the first difference (also on stderr), 2 when the file or the configuration is not
+//! the recording's.
+//!
+//! Not here: the replay itself (`taud::replay`), the format (`tau-record`).
+
+use std::path::PathBuf;
+
+use crate::{Failure, print_json};
+
+/// `tau replay`.
+#[derive(clap::Args)]
+pub struct ReplayArgs {
+    /// The recording (`taud --record FILE`).
+    pub file: PathBuf,
+    /// The configuration the daemon ran with.
+    #[arg(long = "config", value_name = "FILE", default_value = tau_config::DEFAULT_PATH)]
+    pub config: PathBuf,
+}
+
+/// Runs the replay.
+pub fn run(args: ReplayArgs) -> Result<(), Failure> {
+    let cfg = taud::config::DaemonConfig::load(&args.config).map_err(|e| Failure::Input(e.to_string()))?;
+    let report = taud::replay::replay(&cfg, &args.file).map_err(|e| Failure::Input(e.to_string()))?;
+    print_json(&serde_json::json!({
+        "file": args.file,
+        "config": args.config,
+        "cycles": report.cycles,
+        "torque_cycles": report.torque_cycles,
+        "bit_identical": report.difference.is_none(),
+        "first_difference": report.difference.as_ref().map(|d| serde_json::json!({
+            "cycle": d.cycle, "field": d.field, "recorded": d.recorded, "replayed": d.replayed,
+        })),
+        "truncated": report.truncated,
+    }))?;
+    match report.difference {
+        None => Ok(()),
+        Some(d) => Err(Failure::Other(anyhow::anyhow!(
+            "{}: replay differs from the recording at {d} (after {} identical cycles)",
+            args.file.display(),
+            report.cycles - 1
+        ))),
+    }
+}

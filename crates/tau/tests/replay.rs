@@ -1,0 +1,116 @@
+//! `tau replay` as a user runs it on a recording of the daemon (made in-process with `taud::daemon::run`, the
+//! simulated device pushing against the wall, `--record`): bit-identical → exit 0 and the JSON says so; one
+//! recorded torque changed by one ulp → exit 1 naming the cycle and the joint; a recording with a frame missing
+//! → exit 2 naming where; another configuration → exit 2 naming the hash; a recording cut inside its last frame
+//! (a killed daemon) → the frames before it replay.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use tau_record::{FRAME_BYTES, Frame, HEADER_BYTES};
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// The repository's configuration with the daemon tables of a short unprivileged run, in `dir`.
+fn config(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(repo().join("config/tau.toml")).unwrap();
+    let cut = text.find("\n[rt]").expect("[rt] table");
+    let config = repo().join("config");
+    let text = text[..cut + 1].replacen(
+        "gain_file = \"gains.json\"",
+        &format!("gain_file = {:?}", config.join("gains.json")),
+        1,
+    ) + &format!(
+        "[rt]\nrequired = false\n[safety]\nauto_arm = true\nsoft_start_s = 0.1\n[device]\nkind = \"sim\"\n\
+             [device.sim]\nscenario = {:?}\n[ipc]\nenabled = false\n",
+        config.join("scenarios/wall-push-10n.toml")
+    );
+    let path = dir.join("tau.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn tau(args: &[&Path]) -> (Output, serde_json::Value) {
+    let out = Command::new(env!("CARGO_BIN_EXE_tau")).arg("replay").args(args).output().unwrap();
+    let json = serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
+    (out, json)
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn a_recorded_run_replays_bit_identical_and_every_damage_is_named() {
+    let dir = std::env::temp_dir().join(format!("tau-replay-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg_path = config(&dir);
+    let rec = dir.join("run.taurec");
+    let cfg = taud::config::DaemonConfig::load(&cfg_path).unwrap();
+    let opts = taud::daemon::RunOptions { run_seconds: Some(2.0), record: Some(rec.clone()), ..Default::default() };
+    let run = taud::daemon::run(&cfg, &opts, std::sync::Arc::new(tau_loop::Link::new())).expect("the daemon runs");
+    let report = run.record.expect("recorded");
+    assert_eq!((report.frames, report.dropped), (run.cycles, 0));
+    assert!(
+        run.supervisor.transitions.iter().any(|(_, m)| m.to_string() == "contact"),
+        "the hand pushed into the wall"
+    );
+
+    // As recorded.
+    let (out, json) = tau(&[&rec, Path::new("--config"), &cfg_path]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert_eq!(json["bit_identical"], true);
+    assert_eq!(json["cycles"].as_u64(), Some(run.cycles));
+    assert!(json["torque_cycles"].as_u64().unwrap() > run.cycles / 2, "{json}");
+
+    // One torque one ulp off, in a contact cycle: the replay names that cycle and joint.
+    let bytes = std::fs::read(&rec).unwrap();
+    let k = 1500usize;
+    let at = HEADER_BYTES + k * FRAME_BYTES;
+    let mut frame = Frame::decode(bytes[at..at + FRAME_BYTES].try_into().unwrap(), k as u64, at as u64).unwrap();
+    assert_ne!(frame.torque_nm[2], 0.0, "cycle {} applies torque", frame.cycle);
+    frame.torque_nm[2] = f64::from_bits(frame.torque_nm[2].to_bits() + 1);
+    let mut tampered = bytes.clone();
+    tampered[at..at + FRAME_BYTES].copy_from_slice(&frame.encode());
+    let changed = dir.join("changed.taurec");
+    std::fs::write(&changed, &tampered).unwrap();
+    let (out, json) = tau(&[&changed, Path::new("--config"), &cfg_path]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert_eq!(json["bit_identical"], false);
+    assert_eq!(json["first_difference"]["cycle"].as_u64(), Some(frame.cycle));
+    assert_eq!(json["first_difference"]["field"], "torque_nm[2]");
+    assert!(stderr(&out).contains(&format!("at cycle {}: torque_nm[2] recorded", frame.cycle)), "{}", stderr(&out));
+
+    // A frame missing in the middle.
+    let mut gap = bytes.clone();
+    gap.drain(at..at + FRAME_BYTES);
+    let gapped = dir.join("gap.taurec");
+    std::fs::write(&gapped, &gap).unwrap();
+    let (out, _) = tau(&[&gapped, Path::new("--config"), &cfg_path]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr(&out).contains(&format!("frame {k} is cycle {}, expected cycle {}", k + 2, k + 1)),
+        "{}",
+        stderr(&out)
+    );
+
+    // Another configuration (one weight changed).
+    let other = dir.join("other.toml");
+    let text = std::fs::read_to_string(&cfg_path).unwrap().replacen("soft_start_s = 0.1", "soft_start_s = 0.2", 1);
+    std::fs::write(&other, text).unwrap();
+    let (out, _) = tau(&[&rec, Path::new("--config"), &other]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("recorded with another configuration"), "{}", stderr(&out));
+
+    // Cut inside the last frame, as a SIGKILLed daemon leaves it.
+    let cut = dir.join("cut.taurec");
+    std::fs::write(&cut, &bytes[..bytes.len() - 100]).unwrap();
+    let (out, json) = tau(&[&cut, Path::new("--config"), &cfg_path]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert_eq!(json["cycles"].as_u64(), Some(run.cycles - 1));
+    assert!(json["truncated"].as_str().unwrap().contains("is cut off"), "{json}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
