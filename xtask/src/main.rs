@@ -64,6 +64,8 @@ fn cargo_test_counted(args: &[&str]) -> Result<(usize, usize)> {
     eprintln!("xtask: $ {cargo} {}", args.join(" "));
     let mut child = Command::new(&cargo)
         .args(args)
+        // Tests that need root (system accounts for the multi-user IPC test) must run here, not pass by skipping.
+        .env("TAU_REQUIRE_ROOT_TESTS", "1")
         .stdout(std::process::Stdio::piped())
         .spawn()
         .with_context(|| format!("cannot start {cargo}"))?;
@@ -92,7 +94,7 @@ fn cargo_test_counted(args: &[&str]) -> Result<(usize, usize)> {
 
 /// Installs the Debian packages the tests need (only those missing; `apt-get update` once if any is).
 fn ensure_test_packages() -> Result<()> {
-    let missing: Vec<&str> = [("systemd-analyze", "systemd")]
+    let missing: Vec<&str> = [("systemd-analyze", "systemd"), ("setpriv", "util-linux"), ("useradd", "passwd")]
         .iter()
         .filter(|(tool, _)| Command::new(tool).arg("--version").output().is_err())
         .map(|(_, package)| *package)

@@ -130,7 +130,46 @@ pub fn node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
         .name(&node_name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|e| IpcError::ice(format!("creating node {name:?}"), e))
+        .map_err(|e| {
+            let root = std::path::PathBuf::from(Config::global_config().global.root_path().as_str());
+            let why = access_problem(&root).map_or_else(String::new, |p| format!(" ({p})"));
+            IpcError::ice(format!("creating node {name:?}{why}"), e)
+        })
+}
+
+/// Why this process cannot create its node files under the iceoryx2 root `root`, if it is the permissions
+/// (the usual cause of iceoryx2's bare `InternalError`): `None` when the folder is there and writable, or not
+/// there yet (iceoryx2 creates it).
+pub fn access_problem(root: &std::path::Path) -> Option<String> {
+    let nodes = root.join("nodes");
+    let hint = "every tau process must run as the daemon's user or a member of its group, see docs/ipc.md, \
+                Permissions";
+    // The first folder on the way that exists and cannot be entered, or the nodes folder not writable.
+    for dir in nodes.ancestors().collect::<Vec<_>>().into_iter().rev() {
+        match std::fs::read_dir(dir) {
+            Ok(_) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return None,
+            Err(e) => {
+                return Some(format!(
+                    "the iceoryx2 root {}: cannot open {}: {e}; {hint}",
+                    root.display(),
+                    dir.display()
+                ));
+            }
+        }
+    }
+    let probe = nodes.join(format!(".tau-access-probe-{}", std::process::id()));
+    match std::fs::File::create(&probe) {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            None
+        }
+        Err(e) => Some(format!(
+            "the iceoryx2 root {}: cannot create files in {}: {e}; {hint}",
+            root.display(),
+            nodes.display()
+        )),
+    }
 }
 
 /// Nodes on this machine's iceoryx2 root: (alive, dead). Dead ones are processes that ended without cleaning

@@ -121,7 +121,7 @@ fn a_subscriber_receives_every_cycle_for_10_s_with_consecutive_counters() {
     );
 }
 
-fn monitor_exe() -> PathBuf {
+pub(crate) fn monitor_exe() -> PathBuf {
     let dir = std::env::current_exe().unwrap().parent().unwrap().parent().unwrap().to_path_buf();
     let exe = dir.join("tau-monitor");
     if !exe.exists() {

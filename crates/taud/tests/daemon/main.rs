@@ -8,6 +8,7 @@ mod cli;
 mod faults;
 mod ipc;
 mod main_job;
+mod multi_user;
 mod python;
 mod rig;
 mod systemd;

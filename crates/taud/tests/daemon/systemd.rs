@@ -10,7 +10,7 @@ use std::process::Command;
 use crate::temp_dir;
 
 /// The exposure reached with RT scheduling, CAN and iceoryx2's shared memory still working (docs/realtime.md).
-const EXPOSURE_MAX: f64 = 1.8;
+const EXPOSURE_MAX: f64 = 1.6;
 
 fn unit_text() -> String {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../systemd/taud.service");
@@ -55,9 +55,10 @@ fn the_exposure_stays_at_or_below_the_documented_value() {
     assert!(docs.contains(&format!("exposure {EXPOSURE_MAX:.1}")), "docs/realtime.md states the ceiling");
 }
 
-/// iceoryx2's shared memory works under the unit: `/tmp/iceoryx2` and `/dev/shm` are the host's (no private
-/// ones), nothing removes the segments on stop, the group can open them, and the publisher's segments may be
-/// locked (docs/ipc.md, "Permissions model").
+/// iceoryx2's shared memory works under the unit: `/dev/shm` is the host's (no private one), nothing removes the
+/// segments on stop, the root folder of `systemd/iceoryx2.toml` is the unit's runtime directory (kept over a
+/// restart, open to the group only), and the publisher's segments may be locked (docs/ipc.md, "Permissions
+/// model").
 #[test]
 fn the_unit_keeps_iceoryx2_shared_memory_working() {
     let unit = unit_text();
@@ -69,13 +70,25 @@ fn the_unit_keeps_iceoryx2_shared_memory_working() {
             .map(str::to_string)
     };
     for (key, allowed) in [
-        ("PrivateTmp", "no"),
         ("PrivateDevices", "no"),
         ("RemoveIPC", "no"),
         ("UMask", "0007"),
         ("LimitMEMLOCK", "infinity"),
+        ("RuntimeDirectory", "taud"),
+        ("RuntimeDirectoryMode", "0770"),
+        ("RuntimeDirectoryPreserve", "yes"),
+        ("User", "taud"),
+        ("Group", "taud"),
     ] {
         assert_eq!(value(key).as_deref(), Some(allowed), "{key}= must be {allowed}");
     }
     assert!(value("DynamicUser").is_none_or(|v| v == "no"), "DynamicUser= removes the shared memory on stop");
+    let iox = std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../systemd/iceoryx2.toml"))
+        .expect("systemd/iceoryx2.toml");
+    let root: toml::Value = toml::from_str(&iox).expect("systemd/iceoryx2.toml is TOML");
+    assert_eq!(
+        root["global"]["root-path"].as_str(),
+        Some("/run/taud/iceoryx2/"),
+        "the root is in RuntimeDirectory=taud"
+    );
 }
