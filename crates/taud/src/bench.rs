@@ -136,7 +136,7 @@ pub fn bench(cfg: &DaemonConfig, seconds: u64, with_cyclictest: bool, link: Arc<
     cfg.tau.daemon.safety.overruns_max = tau_loop::detect::OVERRUNS_MAX_LIMIT;
     cfg.tau.daemon.safety.overrun_window_cycles = u64::from(tau_loop::detect::OVERRUNS_MAX_LIMIT);
     let rt = &cfg.tau.daemon.rt;
-    let opts = RunOptions { run_seconds: Some(seconds as f64), auto_arm: Some(true), supervisor: None };
+    let opts = RunOptions { run_seconds: Some(seconds as f64), auto_arm: Some(true), ..RunOptions::default() };
     let outcome = daemon::run(&cfg, &opts, link).map_err(|e| e.to_string())?;
     let cyclictest =
         if with_cyclictest { Some(run_cyclictest(cfg.period_ns, rt.priority, rt.cpu, seconds)) } else { None };

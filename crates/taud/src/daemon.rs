@@ -30,6 +30,49 @@ pub struct RunOptions {
     pub auto_arm: Option<bool>,
     /// Supervisor settings (`None`: defaults).
     pub supervisor: Option<SupervisorConfig>,
+    /// Time dilation for an emulated host (`taud --time-dilation N`; 0 or 1: none): see [`TimeDilation`].
+    pub time_dilation: u32,
+}
+
+/// Time dilation for an emulated host (`taud --time-dilation N`, never a configuration key): the loop's wall-clock
+/// period is N × `[control] period_s`, while everything the control and the safety chain compute stays in control
+/// periods, so the daemon behaves as at 1/period_s in "simulated time" (one control period per cycle), only N
+/// times slower. Per place:
+///
+/// - deadline grid, overruns, wake-up latency, per-phase times: wall clock, against the dilated period (an overrun
+///   is a cycle that ends after the next dilated deadline; the phase times are the real compute times);
+/// - the control period h (estimator, law, the safety chain's velocities and jump bounds), stale-cycle and
+///   overrun-window counts: control periods, unchanged;
+/// - soft start: it ramps on the wall clock, so its wall length is N × `soft_start_s` (the same number of
+///   cycles);
+/// - `--run-seconds`: simulated seconds (`run_seconds / period_s` cycles, N × `run_seconds` of wall time);
+/// - the supervisor's per-second line, systemd's watchdog and the shutdown bound: wall clock (the line's rate is
+///   the wall-clock cycle rate, 1/(N × period_s)).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TimeDilation(u32);
+
+impl TimeDilation {
+    /// The dilation of [`RunOptions::time_dilation`] (0 is taken as 1).
+    pub fn new(n: u32) -> TimeDilation {
+        TimeDilation(n.max(1))
+    }
+
+    /// N.
+    pub fn factor(self) -> u32 {
+        self.0
+    }
+
+    /// The loop's wall-clock period (ns) for the control period `period_ns`.
+    pub fn wall_period_ns(self, period_ns: u64) -> u64 {
+        period_ns * u64::from(self.0)
+    }
+
+    /// The loop's settings on the wall clock: the soft-start ramp N times longer (the same number of cycles);
+    /// the control period and every count unchanged.
+    pub fn loop_settings(self, mut s: tau_loop::LoopSettings) -> tau_loop::LoopSettings {
+        s.soft_start_ns *= u64::from(self.0);
+        s
+    }
 }
 
 /// What a run did.
@@ -137,13 +180,26 @@ fn run_device<D: Device + Send + 'static>(
     after: impl FnOnce(&D) -> Option<f64>,
 ) -> Result<RunOutcome, RunError> {
     let s = &cfg.tau.daemon;
-    let mut loop_settings = cfg.loop_settings();
+    let dilation = TimeDilation::new(opts.time_dilation);
+    let mut loop_settings = dilation.loop_settings(cfg.loop_settings());
     if let Some(a) = opts.auto_arm {
         loop_settings.auto_arm = a;
     }
     let period_ns = cfg.period_ns;
     let period_s = period_ns as f64 * 1e-9;
+    // Simulated seconds under time dilation: cycles of the control period.
     let max_cycles = opts.run_seconds.map(|t| (t / period_s).round() as u64);
+    let wall_period_ns = dilation.wall_period_ns(period_ns);
+    if dilation.factor() > 1 {
+        tracing::warn!(
+            "time dilation {}: the loop runs every {:.3} ms of wall clock for a {:.3} ms control period \
+             (an emulated host only: a real device would see a {} times slower loop)",
+            dilation.factor(),
+            wall_period_ns as f64 * 1e-6,
+            period_s * 1e3,
+            dilation.factor()
+        );
+    }
     let (mut tx, rx) = tau_loop::ring::ring(s.rt.ring_capacity);
     // The publisher (and its shared memory) before the loop's mlockall(MCL_CURRENT | MCL_FUTURE): locked too.
     let (ipc, records, mut cmd_rx) = if s.ipc.enabled {
@@ -164,7 +220,7 @@ fn run_device<D: Device + Send + 'static>(
     let started = rt::start(&s.rt, move || {
         let clock = MonotonicClock;
         let mut core = LoopCore::new(loop_settings);
-        let mut driver = Driver::new(period_ns, clock.now_ns());
+        let mut driver = Driver::new(wall_period_ns, clock.now_ns());
         let mut guarded = DisableOnPanic::new(&mut dev);
         // The cycle boundary: queued IPC commands (at most COMMANDS_PER_CYCLE_MAX), no allocation, no lock.
         let mut boundary = |c: &mut tau_loop::Commands, f: &mut HapticCycle| {
@@ -305,5 +361,28 @@ pub fn log_summary(o: &RunOutcome) {
             us(s.p999_ns),
             us(s.max_ns)
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn time_dilation_stretches_the_period_and_the_soft_start_only() {
+        let cfg = DaemonConfig::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/tau.toml"))
+            .expect("config/tau.toml");
+        let mut plain = cfg.loop_settings();
+        plain.soft_start_ns = 250_000_000;
+        assert_eq!(TimeDilation::new(0), TimeDilation::new(1), "0 is no dilation");
+        assert_eq!(TimeDilation::new(1).loop_settings(plain.clone()).soft_start_ns, plain.soft_start_ns);
+        let d = TimeDilation::new(40);
+        assert_eq!(d.wall_period_ns(1_000_000), 40_000_000);
+        let s = d.loop_settings(plain.clone());
+        assert_eq!(s.soft_start_ns, 40 * plain.soft_start_ns, "the same number of cycles on the wall clock");
+        assert_eq!(s.period_ns, plain.period_ns, "the control period stays");
+        assert_eq!(s.safety.period_s, plain.safety.period_s, "velocities in control periods");
+        assert_eq!(s.safety.stale_cycles_max, plain.safety.stale_cycles_max);
+        assert_eq!(s.safety.overrun_window_cycles, plain.safety.overrun_window_cycles);
     }
 }

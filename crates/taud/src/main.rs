@@ -50,6 +50,12 @@ struct Args {
     /// No IPC services, overriding `ipc.enabled`.
     #[arg(long)]
     no_ipc: bool,
+    /// For an emulated host only (a VM without KVM, whose simulated device runs slower than real time): run the
+    /// loop every N × `[control] period_s` of wall clock while the control and the safety chain keep counting
+    /// control periods; `--run-seconds` and `soft_start_s` then count simulated time. Not a configuration key,
+    /// so that no production file can turn it on. See docs/can-protocol.md, "Running on an emulated host".
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    time_dilation: u32,
 }
 
 fn code(c: i32) -> ExitCode {
@@ -122,7 +128,12 @@ fn main() -> ExitCode {
             }
         };
     }
-    let opts = RunOptions { run_seconds: args.run_seconds, auto_arm: args.auto_arm.then_some(true), supervisor: None };
+    let opts = RunOptions {
+        run_seconds: args.run_seconds,
+        auto_arm: args.auto_arm.then_some(true),
+        supervisor: None,
+        time_dilation: args.time_dilation,
+    };
     match taud::daemon::run(&cfg, &opts, link) {
         Ok(o) => {
             if let Some(path) = &args.summary_json {

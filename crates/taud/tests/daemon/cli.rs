@@ -73,6 +73,28 @@ fn a_timed_run_stops_through_safe_stop_with_a_summary() {
     assert_eq!(err.matches("real-time").count(), 1, "the real-time report is given once: {err}");
 }
 
+#[test]
+fn time_dilation_stretches_the_wall_clock_period_but_not_the_cycle_count() {
+    // 0.2 s of simulated time at 1 kHz is 200 cycles whatever N; with N = 5 the loop's grid makes them take at
+    // least 5 × 0.2 s of wall clock.
+    let path = config_with("dilated", RUNNABLE);
+    let started = Instant::now();
+    let o = taud(&["--config", path.to_str().unwrap(), "--run-seconds", "0.2", "--time-dilation", "5"]);
+    let wall = started.elapsed();
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("stopped (Stopped) in safe-stop after 201 cycles"), "{err}");
+    assert_eq!(err.matches("time dilation 5: the loop runs every 5.000 ms").count(), 1, "warned once: {err}");
+    assert!(wall >= Duration::from_secs(1), "200 periods of 5 ms took only {wall:?}");
+    assert!(wall < Duration::from_secs(20), "{wall:?}");
+    // Without the option: no warning; N = 0 is refused by the parser (exit 2) with the option named.
+    let plain = taud(&["--config", path.to_str().unwrap(), "--run-seconds", "0.05"]);
+    assert!(plain.status.success() && !stderr(&plain).contains("time dilation"), "{}", stderr(&plain));
+    let zero = taud(&["--config", path.to_str().unwrap(), "--time-dilation", "0"]);
+    assert_eq!(zero.status.code(), Some(2));
+    assert!(stderr(&zero).contains("--time-dilation"), "{}", stderr(&zero));
+}
+
 /// Starts taud and waits until it logs that the loop runs; returns the child and the stderr read so far.
 fn start_running(config: &Path, envs: &[(&str, &str)]) -> (Child, String) {
     let mut cmd = Command::new(TAUD);
