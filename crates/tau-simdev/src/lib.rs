@@ -5,6 +5,7 @@
 //!   encoder frames answering each SYNC, torques applied on receipt (ZOH), a drive-side watchdog, faults.
 //! - [`fault`]: what can be injected from the command line.
 //! - [`plant`]: the plant for a configuration and an optional co-simulation scenario (its hand and start).
+//! - [`lockstep`]: serving the bus one plant period per SYNC, answer first (an emulated machine).
 //! - [`hold`]: the HIL driver's control law, gravity compensation plus a soft joint-space PD.
 //!
 //! Not here: sockets (`tau-can`), the daemon's loop (`taud`; the driver stands in for it until it runs on CAN).
@@ -12,6 +13,7 @@
 mod drive;
 pub mod fault;
 pub mod hold;
+pub mod lockstep;
 
 pub use drive::{DriveEvent, DriveStats, FLOOD_ID, SimDrive};
 

@@ -137,3 +137,40 @@ fn stuck_jump_and_delay_change_the_answers() {
     d.release_delayed(0.068, &mut out);
     assert_eq!(joint1(&plan, &out)[0].0, 6, "the late answer carries its own counter");
 }
+
+#[test]
+fn lockstep_puts_each_answer_on_the_bus_before_its_period_and_takes_one_period_per_sync() {
+    use tau_can::MemoryBus;
+    use tau_simdev::lockstep::{SendCounts, lockstep_frame};
+    let (mut d, plan, _) = drive(&[]);
+    let period_s = plan.spec().period_s;
+    let (mut bus, mut out, mut counts) = (MemoryBus::new(64), Vec::new(), SendCounts::default());
+    let mut torques = [Frame::empty(0, 0, false); 6];
+    // A burst as a daemon that ran ahead leaves it: SYNC 1, the torques of cycle 2, SYNC 2, …, SYNC 4.
+    let q_start = d.plant().encoders().unwrap();
+    for k in 1..=4u8 {
+        let q_before = d.plant().encoders().unwrap();
+        let (_, step_s) =
+            lockstep_frame(&mut d, &mut bus, &RxData::from(&plan.sync_frame(k)), &mut out, 0.0, &mut counts);
+        assert!(step_s.is_some_and(|s| s >= 0.0), "a SYNC takes a period");
+        assert!(out.is_empty(), "nothing left waiting behind the period");
+        let sent = bus.take_sent();
+        let (counter, count) = joint1(&plan, &sent)[0];
+        assert_eq!(counter, k);
+        assert!((plan.axes()[0].counts_to_rad(count) - q_before[0]).abs() < 1e-5, "the angles before the period");
+        assert_eq!(d.stats().ticks, u64::from(k), "exactly one period per SYNC");
+        assert!((d.plant().time_s() - f64::from(k) * period_s).abs() < 1e-12);
+        plan.encode_torques(&[0.05 * f64::from(k); 6], k.wrapping_add(1), &mut torques);
+        for f in &torques[..2] {
+            let (_, step_s) = lockstep_frame(&mut d, &mut bus, &RxData::from(f), &mut out, 0.0, &mut counts);
+            assert_eq!(step_s, None, "a torque frame takes no period");
+        }
+        let held = d.held_nm();
+        assert!(
+            held.iter().all(|t| (t - 0.05 * f64::from(k)).abs() < 1e-3),
+            "applied before the next period: {held:?}"
+        );
+    }
+    assert_eq!(counts, SendCounts { sent: 8, failures: 0 }, "two encoder frames per SYNC");
+    assert_ne!(d.plant().encoders().unwrap(), q_start, "the plant moved under the torques");
+}

@@ -4,13 +4,17 @@
 //!
 //! ```text
 //! tau-simdev --can config/can-classic.toml --interface vcan0 [--scenario config/scenarios/wall-push-10n.toml]
-//!            [--fault drop@500+20]… [--duration-s 10]
+//!            [--fault drop@500+20]… [--duration-s 10] [--lockstep] [--trace FILE]
 //! ```
+//!
+//! In `--lockstep` the plant's periods are timed on the wall clock: every 100 periods an `event=steps` line
+//! gives their mean, p99 and maximum so far (how slow the machine is: an emulated one takes tens of ms).
 //!
 //! Not here: the drives' logic (`tau_simdev::SimDrive`).
 
 #![allow(clippy::print_stdout, reason = "events and the summary are this program's output")]
 
+use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -19,6 +23,7 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use tau_can::{CanBus, Received, RxError, SocketBus};
 use tau_simdev::fault::Fault;
+use tau_simdev::lockstep::{self, SendCounts, StepTimes};
 use tau_simdev::{DriveEvent, SimDrive};
 
 /// The simulated TAU drives on a CAN interface.
@@ -51,6 +56,47 @@ struct Args {
     /// Stop after this long (s); without it, run until killed.
     #[arg(long)]
     duration_s: Option<f64>,
+    /// Write `t_s,penetration_m` after every plant period to this file (plant time; the true TCP's penetration
+    /// into the deepest of the scenario's walls, as the co-simulation reports it). Needs `--scenario` with walls.
+    #[arg(long, value_name = "FILE")]
+    trace: Option<PathBuf>,
+}
+
+/// Plant periods between two `event=steps` lines.
+const STEP_REPORT_EVERY: usize = 100;
+
+/// The `--trace` file: the true penetration after every plant period, one line each, unbuffered (the process is
+/// usually killed at the end of a test).
+struct Trace {
+    file: std::fs::File,
+    walls: Vec<tau_haptics::Wall>,
+}
+
+impl Trace {
+    fn open(path: &std::path::Path, scenario: Option<&tau_cosim::Scenario>, setup: &tau_cosim::Setup) -> Result<Trace> {
+        let scenario = scenario.context("--trace needs --scenario (its walls define the penetration)")?;
+        let origin = setup.origin().position_m;
+        let walls = scenario
+            .wall
+            .iter()
+            .map(|w| tau_haptics::Wall::new(origin + nalgebra::Vector3::from(w.point_offset_m), w.normal.into()))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| anyhow::anyhow!("--scenario {}: wall: {e}", scenario.name))?;
+        if walls.is_empty() {
+            bail!("--trace: the scenario `{}` has no [[wall]] to measure penetration against", scenario.name);
+        }
+        let mut file =
+            std::fs::File::create(path).with_context(|| format!("--trace: cannot create {}", path.display()))?;
+        writeln!(file, "t_s,penetration_m")?;
+        Ok(Trace { file, walls })
+    }
+
+    fn write(&mut self, drive: &SimDrive) -> Result<()> {
+        let p = drive.plant();
+        let tcp = p.tcp().position_m;
+        let pen = self.walls.iter().map(|w| w.penetration_m(&tcp)).fold(f64::NEG_INFINITY, f64::max);
+        writeln!(self.file, "{:.6},{pen:.9e}", p.time_s()).context("--trace: write failed")
+    }
 }
 
 /// Frames taken per pass before the plant gets its period.
@@ -80,17 +126,46 @@ fn event(t_s: f64, e: &DriveEvent) {
     }
 }
 
-/// One received frame; in lockstep a SYNC, once answered, advances the plant one period.
-fn handle(drive: &mut SimDrive, d: &tau_can::RxData, out: &mut Vec<tau_protocol::Frame>, lockstep: bool, t_s: f64) {
-    let syncs = drive.stats().syncs;
-    if let Some(e) = drive.on_frame(t_s, d, out) {
-        event(t_s, &e);
+/// What one pass of the loop works with.
+struct Server {
+    drive: SimDrive,
+    bus: SocketBus,
+    out: Vec<tau_protocol::Frame>,
+    counts: SendCounts,
+    lockstep: bool,
+    steps: StepTimes,
+    trace: Option<Trace>,
+}
+
+impl Server {
+    /// One received frame; in lockstep a SYNC's answer goes on the bus, then the plant takes one period.
+    fn handle(&mut self, d: &tau_can::RxData, t_s: f64) -> Result<()> {
+        if !self.lockstep {
+            if let Some(e) = self.drive.on_frame(t_s, d, &mut self.out) {
+                event(t_s, &e);
+            }
+            return Ok(());
+        }
+        let (e, step_s) =
+            lockstep::lockstep_frame(&mut self.drive, &mut self.bus, d, &mut self.out, t_s, &mut self.counts);
+        if let Some(e) = e {
+            event(t_s, &e);
+        }
+        if let Some(s) = step_s {
+            self.after_step(s)?;
+        }
+        Ok(())
     }
-    if lockstep
-        && drive.stats().syncs > syncs
-        && let Some(e) = drive.advance()
-    {
-        event(t_s, &e);
+
+    fn after_step(&mut self, step_s: f64) -> Result<()> {
+        self.steps.record(step_s);
+        if self.steps.len().is_multiple_of(STEP_REPORT_EVERY) {
+            println!("tau-simdev: event=steps {}", self.steps.summary());
+        }
+        if let Some(t) = &mut self.trace {
+            t.write(&self.drive)?;
+        }
+        Ok(())
     }
 }
 
@@ -109,20 +184,30 @@ fn run(args: Args) -> Result<()> {
     let scenario = args.scenario.as_deref().map(tau_cosim::Scenario::load).transpose()?;
     let plant = tau_simdev::plant(&setup, scenario.as_ref(), &settings.plan)?;
     let period_s = settings.plan.spec().period_s;
-    let mut drive = SimDrive::new(settings.plan.clone(), plant, settings.drive_watchdog_s, args.faults.clone());
-    let mut bus = SocketBus::open(&settings.interface)
+    let drive = SimDrive::new(settings.plan.clone(), plant, settings.drive_watchdog_s, args.faults.clone());
+    let trace = args.trace.as_deref().map(|p| Trace::open(p, scenario.as_ref(), &setup)).transpose()?;
+    let bus = SocketBus::open(&settings.interface)
         .with_context(|| format!("opening CAN interface `{}`", settings.interface))?;
     println!(
-        "tau-simdev: start interface={} period_s={period_s} watchdog_s={} faults={}",
+        "tau-simdev: start interface={} period_s={period_s} watchdog_s={} faults={} lockstep={}",
         settings.interface,
         settings.drive_watchdog_s,
-        args.faults.len()
+        args.faults.len(),
+        args.lockstep
     );
+    let mut sv = Server {
+        drive,
+        bus,
+        out: Vec::with_capacity(4096),
+        counts: SendCounts::default(),
+        lockstep: args.lockstep,
+        steps: StepTimes::default(),
+        trace,
+    };
     let start = Instant::now();
     let now_s = || start.elapsed().as_secs_f64();
     let mut next_tick_s = period_s;
-    let mut out = Vec::with_capacity(4096);
-    let (mut sent, mut send_failures, mut late_ticks) = (0u64, 0u64, 0u64);
+    let mut late_ticks = 0u64;
     // Each pass: take every frame waiting (bounded), send what is due, then one plant period if it is time, else
     // wait for a frame until then. Frames are served between periods even when the plant runs slower than real
     // time (an emulated machine), so SYNCs are always answered promptly.
@@ -132,28 +217,23 @@ fn run(args: Args) -> Result<()> {
             break;
         }
         for _ in 0..RECEIVE_BURST_MAX {
-            match bus.try_recv() {
-                Ok(Some(Received::Data(d))) => handle(&mut drive, &d, &mut out, args.lockstep, now_s()),
+            match sv.bus.try_recv() {
+                Ok(Some(Received::Data(d))) => sv.handle(&d, now_s())?,
                 Ok(Some(Received::Error { .. } | Received::Remote { .. })) => {}
                 Ok(None) => break,
                 Err(RxError::Down) => bail!("interface `{}` went down", settings.interface),
                 Err(RxError::Other(n)) => bail!("receive failed (errno {n})"),
             }
         }
-        drive.release_delayed(now_s(), &mut out);
-        for f in out.drain(..) {
-            match bus.send(&f) {
-                Ok(()) => sent += 1,
-                Err(_) => send_failures += 1,
-            }
-        }
+        sv.drive.release_delayed(now_s(), &mut sv.out);
+        lockstep::flush(&mut sv.bus, &mut sv.out, &mut sv.counts);
         let now = now_s();
         if args.lockstep {
-            if let Some(e) = drive.watchdog(now) {
+            if let Some(e) = sv.drive.watchdog(now) {
                 event(now, &e);
             }
         } else if now >= next_tick_s {
-            if let Some(e) = drive.tick(now) {
+            if let Some(e) = sv.drive.tick(now) {
                 event(now, &e);
             }
             next_tick_s += period_s;
@@ -169,17 +249,17 @@ fn run(args: Args) -> Result<()> {
         } else {
             Duration::from_secs_f64((next_tick_s - now).clamp(0.0, period_s))
         };
-        match bus.recv_timeout(wait) {
-            Ok(Some(Received::Data(d))) => handle(&mut drive, &d, &mut out, args.lockstep, now_s()),
+        match sv.bus.recv_timeout(wait) {
+            Ok(Some(Received::Data(d))) => sv.handle(&d, now_s())?,
             Ok(Some(Received::Error { .. } | Received::Remote { .. }) | None) => {}
             Err(RxError::Down) => bail!("interface `{}` went down", settings.interface),
             Err(RxError::Other(n)) => bail!("receive failed (errno {n})"),
         }
     }
-    let s = drive.stats();
+    let s = sv.drive.stats();
     println!(
         "tau-simdev: summary t_s={:.3} syncs={} answers={} torque_frames={} stale_torque_frames={} other_frames={} \
-         watchdog_trips={} ticks={} late_ticks={late_ticks} sent={sent} send_failures={send_failures}",
+         watchdog_trips={} ticks={} late_ticks={late_ticks} sent={} send_failures={} {}",
         now_s(),
         s.syncs,
         s.answers,
@@ -187,7 +267,10 @@ fn run(args: Args) -> Result<()> {
         s.stale_torque_frames,
         s.other_frames,
         s.watchdog_trips,
-        s.ticks
+        s.ticks,
+        sv.counts.sent,
+        sv.counts.failures,
+        sv.steps.summary()
     );
     Ok(())
 }
