@@ -58,6 +58,29 @@ const TAUD_GUEST_PERIOD_S: f64 = 0.01;
 /// How long `taud` runs in its test (s of wall time).
 const TAUD_RUN_S: f64 = 3.0;
 
+/// `taud --time-dilation` in `taud-wall`: the loop's wall-clock period is this many control periods (1 ms). The
+/// drives in lockstep take one plant period per SYNC, measured in the guest at PLANT_STEP_MS (see
+/// docs/can-protocol.md); the dilated period must hold one plant period plus the daemon's cycle with ≥ 2× margin.
+const TAUD_WALL_DILATION: u32 = 200;
+/// The scenario `taud-wall` runs (its hand drives the simulated device, its walls the daemon's config).
+const WALL_SCENARIO: &str = "config/scenarios/wall-push-10n.toml";
+/// Plant periods (1 ms each) `taud-wall` runs before SIGTERM: 1 s of the scenario (the 10 N push at 0.6 s and
+/// 0.4 s of holding it; the co-simulation's steady window is 0.8..1.0 s), N × 1 s = 200 s of guest wall time.
+const TAUD_WALL_PERIODS: u32 = 1000;
+/// The longest `taud-wall` may wait for them (s of guest wall time): twice the nominal.
+const TAUD_WALL_TIMEOUT_S: u32 = 400;
+/// From this plant time on (s) the trace is compared with the co-simulation: after the approach (the hand's
+/// target reaches the wall at 0.3 s), with the contact settled and the 10 N push at 0.6 s inside.
+const WALL_COMPARE_FROM_S: f64 = 0.4;
+/// Penetration `taud` over vcan vs the co-simulation (m): max and mean |difference| over the contact phase, the
+/// bounds of the in-process daemon-vs-co-simulation test (crates/taud/tests/daemon/main_job.rs). The bus path in
+/// lockstep has the same one period of transport delay the co-simulation models (the answer to SYNC k is read
+/// in cycle k + 1, whose torque acts over the next plant period); what it adds is the CAN plan's torque
+/// quantization and the daemon's start on the bus (a few cycles in Init and Ready before the first torque).
+const WALL_PENETRATION_MAX_M: f64 = 50e-6;
+/// See [`WALL_PENETRATION_MAX_M`].
+const WALL_PENETRATION_MEAN_M: f64 = 10e-6;
+
 /// SYNCs that must follow the zero torques of a fault in the log.
 const AFTER_FAULT_SYNCS_MIN: usize = 20;
 
@@ -90,6 +113,7 @@ pub fn main(args: &[String]) -> Result<()> {
     let image = guest::prepare(&guest::default_cache_dir())?;
     let bins = build(&root)?;
     let taud_config = write_taud_config(&root)?;
+    let wall_config = write_taud_wall_config(&root)?;
     let results_dir = root.join("target/hil");
     if results_dir.exists() {
         std::fs::remove_dir_all(&results_dir).with_context(|| format!("clearing {}", results_dir.display()))?;
@@ -116,6 +140,11 @@ pub fn main(args: &[String]) -> Result<()> {
         name: "taud-stale".into(),
         outcome: check_taud_stale(&outcome.results_dir.join("taud-stale"), &taud_can),
     });
+    if only.as_ref().is_none_or(|o| o.iter().any(|n| n == "taud-wall")) {
+        let cosim = run_cosim(&root, &outcome.results_dir.join("cosim"));
+        let wall = cosim.and_then(|c| check_taud_wall(&outcome.results_dir.join("taud-wall"), &wall_config, &c));
+        results.push(TestResult { name: "taud-wall".into(), outcome: wall });
+    }
     if let Some(only) = &only {
         results.retain(|r| only.contains(&r.name));
     }
@@ -165,6 +194,7 @@ SIMDEV={simdev}
 DRIVER={driver}
 TAUD={taud}
 TAUD_CAN={taud_can}
+TAUD_WALL={taud_wall}
 CLASSIC=config/can-classic.toml
 FD=config/can-fd.toml
 
@@ -213,6 +243,7 @@ end() {{ echo "$1" >"$T/exit"; echo "=== hil test done, exit $1"; }}
         driver = shell_quote(&bins.driver.to_string_lossy()),
         taud = shell_quote(&bins.taud.to_string_lossy()),
         taud_can = TAUD_CONFIG,
+        taud_wall = TAUD_WALL_CONFIG,
     );
     for (name, can) in [("conformance-classic", "$CLASSIC"), ("conformance-fd", "$FD")] {
         let _ = write!(
@@ -278,8 +309,21 @@ stop_dump; stop_sim; grep -E "^(mode|fault|max_abs|stats)" "$T/report.txt"; end 
 start_sim "$T" --can $TAUD_CAN --fault silent@1 && start_dump "$T"
 "$TAUD" --config $TAUD_CAN --run-seconds {TAUD_RUN_S} --summary-json "$T/summary.json" >"$T/taud.log" 2>&1
 rc=$?; stop_dump; stop_sim; tail -n 4 "$T/taud.log"; end $rc
+
+begin taud-wall
+start_sim "$T" --can $TAUD_WALL --scenario {WALL_SCENARIO} --trace "$T/trace.csv" && start_dump "$T"
+"$TAUD" --config $TAUD_WALL --no-ipc --time-dilation {TAUD_WALL_DILATION} --summary-json "$T/summary.json" >"$T/taud.log" 2>&1 &
+TD=$!
+i=0
+# The plant's periods in the trace (its header line aside), until the scenario ran or taud ended by itself.
+while [ "$(($(wc -l <"$T/trace.csv" 2>/dev/null || echo 1) - 1))" -lt {TAUD_WALL_PERIODS} ] && kill -0 $TD 2>/dev/null; do
+    i=$((i + 1)); if [ "$i" -ge {wall_polls} ]; then echo "taud-wall: timed out"; break; fi; sleep 0.5
+done
+kill -TERM $TD 2>/dev/null; wait $TD; rc=$?
+stop_dump; stop_sim; tail -n 4 "$T/taud.log"; grep "event=steps" "$T/simdev.log" | tail -n 1; end $rc
 exit 0
-"#
+"#,
+        wall_polls = TAUD_WALL_TIMEOUT_S * 2,
     );
     s
 }
@@ -307,28 +351,18 @@ const TAUD_CONFIG: &str = "target/hil-config/taud-classic.toml";
 /// the gain file's hash covers the period), armed by itself, degraded real time allowed, the guest's drive
 /// watchdog.
 fn write_taud_config(root: &Path) -> Result<PathBuf> {
-    let text = std::fs::read_to_string(root.join("config/can-classic.toml")).context("config/can-classic.toml")?;
     let path = root.join(TAUD_CONFIG);
     let gains = path.with_file_name("gains.json");
     let period = format!("period_s = {TAUD_GUEST_PERIOD_S} ");
-    let edits = [
-        ("interface = \"can0\"", "interface = \"vcan0\"".to_owned()),
-        ("period_s = 0.001 ", period.clone()),
-        ("period_s = 0.001 ", period),
-        ("gain_file = \"gains.json\"", format!("gain_file = {:?}", gains.display().to_string())),
-        ("\nrequired = true ", "\nrequired = false ".to_owned()),
-        ("\nauto_arm = false ", "\nauto_arm = true ".to_owned()),
-        ("drive_watchdog_s = 0.02 ", format!("drive_watchdog_s = {GUEST_WATCHDOG_S} ")),
-    ];
-    let mut text = text;
-    for (from, to) in edits {
-        if !text.contains(from) {
-            bail!("config/can-classic.toml: `{from}` not found for the guest's copy");
-        }
-        text = text.replacen(from, &to, 1);
-    }
-    std::fs::create_dir_all(path.parent().unwrap_or(root))?;
-    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+    let text = guest_can_config(
+        root,
+        &[
+            ("period_s = 0.001 ", period.clone()),
+            ("period_s = 0.001 ", period),
+            ("gain_file = \"gains.json\"", format!("gain_file = {:?}", gains.display().to_string())),
+        ],
+    )?;
+    write_file(&path, &text)?;
     // The gains for the guest period (the gain file's hash covers the period): `tau design`, well under a second.
     let o = Command::new(tau_binary(root))
         .args(["design", "--config"])
@@ -341,6 +375,242 @@ fn write_taud_config(root: &Path) -> Result<PathBuf> {
         bail!("tau design for the guest period failed: {}", String::from_utf8_lossy(&o.stderr));
     }
     Ok(path)
+}
+
+/// `config/can-classic.toml` with the edits every guest copy needs (`vcan0`, degraded real time allowed, armed by
+/// itself, the guest's drive watchdog) and then `edits`, each `(text, replacement)` replacing its first match.
+fn guest_can_config(root: &Path, edits: &[(&str, String)]) -> Result<String> {
+    let mut text = std::fs::read_to_string(root.join("config/can-classic.toml")).context("config/can-classic.toml")?;
+    let common = [
+        ("interface = \"can0\"", "interface = \"vcan0\"".to_owned()),
+        ("\nrequired = true ", "\nrequired = false ".to_owned()),
+        ("\nauto_arm = false ", "\nauto_arm = true ".to_owned()),
+        ("drive_watchdog_s = 0.02 ", format!("drive_watchdog_s = {GUEST_WATCHDOG_S} ")),
+    ];
+    for (from, to) in common.iter().chain(edits) {
+        if !text.contains(from) {
+            bail!("config/can-classic.toml: `{from}` not found for the guest's copy");
+        }
+        text = text.replacen(from, to, 1);
+    }
+    Ok(text)
+}
+
+fn write_file(path: &Path, text: &str) -> Result<()> {
+    std::fs::create_dir_all(path.parent().unwrap_or(Path::new(".")))?;
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+}
+
+/// `taud-wall`'s configuration, relative to the workspace root (written by [`write_taud_wall_config`]).
+const TAUD_WALL_CONFIG: &str = "target/hil-config/taud-wall.toml";
+
+/// `config/can-classic.toml` for `taud-wall`: the guest's edits, the shipped period (1 ms) and gains
+/// (`config/gains.json`), and the walls of [`WALL_SCENARIO`] as `[[wall]]` tables (the CAN device has no scenario:
+/// its hand is in the simulated drives).
+fn write_taud_wall_config(root: &Path) -> Result<PathBuf> {
+    let gains = root.join("config/gains.json");
+    let mut text = guest_can_config(
+        root,
+        &[("gain_file = \"gains.json\"", format!("gain_file = {:?}", gains.display().to_string()))],
+    )?;
+    text.push_str(&scenario_walls(root)?);
+    let path = root.join(TAUD_WALL_CONFIG);
+    write_file(&path, &text)?;
+    Ok(path)
+}
+
+/// The `[[wall]]` tables of [`WALL_SCENARIO`], as the daemon's configuration spells them.
+fn scenario_walls(root: &Path) -> Result<String> {
+    let path = root.join(WALL_SCENARIO);
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let v: toml::Table = text.parse().with_context(|| format!("{}: not TOML", path.display()))?;
+    let walls = v.get("wall").and_then(|w| w.as_array()).filter(|w| !w.is_empty());
+    let Some(walls) = walls else { bail!("{}: no [[wall]] table: taud-wall needs a wall", path.display()) };
+    let mut out = format!("\n# The walls of {WALL_SCENARIO} (written by cargo xtask hil).\n");
+    for (i, w) in walls.iter().enumerate() {
+        let (Some(p), Some(n)) = (w.get("point_offset_m"), w.get("normal")) else {
+            bail!("{}: [[wall]] {}: needs point_offset_m and normal", path.display(), i + 1);
+        };
+        let _ = write!(out, "[[wall]]\npoint_offset_m = {p}\nnormal = {n}\n");
+    }
+    Ok(out)
+}
+
+/// The co-simulation of [`WALL_SCENARIO`] on the host (`tau cosim`, every realism on): its time and penetration
+/// columns.
+fn run_cosim(root: &Path, out: &Path) -> Result<Vec<(f64, f64)>, String> {
+    let o = Command::new(tau_binary(root))
+        .arg("cosim")
+        .arg(root.join(WALL_SCENARIO))
+        .arg("--out")
+        .arg(out)
+        .output()
+        .map_err(|e| format!("running tau cosim: {e}"))?;
+    if !o.status.success() {
+        return Err(format!("tau cosim {WALL_SCENARIO} failed: {}", String::from_utf8_lossy(&o.stderr)));
+    }
+    let name = Path::new(WALL_SCENARIO).file_stem().and_then(|s| s.to_str()).unwrap_or("wall-push-10n");
+    penetration_series(&read(&out.join(format!("{name}.csv")))?)
+}
+
+/// `(t_s, penetration_m)` from a CSV with those two columns among others (the co-simulation's, `tau-simdev
+/// --trace`'s).
+fn penetration_series(csv: &str) -> Result<Vec<(f64, f64)>, String> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().ok_or("an empty CSV")?.split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).ok_or(format!("no `{name}` column in the CSV"));
+    let (t, p) = (col("t_s")?, col("penetration_m")?);
+    lines
+        .enumerate()
+        .map(|(i, l)| {
+            let f: Vec<&str> = l.split(',').collect();
+            let num =
+                |c: usize| f.get(c).and_then(|x| x.parse::<f64>().ok()).ok_or(format!("CSV line {}: `{l}`", i + 2));
+            Ok((num(t)?, num(p)?))
+        })
+        .collect()
+}
+
+/// The largest and the mean |difference| (m) of two penetration series over their common samples from `from_s`
+/// on (matched by time to the nearest period of `period_s`), and how many were compared.
+fn penetration_difference(a: &[(f64, f64)], b: &[(f64, f64)], from_s: f64, period_s: f64) -> (f64, f64, usize) {
+    let key = |t: f64| (t / period_s).round() as i64;
+    let by_time: std::collections::HashMap<i64, f64> = b.iter().map(|&(t, p)| (key(t), p)).collect();
+    let (mut max, mut sum, mut n) = (0.0f64, 0.0, 0);
+    for &(t, p) in a.iter().filter(|(t, _)| *t >= from_s - 1e-9) {
+        if let Some(q) = by_time.get(&key(t)) {
+            let d = (p - q).abs();
+            max = max.max(d);
+            sum += d;
+            n += 1;
+        }
+    }
+    (max, if n > 0 { sum / n as f64 } else { f64::INFINITY }, n)
+}
+
+/// For every SYNC answered in the log: the time (s) from the SYNC to its first encoder frame (the one carrying
+/// its counter), in log order. A SYNC not answered before the next one counts as not answered.
+fn answer_latencies_s(log: &Log, plan: &Plan) -> (Vec<f64>, usize) {
+    let (mut out, mut unanswered) = (Vec::new(), 0);
+    let mut pending: Option<(f64, u8)> = None;
+    for f in &log.frames {
+        match plan.decode(f.id, f.extended, f.fd, &f.data) {
+            Ok(Message::Sync { counter }) => {
+                unanswered += usize::from(pending.is_some());
+                pending = Some((f.t_s, counter));
+            }
+            Ok(Message::Encoder(e)) if e.frame == 0 => {
+                let mask = u8::try_from((1u16 << e.counter_bits) - 1).unwrap_or(u8::MAX);
+                if let Some((t, c)) = pending
+                    && c & mask == e.counter
+                {
+                    out.push(f.t_s - t);
+                    pending = None;
+                }
+            }
+            _ => {}
+        }
+    }
+    (out, unanswered)
+}
+
+/// The `q` quantile of `v` (sorted in place; 0 when empty).
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() { 0.0 } else { v[((v.len() as f64 * q).ceil() as usize).clamp(1, v.len()) - 1] }
+}
+
+/// `taud` (shipped gains, the real cycle, time dilation) over vcan against the drives with the scenario's hand:
+/// Contact reached, the true penetration within [`WALL_PENETRATION_MAX_M`] / [`WALL_PENETRATION_MEAN_M`] of the
+/// co-simulation over the contact phase, every torque on the bus within the limits, SIGTERM → exit 0 with the
+/// device disabled, zero torques the last on the bus.
+fn check_taud_wall(dir: &Path, config: &Path, cosim: &[(f64, f64)]) -> Result<String, String> {
+    let log = read(&dir.join("taud.log")).unwrap_or_default();
+    let tail = || log.lines().rev().take(4).collect::<Vec<_>>().join(" | ");
+    let rc = exit_code(dir)?;
+    let text = read(&dir.join("summary.json")).map_err(|e| format!("{e}; taud.log: {}", tail()))?;
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| format!("summary.json: {e}"))?;
+    let settings = tau_config::can::load_can(config).map_err(|e| e.to_string())?;
+    let period_s = settings.plan.spec().period_s;
+    let dump = Log::parse(&read(&dir.join("candump.log"))?);
+    let (mut latencies, unanswered) = answer_latencies_s(&dump, &settings.plan);
+    let answers = format!(
+        "{} answers, p50 {:.1} / p99 {:.1} / max {:.1} ms after their SYNC ({unanswered} SYNCs unanswered before the \
+         next) against a {} ms dilated period",
+        latencies.len(),
+        quantile(&mut latencies, 0.5) * 1e3,
+        quantile(&mut latencies, 0.99) * 1e3,
+        quantile(&mut latencies, 1.0) * 1e3,
+        f64::from(TAUD_WALL_DILATION) * period_s * 1e3
+    );
+    let modes: Vec<String> =
+        v["transitions"].as_array().into_iter().flatten().filter_map(|t| Some(t[1].as_str()?.to_owned())).collect();
+    let contact_at =
+        v["transitions"].as_array().into_iter().flatten().find(|t| t[1] == "contact").map(|t| t[0].clone());
+    let Some(contact_at) = contact_at else { return Err(format!("no Contact: transitions {modes:?}")) };
+    if let Some(f) = modes.iter().find(|m| m.starts_with("fault")) {
+        return Err(format!("taud faulted: {f} (transitions {modes:?}); {answers}; taud.log: {}", tail()));
+    }
+    if rc != 0 || v["mode"] != "safe-stop" || v["device_enabled"] != false {
+        return Err(format!("after SIGTERM: exit {rc}, mode {}, device enabled {}", v["mode"], v["device_enabled"]));
+    }
+    let trace = penetration_series(&read(&dir.join("trace.csv"))?)?;
+    let periods = trace.len();
+    if periods < TAUD_WALL_PERIODS as usize {
+        return Err(format!("only {periods} plant periods of {TAUD_WALL_PERIODS} in the trace; taud.log: {}", tail()));
+    }
+    let end_s = cosim.last().map_or(0.0, |x| x.0).min(trace.last().map_or(0.0, |x| x.0));
+    let compared: Vec<(f64, f64)> = trace.iter().copied().filter(|(t, _)| *t <= end_s + 1e-9).collect();
+    let (max_m, mean_m, n) = penetration_difference(&compared, cosim, WALL_COMPARE_FROM_S, period_s);
+    let expected = ((end_s - WALL_COMPARE_FROM_S) / period_s).round() as usize;
+    if n + 2 < expected {
+        return Err(format!("only {n} samples compared with the co-simulation, {expected} expected"));
+    }
+    let peak = |s: &[(f64, f64)]| s.iter().filter(|x| x.0 <= end_s + 1e-9).map(|x| x.1).fold(f64::MIN, f64::max);
+    let summary = format!(
+        "Contact at cycle {contact_at}; penetration vs co-simulation over {WALL_COMPARE_FROM_S}..{end_s} s: max {:.1} µm, \
+         mean {:.1} µm (bounds {:.0} / {:.0} µm); peak {:.1} µm vs {:.1} µm",
+        max_m * 1e6,
+        mean_m * 1e6,
+        WALL_PENETRATION_MAX_M * 1e6,
+        WALL_PENETRATION_MEAN_M * 1e6,
+        peak(&trace) * 1e6,
+        peak(cosim) * 1e6
+    );
+    if max_m > WALL_PENETRATION_MAX_M || mean_m > WALL_PENETRATION_MEAN_M {
+        return Err(summary);
+    }
+    let limits = tau_config::Config::load(config).map_err(|e| e.to_string())?.torque_nm_max;
+    let (mut wire_max, mut torque_sets) = ([0.0f64; 6], 0usize);
+    for f in &dump.frames {
+        if let Ok(Message::Torque(fields)) = settings.plan.decode(f.id, f.extended, f.fd, &f.data) {
+            let mut nm = [0.0; 6];
+            torques_of(&settings.plan, &fields, &mut nm);
+            torque_sets += 1;
+            for (m, x) in wire_max.iter_mut().zip(nm) {
+                *m = m.max(x.abs());
+            }
+        }
+    }
+    if wire_max.iter().zip(&limits).any(|(m, l)| m > l) {
+        return Err(format!("torques on the bus {wire_max:?} N·m above the limits {limits:?}"));
+    }
+    let last = last_torque_set(&dump, &settings.plan).ok_or("no torque frames on the bus")?;
+    if last.iter().any(|t| *t != 0.0) {
+        return Err(format!("the last torques on the bus are {last:?} N·m, not zero"));
+    }
+
+    let steps = read(&dir.join("simdev.log"))?.lines().rev().find(|l| l.contains("event=steps")).map(str::to_owned);
+    Ok(format!(
+        "{summary}; {torque_sets} torque frames, largest {:.3} N·m (limits {:.2}..{:.2}), zero last; SIGTERM → exit 0; \
+         {} cycles, {} overruns, time dilation {TAUD_WALL_DILATION}; {answers}; drives: {}",
+        wire_max.iter().fold(0.0f64, |a, b| a.max(*b)),
+        limits.iter().fold(f64::INFINITY, |a, b| a.min(*b)),
+        limits.iter().fold(0.0f64, |a, b| a.max(*b)),
+        v["cycles"],
+        v["overruns"],
+        steps.as_deref().and_then(|l| l.split_once("event=steps ")).map_or("?", |x| x.1)
+    ))
 }
 
 fn tau_binary(root: &Path) -> PathBuf {
@@ -875,8 +1145,69 @@ mod tests {
                 "{name}"
             );
         }
-        for name in ["conformance-classic", "conformance-fd", "loop-classic", "loop-fd", "watchdog", "random-flood"] {
+        for name in [
+            "conformance-classic",
+            "conformance-fd",
+            "loop-classic",
+            "loop-fd",
+            "watchdog",
+            "random-flood",
+            "taud-stale",
+            "taud-wall",
+        ] {
             assert!(script.contains(&format!("begin {name}\n")), "{name}");
         }
+        assert!(script.contains(&format!("--time-dilation {TAUD_WALL_DILATION} ")));
+        assert!(script.contains(&format!("--scenario {WALL_SCENARIO} --trace ")));
+        let only = select(&script, Some(&["taud-wall".to_owned()]));
+        assert!(
+            only.contains("begin taud-wall\n") && !only.contains("begin taud-stale\n") && only.ends_with("exit 0\n")
+        );
+    }
+
+    #[test]
+    fn the_wall_config_is_the_guests_with_the_scenarios_wall_and_the_shipped_gains() {
+        let root = workspace_root();
+        let walls = scenario_walls(&root).unwrap();
+        assert!(walls.contains("[[wall]]\npoint_offset_m = [-0.01, 0.0, 0.0]\nnormal = [1.0, 0.0, 0.0]\n"), "{walls}");
+        let text = guest_can_config(&root, &[]).unwrap();
+        assert!(text.contains("interface = \"vcan0\"") && text.contains("\nauto_arm = true "));
+        assert!(text.contains(&format!("drive_watchdog_s = {GUEST_WATCHDOG_S} ")));
+        let e = guest_can_config(&root, &[("no such line", String::new())]).unwrap_err().to_string();
+        assert!(e.contains("`no such line` not found"), "{e}");
+        // The drives' watchdog must outlast the dilated period, or they would zero the torque between frames.
+        assert!(GUEST_WATCHDOG_S > 2.0 * f64::from(TAUD_WALL_DILATION) * 1e-3);
+    }
+
+    #[test]
+    fn penetration_series_compare_by_time_from_the_window_start() {
+        let csv = "t_s,x,penetration_m\n0,9,1e-6\n0.001,9,2e-6\n0.002,9,4e-6\n";
+        let a = penetration_series(csv).unwrap();
+        assert_eq!(a, vec![(0.0, 1e-6), (0.001, 2e-6), (0.002, 4e-6)]);
+        let b = vec![(0.0, 0.0), (0.001, 1e-6), (0.002, 1e-6), (0.003, 1.0)];
+        let (max, mean, n) = penetration_difference(&a, &b, 0.001, 1e-3);
+        assert_eq!(n, 2);
+        assert!((max - 3e-6).abs() < 1e-12 && (mean - 2e-6).abs() < 1e-12, "{max} {mean}");
+        assert!(penetration_series("t_s,x\n0,1\n").unwrap_err().contains("no `penetration_m` column"));
+        assert!(penetration_series("t_s,penetration_m\n0,oops\n").unwrap_err().contains("CSV line 2"));
+    }
+
+    #[test]
+    fn answer_latencies_pair_each_sync_with_its_counter() {
+        let s = classic();
+        // 50 cycles: answers 0.1 ms after their SYNC.
+        let log = Log::parse(&log_of(&s.plan, 50, 0.1));
+        let (mut lat, unanswered) = answer_latencies_s(&log, &s.plan);
+        assert_eq!((lat.len(), unanswered), (50, 0));
+        assert!((quantile(&mut lat, 1.0) - 1e-4).abs() < 1e-9);
+        // Without the encoder frames of cycle 10 (counter 10): that SYNC is unanswered.
+        let text: String = log_of(&s.plan, 50, 0.1)
+            .lines()
+            .enumerate()
+            .filter(|(i, _)| !(i / 5 == 10 && (1..=2).contains(&(i % 5))))
+            .map(|(_, l)| format!("{l}\n"))
+            .collect();
+        let (lat, unanswered) = answer_latencies_s(&Log::parse(&text), &s.plan);
+        assert_eq!((lat.len(), unanswered), (49, 1));
     }
 }
