@@ -2,11 +2,12 @@
 //! emulated in software, so boots are few); each test leaves its logs in its own folder of the results share
 //! (`target/hil/<test>/`: `candump.log`, `simdev.log`, `report.txt`), and the host checks them here.
 //!
-//! The daemon's side of the bus is the script's `drive_loop` function, `tau-hil-driver run` (a hold loop over
-//! `tau-can` with the loop's own encoder fault detectors, waiting for each answer), for the tests that need a
-//! fault within a stated number of cycles: under TCG the plant runs at about 1/25 of real time, and `taud`'s
-//! fixed period cannot wait for it (see [`TAUD_GUEST_PERIOD_S`]). `taud-stale` runs `taud` itself over vcan
-//! (`--config target/hil-config/taud-classic.toml`, written from `config/can-classic.toml` for the guest).
+//! The daemon's side of the bus: `taud` itself, with `--time-dilation` ([`TAUD_WALL_DILATION`]: under TCG the
+//! drives' plant runs far slower than real time, see docs/can-protocol.md, "Running on an emulated host"), in
+//! `taud-wall`, `watchdog` and `random-flood`; `taud` at a 10 ms period in `taud-stale`; the script's `drive_loop`
+//! function, `tau-hil-driver run` (a hold loop over `tau-can` with the loop's own encoder fault detectors, waiting
+//! for each answer), in the loop and fault tests, which need a fault at an exact cycle; `tau-hil-driver
+//! conformance` in the conformance tests.
 //!
 //! | test | what is checked |
 //! |---|---|
@@ -16,8 +17,9 @@
 //! | `fault-jump` | Fault (encoder jump) in the cycle that reads the jumped sample; zero torques after it |
 //! | `fault-stuck` | the stuck counts are on the bus (counter advancing, counts frozen); a still device cannot tell, so the loop holds |
 //! | `fault-flood` | 20 junk frames per cycle: the loop holds, junk counted |
-//! | `watchdog` | the driver SIGKILLed with torque on: the drives zero it within their watchdog (+ one tick) |
-//! | `random-flood` | `cangen` random ids, lengths and data while running: the loop holds, torques within limits |
+//! | `taud-wall` | `taud` against the drives with the wall-push-10n hand: Contact, the true penetration within [`WALL_PENETRATION_MAX_M`] / [`WALL_PENETRATION_MEAN_M`] (max / mean) of `tau cosim`'s over the contact phase, torques within the limits, SIGTERM → exit 0 and zero torques last on the bus |
+//! | `watchdog` | `taud` SIGKILLed with torque on: the drives zero it within their watchdog (+ one tick) |
+//! | `random-flood` | `cangen` random ids, lengths and data while `taud` runs: it holds Free, torques within limits |
 //! | `taud-stale` | `taud` itself (the full cycle, 10 ms period) over vcan, the drives silent from the first SYNC: Fault (stale) within `stale_cycles_max` + 1 cycles, only zero torques on the bus, then none, SYNCs going on |
 //!
 //! Not here: the guest itself (`guest`), timing (the guest is not real time: judge that on the host).
@@ -47,13 +49,8 @@ const GUEST_WATCHDOG_S: f64 = 0.5;
 /// takes up to about 20 ms of the emulated CPU (s). On time-true hardware the bound is one tick (`SimDrive` tests).
 const WATCHDOG_SLACK_S: f64 = 0.025;
 
-/// The loop period of `taud` in the guest (s): 10 ms, the longest the daemon's loop supports (the guest runs it
-/// at about 100 cycles/s with a few overruns). A closed loop with the drives is out of reach under TCG whatever
-/// the period: the plant runs in the same emulated CPU at roughly 1/25 of real time (25 lockstep cycles/s at
-/// 1 ms, about 2.5 at 10 ms since the plant's step is 0.1 ms at most), and `taud`'s period is fixed, so the
-/// drives answer too late and the daemon faults stale (observed: `cycle 4: init → fault (encoder data stale)`).
-/// The daemon's own test here is therefore one whose outcome TCG cannot change: the drives silent from the
-/// first SYNC.
+/// The loop period of `taud` in `taud-stale` (s): 10 ms, the longest the daemon's loop supports, without time
+/// dilation: the drives are silent from the first SYNC, so the outcome does not depend on the guest's speed.
 const TAUD_GUEST_PERIOD_S: f64 = 0.01;
 /// How long `taud` runs in its test (s of wall time).
 const TAUD_RUN_S: f64 = 3.0;
@@ -80,6 +77,15 @@ const WALL_COMPARE_FROM_S: f64 = 0.4;
 const WALL_PENETRATION_MAX_M: f64 = 50e-6;
 /// See [`WALL_PENETRATION_MAX_M`].
 const WALL_PENETRATION_MEAN_M: f64 = 10e-6;
+
+/// Random frames per `cangen` in `random-flood`, and the gap between them (ms): 50 frames/s each, 20 per dilated
+/// cycle of the two together, well inside the device's per-cycle read bound (`frames_per_read_max`, 64), as
+/// the real-time rate (one per 2 ms each) is at 1 kHz.
+const RANDOM_FLOOD_FRAMES: u32 = 1000;
+/// See [`RANDOM_FLOOD_FRAMES`].
+const RANDOM_FLOOD_GAP_MS: u32 = 20;
+/// Random frames the log must show of the 2 × [`RANDOM_FLOOD_FRAMES`] sent (candump in the guest may lose some).
+const RANDOM_FLOOD_LOGGED_MIN: usize = 1000;
 
 /// SYNCs that must follow the zero torques of a fault in the log.
 const AFTER_FAULT_SYNCS_MIN: usize = 20;
@@ -135,7 +141,7 @@ pub fn main(args: &[String]) -> Result<()> {
     let classic = tau_config::can::load_can(&root.join("config/can-classic.toml"))?;
     let fd = tau_config::can::load_can(&root.join("config/can-fd.toml"))?;
     let taud_can = tau_config::can::load_can(&taud_config)?;
-    let mut results = check_all(&outcome.results_dir, &classic, &fd);
+    let mut results = check_all(&outcome.results_dir, &classic, &fd, &wall_config);
     results.push(TestResult {
         name: "taud-stale".into(),
         outcome: check_taud_stale(&outcome.results_dir.join("taud-stale"), &taud_can),
@@ -198,18 +204,12 @@ TAUD_WALL={taud_wall}
 CLASSIC=config/can-classic.toml
 FD=config/can-fd.toml
 
-# The daemon's side of the bus: drive_loop CAN_CONFIG CYCLES REPORT [ARGS...] runs it in the foreground,
-# start_loop the same in the background with its pid in $DRV (a backgrounded function would give the subshell's).
-# When taud drives a CAN device, both become: taud --config "$1" --cycles "$2" --report "$3".
+# tau-hil-driver, the hold loop that waits for each answer (the fault tests): drive_loop CAN_CONFIG CYCLES REPORT
+# [ARGS...] runs it in the foreground.
 LOOP_ARGS="--interface vcan0 run --answer-timeout-ms 250"
 drive_loop() {{
     can=$1; cycles=$2; report=$3; shift 3
     "$DRIVER" --can "$can" $LOOP_ARGS --cycles "$cycles" --report "$report" "$@"
-}}
-start_loop() {{
-    can=$1; cycles=$2; report=$3; shift 3
-    "$DRIVER" --can "$can" $LOOP_ARGS --cycles "$cycles" --report "$report" "$@" >"$T/driver.log" 2>&1 &
-    DRV=$!
 }}
 
 start_dump() {{
@@ -234,6 +234,20 @@ start_sim() {{
 }}
 stop_sim() {{ kill $SIM 2>/dev/null; wait $SIM 2>/dev/null || true; }}
 
+# taud over vcan with the guest's time dilation, in the background (pid in $TD): start_taud DIR [ARGS...]
+start_taud() {{
+    d=$1; shift
+    "$TAUD" --config $TAUD_WALL --no-ipc --time-dilation {dilation} --summary-json "$d/summary.json" "$@" >"$d/taud.log" 2>&1 &
+    TD=$!
+}}
+# wait_log FILE TEXT: until FILE has TEXT (at most 60 s).
+wait_log() {{
+    i=0
+    until grep -q "$2" "$1" 2>/dev/null; do
+        i=$((i + 1)); if [ "$i" -ge 1200 ]; then echo "never in $1: $2"; return 1; fi; sleep 0.05
+    done
+}}
+
 begin() {{ T="$R/$1"; mkdir -p "$T"; echo "=== hil test $1"; }}
 end() {{ echo "$1" >"$T/exit"; echo "=== hil test done, exit $1"; }}
 
@@ -244,6 +258,7 @@ end() {{ echo "$1" >"$T/exit"; echo "=== hil test done, exit $1"; }}
         taud = shell_quote(&bins.taud.to_string_lossy()),
         taud_can = TAUD_CONFIG,
         taud_wall = TAUD_WALL_CONFIG,
+        dilation = TAUD_WALL_DILATION,
     );
     for (name, can) in [("conformance-classic", "$CLASSIC"), ("conformance-fd", "$FD")] {
         let _ = write!(
@@ -278,30 +293,33 @@ rc=$?; stop_dump; stop_sim; grep -E "^(mode|fault)" "$T/report.txt"; end $rc
 "#
         );
     }
-    s.push_str(
+    // `taud` with time dilation against the drives at rest (no scenario: it holds them at the operating point).
+    let _ = write!(
+        s,
         r#"begin watchdog
-start_sim "$T" --can $CLASSIC && start_dump "$T"
-start_loop $CLASSIC 1000000 "$T/report.txt"
-sleep 3
-kill -9 $DRV; wait $DRV 2>/dev/null
-sleep 1
+start_sim "$T" --can $TAUD_WALL && start_dump "$T"
+start_taud "$T"
+wait_log "$T/taud.log" "ready → free" && sleep 3
+kill -9 $TD; wait $TD 2>/dev/null
+sleep 1.5
 stop_dump; stop_sim; grep "event=watchdog" "$T/simdev.log"; end 0
 
 begin random-flood
-start_sim "$T" --can $CLASSIC && start_dump "$T"
-start_loop $CLASSIC 2000 "$T/report.txt"
-sleep 0.5
+start_sim "$T" --can $TAUD_WALL && start_dump "$T"
+start_taud "$T"
+wait_log "$T/taud.log" "ready → free"
 # Random ids, lengths and data: extended classic frames, and standard-id CAN FD frames (the classic plan's ids are
 # classic standard frames, so no random frame can forge one: see docs/can-protocol.md).
-cangen vcan0 -e -g 2 -I r -L r -D r -n 2000 -i &
+cangen vcan0 -e -g {RANDOM_FLOOD_GAP_MS} -I r -L r -D r -n {RANDOM_FLOOD_FRAMES} -i &
 gen1=$!
-cangen vcan0 -f -g 2 -I r -L r -D r -n 2000 -i &
+cangen vcan0 -f -g {RANDOM_FLOOD_GAP_MS} -I r -L r -D r -n {RANDOM_FLOOD_FRAMES} -i &
 gen2=$!
-wait $DRV; rc=$?
-kill $gen1 $gen2 2>/dev/null; wait $gen1 $gen2 2>/dev/null
-stop_dump; stop_sim; grep -E "^(mode|fault|max_abs|stats)" "$T/report.txt"; end $rc
+wait $gen1 $gen2
+sleep 1
+kill -TERM $TD; wait $TD; rc=$?
+stop_dump; stop_sim; tail -n 3 "$T/taud.log"; end $rc
 
-"#,
+"#
     );
     let _ = write!(
         s,
@@ -312,8 +330,7 @@ rc=$?; stop_dump; stop_sim; tail -n 4 "$T/taud.log"; end $rc
 
 begin taud-wall
 start_sim "$T" --can $TAUD_WALL --scenario {WALL_SCENARIO} --trace "$T/trace.csv" && start_dump "$T"
-"$TAUD" --config $TAUD_WALL --no-ipc --time-dilation {TAUD_WALL_DILATION} --summary-json "$T/summary.json" >"$T/taud.log" 2>&1 &
-TD=$!
+start_taud "$T"
 i=0
 # The plant's periods in the trace (its header line aside), until the scenario ran or taud ended by itself.
 while [ "$(($(wc -l <"$T/trace.csv" 2>/dev/null || echo 1) - 1))" -lt {TAUD_WALL_PERIODS} ] && kill -0 $TD 2>/dev/null; do
@@ -488,6 +505,37 @@ fn penetration_difference(a: &[(f64, f64)], b: &[(f64, f64)], from_s: f64, perio
     (max, if n > 0 { sum / n as f64 } else { f64::INFINITY }, n)
 }
 
+/// `taud`'s `--summary-json` of a test and its mode transitions `(cycle, mode)`; an error names the log's tail.
+fn taud_summary(dir: &Path) -> Result<(serde_json::Value, Vec<(u64, String)>), String> {
+    let log = read(&dir.join("taud.log")).unwrap_or_default();
+    let tail = log.lines().rev().take(4).collect::<Vec<_>>().join(" | ");
+    let text = read(&dir.join("summary.json")).map_err(|e| format!("{e}; taud.log: {tail}"))?;
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| format!("summary.json: {e}"))?;
+    let transitions = v["transitions"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|t| Some((t[0].as_u64()?, t[1].as_str()?.to_owned())))
+        .collect();
+    Ok((v, transitions))
+}
+
+/// The largest |torque| per joint (N·m) over every torque frame of the log, and how many frames there were.
+fn bus_torque_max(log: &Log, plan: &Plan) -> ([f64; 6], usize) {
+    let (mut max, mut n) = ([0.0f64; 6], 0);
+    for f in &log.frames {
+        if let Ok(Message::Torque(fields)) = plan.decode(f.id, f.extended, f.fd, &f.data) {
+            let mut nm = [0.0; 6];
+            torques_of(plan, &fields, &mut nm);
+            n += 1;
+            for (m, x) in max.iter_mut().zip(nm) {
+                *m = m.max(x.abs());
+            }
+        }
+    }
+    (max, n)
+}
+
 /// For every SYNC answered in the log: the time (s) from the SYNC to its first encoder frame (the one carrying
 /// its counter), in log order. A SYNC not answered before the next one counts as not answered.
 fn answer_latencies_s(log: &Log, plan: &Plan) -> (Vec<f64>, usize) {
@@ -528,8 +576,7 @@ fn check_taud_wall(dir: &Path, config: &Path, cosim: &[(f64, f64)]) -> Result<St
     let log = read(&dir.join("taud.log")).unwrap_or_default();
     let tail = || log.lines().rev().take(4).collect::<Vec<_>>().join(" | ");
     let rc = exit_code(dir)?;
-    let text = read(&dir.join("summary.json")).map_err(|e| format!("{e}; taud.log: {}", tail()))?;
-    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| format!("summary.json: {e}"))?;
+    let (v, transitions) = taud_summary(dir)?;
     let settings = tau_config::can::load_can(config).map_err(|e| e.to_string())?;
     let period_s = settings.plan.spec().period_s;
     let dump = Log::parse(&read(&dir.join("candump.log"))?);
@@ -543,10 +590,8 @@ fn check_taud_wall(dir: &Path, config: &Path, cosim: &[(f64, f64)]) -> Result<St
         quantile(&mut latencies, 1.0) * 1e3,
         f64::from(TAUD_WALL_DILATION) * period_s * 1e3
     );
-    let modes: Vec<String> =
-        v["transitions"].as_array().into_iter().flatten().filter_map(|t| Some(t[1].as_str()?.to_owned())).collect();
-    let contact_at =
-        v["transitions"].as_array().into_iter().flatten().find(|t| t[1] == "contact").map(|t| t[0].clone());
+    let modes: Vec<&str> = transitions.iter().map(|(_, m)| m.as_str()).collect();
+    let contact_at = transitions.iter().find(|(_, m)| m == "contact").map(|(c, _)| *c);
     let Some(contact_at) = contact_at else { return Err(format!("no Contact: transitions {modes:?}")) };
     if let Some(f) = modes.iter().find(|m| m.starts_with("fault")) {
         return Err(format!("taud faulted: {f} (transitions {modes:?}); {answers}; taud.log: {}", tail()));
@@ -581,17 +626,7 @@ fn check_taud_wall(dir: &Path, config: &Path, cosim: &[(f64, f64)]) -> Result<St
         return Err(summary);
     }
     let limits = tau_config::Config::load(config).map_err(|e| e.to_string())?.torque_nm_max;
-    let (mut wire_max, mut torque_sets) = ([0.0f64; 6], 0usize);
-    for f in &dump.frames {
-        if let Ok(Message::Torque(fields)) = settings.plan.decode(f.id, f.extended, f.fd, &f.data) {
-            let mut nm = [0.0; 6];
-            torques_of(&settings.plan, &fields, &mut nm);
-            torque_sets += 1;
-            for (m, x) in wire_max.iter_mut().zip(nm) {
-                *m = m.max(x.abs());
-            }
-        }
-    }
+    let (wire_max, torque_sets) = bus_torque_max(&dump, &settings.plan);
     if wire_max.iter().zip(&limits).any(|(m, l)| m > l) {
         return Err(format!("torques on the bus {wire_max:?} N·m above the limits {limits:?}"));
     }
@@ -623,16 +658,7 @@ fn tau_binary(root: &Path) -> PathBuf {
 /// `safety.stale_cycles_max` + 1 cycles; on the bus only zero torques (sent while enabled before the fault), then
 /// none, and the SYNCs going on.
 fn check_taud_stale(dir: &Path, settings: &CanSettings) -> Result<String, String> {
-    let log = read(&dir.join("taud.log")).unwrap_or_default();
-    let tail = || log.lines().rev().take(4).collect::<Vec<_>>().join(" | ");
-    let text = read(&dir.join("summary.json")).map_err(|e| format!("{e}; taud.log: {}", tail()))?;
-    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| format!("summary.json: {e}"))?;
-    let transitions: Vec<(u64, String)> = v["transitions"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .filter_map(|t| Some((t[0].as_u64()?, t[1].as_str()?.to_owned())))
-        .collect();
+    let (v, transitions) = taud_summary(dir)?;
     let Some((cycle, mode)) = transitions.iter().find(|(_, m)| m.starts_with("fault")) else {
         return Err(format!("taud never faulted with the drives silent: {transitions:?}"));
     };
@@ -669,7 +695,7 @@ struct TestResult {
     outcome: Result<String, String>,
 }
 
-fn check_all(dir: &Path, classic: &CanSettings, fd: &CanSettings) -> Vec<TestResult> {
+fn check_all(dir: &Path, classic: &CanSettings, fd: &CanSettings, taud_config: &Path) -> Vec<TestResult> {
     let mut out = Vec::new();
     let mut add = |name: &str, r: Result<String, String>| out.push(TestResult { name: name.to_owned(), outcome: r });
     for name in ["conformance-classic", "conformance-fd"] {
@@ -681,7 +707,7 @@ fn check_all(dir: &Path, classic: &CanSettings, fd: &CanSettings) -> Vec<TestRes
         add(name, check_fault(&dir.join(name), fault, expect, classic));
     }
     add("watchdog", check_watchdog(&dir.join("watchdog"), classic));
-    add("random-flood", check_random_flood(&dir.join("random-flood"), classic));
+    add("random-flood", check_random_flood(&dir.join("random-flood"), taud_config));
     out
 }
 
@@ -717,10 +743,6 @@ fn check_conformance(dir: &Path) -> Result<String, String> {
 /// The driver's `key=value` report.
 fn report_value<'a>(report: &'a str, key: &str) -> Option<&'a str> {
     report.lines().find_map(|l| l.strip_prefix(key)?.strip_prefix('='))
-}
-
-fn numbers(s: &str) -> Vec<f64> {
-    s.split(',').filter_map(|x| x.trim().parse().ok()).collect()
 }
 
 fn check_loop(dir: &Path, settings: &CanSettings) -> Result<String, String> {
@@ -820,7 +842,7 @@ fn check_watchdog(dir: &Path, settings: &CanSettings) -> Result<String, String> 
     let trips: Vec<&str> = sim.lines().filter(|l| l.contains("event=watchdog ")).collect();
     let line = *trips.last().ok_or("the drives never tripped their watchdog")?;
     if trips.len() > 1 {
-        return Err(format!("{} watchdog trips: it also tripped while the driver ran ({})", trips.len(), trips[0]));
+        return Err(format!("{} watchdog trips: it also tripped while taud ran ({})", trips.len(), trips[0]));
     }
     let field = |key: &str| -> Option<f64> {
         line.split_whitespace().find_map(|w| w.strip_prefix(key)?.strip_prefix('=')?.parse().ok())
@@ -837,47 +859,46 @@ fn check_watchdog(dir: &Path, settings: &CanSettings) -> Result<String, String> 
     let log = Log::parse(&read(&dir.join("candump.log"))?);
     let last = last_torque_set(&log, &settings.plan).ok_or("no torque frames in the log")?;
     if last.iter().all(|t| *t == 0.0) {
-        return Err("the killed driver's last torques were zero: nothing to test".into());
+        return Err("the killed daemon's last torques were zero: nothing to test".into());
     }
     Ok(format!(
-        "driver SIGKILLed with {held:.3} N·m on (last torques on the bus non-zero); the drives zeroed it \
+        "taud SIGKILLed with {held:.3} N·m on (last torques on the bus non-zero); the drives zeroed it \
          {since_ms:.1} ms after the last torque frame (guest watchdog {:.0} ms + {:.0} ms slack)",
         GUEST_WATCHDOG_S * 1e3,
         WATCHDOG_SLACK_S * 1e3
     ))
 }
 
-fn check_random_flood(dir: &Path, settings: &CanSettings) -> Result<String, String> {
-    let report = read(&dir.join("report.txt"))?;
-    if report_value(&report, "mode") != Some("running") {
-        return Err(format!("the loop faulted: {}", report_value(&report, "fault_cause").unwrap_or("?")));
+/// `taud` over vcan while `cangen` floods the bus: it holds Free (no fault, no other mode until the SIGTERM at the
+/// end, exit 0), every torque on the bus within the limits, the random frames in the log.
+fn check_random_flood(dir: &Path, config: &Path) -> Result<String, String> {
+    let rc = exit_code(dir)?;
+    let (v, transitions) = taud_summary(dir)?;
+    let modes: Vec<&str> = transitions.iter().map(|(_, m)| m.as_str()).collect();
+    if modes != ["init", "ready", "free", "safe-stop"] || rc != 0 {
+        return Err(format!("the loop did not hold Free through the flood: transitions {modes:?}, exit {rc}"));
     }
-    let max = numbers(report_value(&report, "max_abs_torque_nm").unwrap_or(""));
-    let limit = numbers(report_value(&report, "torque_nm_max").unwrap_or(""));
-    if max.len() != 6 || limit.len() != 6 || max.iter().zip(&limit).any(|(m, l)| m > l) {
-        return Err(format!("torques {max:?} against limits {limit:?}"));
-    }
+    let settings = tau_config::can::load_can(config).map_err(|e| e.to_string())?;
+    let limits = tau_config::Config::load(config).map_err(|e| e.to_string())?.torque_nm_max;
     let log = Log::parse(&read(&dir.join("candump.log"))?);
     let foreign = log.frames.iter().filter(|f| f.extended || f.fd).count();
-    if foreign < 1000 {
-        return Err(format!("only {foreign} random frames in the log"));
+    if foreign < RANDOM_FLOOD_LOGGED_MIN {
+        return Err(format!("only {foreign} random frames in the log (at least {RANDOM_FLOOD_LOGGED_MIN})"));
     }
-    let mut wire_max = [0.0f64; 6];
-    for f in &log.frames {
-        if let Ok(Message::Torque(t)) = settings.plan.decode(f.id, f.extended, f.fd, &f.data) {
-            let mut nm = [0.0; 6];
-            torques_of(&settings.plan, &t, &mut nm);
-            for (m, x) in wire_max.iter_mut().zip(nm) {
-                *m = m.max(x.abs());
-            }
-        }
+    let (wire_max, torque_frames) = bus_torque_max(&log, &settings.plan);
+    if wire_max.iter().zip(&limits).any(|(m, l)| m > l) {
+        return Err(format!("torques on the bus {wire_max:?} N·m above the limits {limits:?}"));
     }
-    if wire_max.iter().zip(&limit).any(|(m, l)| m > l) {
-        return Err(format!("torques on the bus {wire_max:?} above the limits {limit:?}"));
-    }
-    let stats = report_value(&report, "stats").unwrap_or("");
+    let counters = read(&dir.join("taud.log"))?
+        .lines()
+        .rev()
+        .find_map(|l| l.split_once("CAN device counters: ").map(|x| x.1.to_owned()))
+        .unwrap_or_default();
     Ok(format!(
-        "{foreign} random frames; loop held; largest torque on the bus {:.3} N·m; {stats}",
+        "{foreign} random frames; taud held Free for {} cycles (time dilation {TAUD_WALL_DILATION}), {} overruns; \
+         {torque_frames} torque frames, largest {:.3} N·m; {counters}",
+        v["cycles"],
+        v["overruns"],
         wire_max.iter().fold(0.0f64, |a, b| a.max(*b))
     ))
 }
