@@ -90,15 +90,55 @@ const RANDOM_FLOOD_LOGGED_MIN: usize = 1000;
 /// SYNCs that must follow the zero torques of a fault in the log.
 const AFTER_FAULT_SYNCS_MIN: usize = 20;
 
-/// The faults injected, by test name, with what the loop must do.
-const FAULTS: [(&str, &str, Expect); 7] = [
-    ("fault-drop", "drop@300+10", Expect::Fault("stale")),
-    ("fault-delay", "delay=300@300+10", Expect::Fault("stale")),
-    ("fault-repeat", "repeat@300+10", Expect::Fault("stale")),
-    ("fault-silent", "silent@300", Expect::Fault("stale")),
-    ("fault-jump", "jump=2000@300", Expect::Fault("jump")),
-    ("fault-stuck", "stuck@300+50", Expect::Holds),
-    ("fault-flood", "flood=20@300+200", Expect::Holds),
+/// The fault window of the `taud` fault tests starts at this SYNC (10 s of guest time at the dilated period: the
+/// daemon armed and holding the drives at rest long before).
+const TAUD_FAULT_CYCLE: u64 = 50;
+/// Simulated seconds of a `taud` fault run: the stale fault by cycle 54 and the SYNCs after it (at least
+/// [`AFTER_FAULT_SYNCS_MIN`]) with margin; the flood's 100 cycles and 10 more.
+const TAUD_FAULT_RUN_S: f64 = 0.09;
+/// See [`TAUD_FAULT_RUN_S`].
+const TAUD_FLOOD_RUN_S: f64 = 0.16;
+
+/// One fault test: the drives' fault (`kind`, from the runner's fault cycle, for `cycles` SYNCs or to the end),
+/// what the loop must do, and who drives the bus: `taud` with time dilation, or `tau-hil-driver` (the stuck
+/// encoder, whose check needs a moving device: the driver drifts its hold, `taud` holds still).
+struct FaultTest {
+    name: &'static str,
+    kind: &'static str,
+    cycles: Option<u32>,
+    expect: Expect,
+    taud: bool,
+}
+
+impl FaultTest {
+    /// The first SYNC of the fault window.
+    fn start(&self) -> u64 {
+        if self.taud { TAUD_FAULT_CYCLE } else { FAULT_CYCLE }
+    }
+
+    /// `tau-simdev --fault`'s argument.
+    fn spec(&self) -> String {
+        match self.cycles {
+            Some(n) => format!("{}@{}+{n}", self.kind, self.start()),
+            None => format!("{}@{}", self.kind, self.start()),
+        }
+    }
+}
+
+const fn fault_test(name: &'static str, kind: &'static str, cycles: Option<u32>, expect: Expect) -> FaultTest {
+    FaultTest { name, kind, cycles, expect, taud: true }
+}
+
+/// The faults injected, by test name, with what the loop must do. The delay (600 ms) is three dilated periods:
+/// every delayed answer arrives after the read it was for.
+const FAULTS: [FaultTest; 7] = [
+    fault_test("fault-drop", "drop", Some(10), Expect::Fault("stale")),
+    fault_test("fault-delay", "delay=600", Some(10), Expect::Fault("stale")),
+    fault_test("fault-repeat", "repeat", Some(10), Expect::Fault("stale")),
+    fault_test("fault-silent", "silent", None, Expect::Fault("stale")),
+    fault_test("fault-jump", "jump=2000", None, Expect::Fault("jump")),
+    FaultTest { taud: false, ..fault_test("fault-stuck", "stuck", Some(50), Expect::Holds) },
+    fault_test("fault-flood", "flood=20", Some(100), Expect::Holds),
 ];
 
 #[derive(Clone, Copy, Debug)]
@@ -220,7 +260,15 @@ start_dump() {{
         i=$((i + 1)); if [ "$i" -ge 200 ]; then echo "candump never opened its socket"; return 1; fi; sleep 0.05
     done
 }}
-stop_dump() {{ sleep 0.3; kill $DUMP 2>/dev/null; wait $DUMP 2>/dev/null || true; }}
+# candump in the emulated guest can lag the bus by seconds after a fast loop: wait until its log stops growing
+# (0.3 s without a new byte, at most 30 s), then stop it (SIGTERM: it flushes).
+stop_dump() {{
+    n=-1; i=0
+    while [ "$(wc -c <"$T/candump.log")" != "$n" ] && [ "$i" -lt 100 ]; do
+        n=$(wc -c <"$T/candump.log"); i=$((i + 1)); sleep 0.3
+    done
+    kill $DUMP 2>/dev/null; wait $DUMP 2>/dev/null || true
+}}
 
 start_sim() {{
     d=$1; shift
@@ -282,7 +330,7 @@ rc=$?; stop_dump; stop_sim; end $rc
 "#
         );
     }
-    for (name, fault, _) in FAULTS {
+    for t in FAULTS.iter().filter(|t| !t.taud) {
         let _ = write!(
             s,
             r#"begin {name}
@@ -290,7 +338,23 @@ start_sim "$T" --can $CLASSIC --fault {fault} && start_dump "$T"
 drive_loop $CLASSIC {FAULT_RUN_CYCLES} "$T/report.txt" --stale-cycles-max {STALE_CYCLES_MAX} --drift-rad-per-s 0.1 >"$T/driver.log" 2>&1
 rc=$?; stop_dump; stop_sim; grep -E "^(mode|fault)" "$T/report.txt"; end $rc
 
-"#
+"#,
+            name = t.name,
+            fault = t.spec(),
+        );
+    }
+    for t in FAULTS.iter().filter(|t| t.taud) {
+        let run_s = if matches!(t.expect, Expect::Holds) { TAUD_FLOOD_RUN_S } else { TAUD_FAULT_RUN_S };
+        let _ = write!(
+            s,
+            r#"begin {name}
+start_sim "$T" --can $TAUD_WALL --fault {fault} && start_dump "$T"
+start_taud "$T" --run-seconds {run_s}
+wait $TD; rc=$?; stop_dump; stop_sim; grep "→ fault" "$T/taud.log"; end $rc
+
+"#,
+            name = t.name,
+            fault = t.spec(),
         );
     }
     // `taud` with time dilation against the drives at rest (no scenario: it holds them at the operating point).
@@ -697,14 +761,18 @@ struct TestResult {
 
 fn check_all(dir: &Path, classic: &CanSettings, fd: &CanSettings, taud_config: &Path) -> Vec<TestResult> {
     let mut out = Vec::new();
+    let taud_settings = match tau_config::can::load_can(taud_config) {
+        Ok(s) => s,
+        Err(e) => return vec![TestResult { name: "taud-config".into(), outcome: Err(e.to_string()) }],
+    };
     let mut add = |name: &str, r: Result<String, String>| out.push(TestResult { name: name.to_owned(), outcome: r });
     for name in ["conformance-classic", "conformance-fd"] {
         add(name, check_conformance(&dir.join(name)));
     }
     add("loop-classic", check_loop(&dir.join("loop-classic"), classic));
     add("loop-fd", check_loop(&dir.join("loop-fd"), fd));
-    for (name, fault, expect) in FAULTS {
-        add(name, check_fault(&dir.join(name), fault, expect, classic));
+    for t in &FAULTS {
+        add(t.name, check_fault(&dir.join(t.name), t, if t.taud { &taud_settings } else { classic }));
     }
     add("watchdog", check_watchdog(&dir.join("watchdog"), classic));
     add("random-flood", check_random_flood(&dir.join("random-flood"), taud_config));
@@ -781,19 +849,40 @@ fn check_loop(dir: &Path, settings: &CanSettings) -> Result<String, String> {
     ))
 }
 
-fn check_fault(dir: &Path, fault: &str, expect: Expect, settings: &CanSettings) -> Result<String, String> {
-    let report = read(&dir.join("report.txt"))?;
+/// What a fault run ended in: (mode, cause, first fault cycle), from `tau-hil-driver`'s report or `taud`'s
+/// summary (its first fault transition; "running" without one).
+fn fault_outcome(dir: &Path, taud: bool) -> Result<(String, String, u64), String> {
+    if !taud {
+        let report = read(&dir.join("report.txt"))?;
+        let value = |k: &str| report_value(&report, k).unwrap_or("?").to_owned();
+        let cycle = report_value(&report, "fault_cycle").and_then(|v| v.parse().ok()).unwrap_or(0);
+        return Ok((value("mode"), value("fault_cause"), cycle));
+    }
+    let rc = exit_code(dir)?;
+    if rc != 0 {
+        return Err(format!("taud exited with {rc}"));
+    }
+    let (_, transitions) = taud_summary(dir)?;
+    Ok(match transitions.iter().find(|(_, m)| m.starts_with("fault")) {
+        Some((c, m)) => {
+            let cause = m.strip_prefix("fault (").and_then(|x| x.strip_suffix(')')).unwrap_or(m);
+            ("fault".into(), cause.to_owned(), *c)
+        }
+        None => ("running".into(), "-".into(), 0),
+    })
+}
+
+fn check_fault(dir: &Path, test: &FaultTest, settings: &CanSettings) -> Result<String, String> {
+    let (mode, cause, fault_cycle) = fault_outcome(dir, test.taud)?;
+    let (mode, cause, expect, fault, start) = (mode.as_str(), cause.as_str(), test.expect, test.spec(), test.start());
     let log = Log::parse(&read(&dir.join("candump.log"))?);
     let plan = &settings.plan;
-    let mode = report_value(&report, "mode").unwrap_or("?");
-    let cause = report_value(&report, "fault_cause").unwrap_or("?");
-    let fault_cycle: u64 = report_value(&report, "fault_cycle").and_then(|v| v.parse().ok()).unwrap_or(0);
     match expect {
         Expect::Holds => {
             if mode != "running" {
                 return Err(format!("{fault}: the loop faulted ({cause}) at cycle {fault_cycle}"));
             }
-            if fault.starts_with("stuck") {
+            if test.kind == "stuck" {
                 let (inside, outside) = frozen_runs(&log, plan);
                 if !(45..=50).contains(&inside) || outside > 10 {
                     return Err(format!(
@@ -810,24 +899,26 @@ fn check_fault(dir: &Path, fault: &str, expect: Expect, settings: &CanSettings) 
             if junk < 1000 {
                 return Err(format!("{fault}: only {junk} flood frames in the log"));
             }
-            Ok(format!("{fault}: {junk} junk frames on the bus, loop holds"))
+            Ok(format!("{fault}: {junk} junk frames on the bus, loop holds{}", if test.taud { " (taud)" } else { "" }))
         }
         Expect::Fault(word) => {
             if mode != "fault" || !cause.contains(word) {
                 return Err(format!("{fault}: expected a fault ({word}), got mode {mode}, cause {cause}"));
             }
-            // The last answer before the fault window is read in cycle FAULT_CYCLE; the stale detector fires
+            // The last answer before the fault window is read in cycle `start`; the stale detector fires
             // `stale_cycles_max` + 1 cycles later; a jumped sample is read in the cycle after its SYNC.
             let latest = match word {
-                "stale" => FAULT_CYCLE + STALE_CYCLES_MAX + 1,
-                _ => FAULT_CYCLE + 1,
+                "stale" => start + STALE_CYCLES_MAX + 1,
+                _ => start + 1,
             };
-            if fault_cycle < FAULT_CYCLE || fault_cycle > latest {
-                return Err(format!("{fault}: fault at cycle {fault_cycle}, expected in {FAULT_CYCLE}..={latest}"));
+            if fault_cycle < start || fault_cycle > latest {
+                return Err(format!("{fault}: fault at cycle {fault_cycle}, expected in {start}..={latest}"));
             }
             let after = torques_after_fault(&log, plan)?;
             Ok(format!(
-                "{fault}: Fault ({cause}) at cycle {fault_cycle} (bound {latest}); then zero torques, {after} SYNCs without torque frames"
+                "{fault}: {} Fault ({cause}) at cycle {fault_cycle} (bound {latest}); then zero torques, {after} SYNCs \
+                 without torque frames",
+                if test.taud { "taud:" } else { "driver:" }
             ))
         }
     }
@@ -1160,12 +1251,18 @@ mod tests {
             taud: "/w/t/taud".into(),
         });
         assert!(script.contains("SIMDEV=/w/t/tau-simdev\n"));
-        for (name, fault, _) in FAULTS {
+        for t in &FAULTS {
+            let (name, fault) = (t.name, t.spec());
             assert!(
                 script.contains(&format!("begin {name}\n")) && script.contains(&format!("--fault {fault} ")),
                 "{name}"
             );
+            let block = script.split(&format!("begin {name}\n")).nth(1).and_then(|b| b.split("\nbegin ").next());
+            let runner = if t.taud { "start_taud " } else { "drive_loop " };
+            assert!(block.is_some_and(|b| b.contains(runner)), "{name} runs {runner}");
         }
+        assert_eq!(FAULTS[0].spec(), "drop@50+10");
+        assert_eq!(FAULTS[5].spec(), "stuck@300+50");
         for name in [
             "conformance-classic",
             "conformance-fd",
