@@ -4,10 +4,11 @@
 //!
 //! The daemon's side of the bus: `taud` itself, with `--time-dilation` ([`TAUD_WALL_DILATION`]: under TCG the
 //! drives' plant runs far slower than real time, see docs/can-protocol.md, "Running on an emulated host"), in
-//! `taud-wall`, `watchdog` and `random-flood`; `taud` at a 10 ms period in `taud-stale`; the script's `drive_loop`
-//! function, `tau-hil-driver run` (a hold loop over `tau-can` with the loop's own encoder fault detectors, waiting
-//! for each answer), in the loop and fault tests, which need a fault at an exact cycle; `tau-hil-driver
-//! conformance` in the conformance tests.
+//! `taud-wall`, `taud-wall-fd`, `watchdog`, `random-flood` and the fault tests but `fault-stuck`; `taud` at a
+//! 10 ms period in `taud-stale`; the script's `drive_loop` function, `tau-hil-driver run` (a hold loop over
+//! `tau-can` with the loop's own encoder fault detectors, waiting for each answer), in the loop tests and
+//! `fault-stuck` (whose check needs the driver's drifting hold); `tau-hil-driver conformance` in the conformance
+//! tests.
 //!
 //! | test | what is checked |
 //! |---|---|
@@ -18,6 +19,7 @@
 //! | `fault-stuck` | the stuck counts are on the bus (counter advancing, counts frozen); a still device cannot tell, so the loop holds |
 //! | `fault-flood` | 20 junk frames per cycle: the loop holds, junk counted |
 //! | `taud-wall` | `taud` against the drives with the wall-push-10n hand: Contact, the true penetration within [`WALL_PENETRATION_MAX_M`] / [`WALL_PENETRATION_MEAN_M`] (max / mean) of `tau cosim`'s over the contact phase, torques within the limits, SIGTERM → exit 0 and zero torques last on the bus |
+//! | `taud-wall-fd` | the same over the FD plan |
 //! | `watchdog` | `taud` SIGKILLed with torque on: the drives zero it within their watchdog (+ one tick) |
 //! | `random-flood` | `cangen` random ids, lengths and data while `taud` runs: it holds Free, torques within limits |
 //! | `taud-stale` | `taud` itself (the full cycle, 10 ms period) over vcan, the drives silent from the first SYNC: Fault (stale) within `stale_cycles_max` + 1 cycles, only zero torques on the bus, then none, SYNCs going on |
@@ -159,7 +161,8 @@ pub fn main(args: &[String]) -> Result<()> {
     let image = guest::prepare(&guest::default_cache_dir())?;
     let bins = build(&root)?;
     let taud_config = write_taud_config(&root)?;
-    let wall_config = write_taud_wall_config(&root)?;
+    let wall_config = write_taud_wall_config(&root, "config/can-classic.toml", TAUD_WALL_CONFIG)?;
+    let wall_fd_config = write_taud_wall_config(&root, "config/can-fd.toml", TAUD_WALL_FD_CONFIG)?;
     let results_dir = root.join("target/hil");
     if results_dir.exists() {
         std::fs::remove_dir_all(&results_dir).with_context(|| format!("clearing {}", results_dir.display()))?;
@@ -186,10 +189,12 @@ pub fn main(args: &[String]) -> Result<()> {
         name: "taud-stale".into(),
         outcome: check_taud_stale(&outcome.results_dir.join("taud-stale"), &taud_can),
     });
-    if only.as_ref().is_none_or(|o| o.iter().any(|n| n == "taud-wall")) {
+    if only.as_ref().is_none_or(|o| o.iter().any(|n| n.starts_with("taud-wall"))) {
         let cosim = run_cosim(&root, &outcome.results_dir.join("cosim"));
-        let wall = cosim.and_then(|c| check_taud_wall(&outcome.results_dir.join("taud-wall"), &wall_config, &c));
-        results.push(TestResult { name: "taud-wall".into(), outcome: wall });
+        for (name, config) in [("taud-wall", &wall_config), ("taud-wall-fd", &wall_fd_config)] {
+            let wall = cosim.clone().and_then(|c| check_taud_wall(&outcome.results_dir.join(name), config, &c));
+            results.push(TestResult { name: name.into(), outcome: wall });
+        }
     }
     if let Some(only) = &only {
         results.retain(|r| only.contains(&r.name));
@@ -241,6 +246,7 @@ DRIVER={driver}
 TAUD={taud}
 TAUD_CAN={taud_can}
 TAUD_WALL={taud_wall}
+TAUD_WALL_FD={taud_wall_fd}
 CLASSIC=config/can-classic.toml
 FD=config/can-fd.toml
 
@@ -282,10 +288,10 @@ start_sim() {{
 }}
 stop_sim() {{ kill $SIM 2>/dev/null; wait $SIM 2>/dev/null || true; }}
 
-# taud over vcan with the guest's time dilation, in the background (pid in $TD): start_taud DIR [ARGS...]
+# taud over vcan with the guest's time dilation, in the background (pid in $TD): start_taud DIR CONFIG [ARGS...]
 start_taud() {{
-    d=$1; shift
-    "$TAUD" --config $TAUD_WALL --no-ipc --time-dilation {dilation} --summary-json "$d/summary.json" "$@" >"$d/taud.log" 2>&1 &
+    d=$1; c=$2; shift 2
+    "$TAUD" --config "$c" --no-ipc --time-dilation {dilation} --summary-json "$d/summary.json" "$@" >"$d/taud.log" 2>&1 &
     TD=$!
 }}
 # wait_log FILE TEXT: until FILE has TEXT (at most 60 s).
@@ -306,6 +312,7 @@ end() {{ echo "$1" >"$T/exit"; echo "=== hil test done, exit $1"; }}
         taud = shell_quote(&bins.taud.to_string_lossy()),
         taud_can = TAUD_CONFIG,
         taud_wall = TAUD_WALL_CONFIG,
+        taud_wall_fd = TAUD_WALL_FD_CONFIG,
         dilation = TAUD_WALL_DILATION,
     );
     for (name, can) in [("conformance-classic", "$CLASSIC"), ("conformance-fd", "$FD")] {
@@ -349,7 +356,7 @@ rc=$?; stop_dump; stop_sim; grep -E "^(mode|fault)" "$T/report.txt"; end $rc
             s,
             r#"begin {name}
 start_sim "$T" --can $TAUD_WALL --fault {fault} && start_dump "$T"
-start_taud "$T" --run-seconds {run_s}
+start_taud "$T" $TAUD_WALL --run-seconds {run_s}
 wait $TD; rc=$?; stop_dump; stop_sim; grep "→ fault" "$T/taud.log"; end $rc
 
 "#,
@@ -362,7 +369,7 @@ wait $TD; rc=$?; stop_dump; stop_sim; grep "→ fault" "$T/taud.log"; end $rc
         s,
         r#"begin watchdog
 start_sim "$T" --can $TAUD_WALL && start_dump "$T"
-start_taud "$T"
+start_taud "$T" $TAUD_WALL
 wait_log "$T/taud.log" "ready → free" && sleep 3
 kill -9 $TD; wait $TD 2>/dev/null
 sleep 1.5
@@ -370,7 +377,7 @@ stop_dump; stop_sim; grep "event=watchdog" "$T/simdev.log"; end 0
 
 begin random-flood
 start_sim "$T" --can $TAUD_WALL && start_dump "$T"
-start_taud "$T"
+start_taud "$T" $TAUD_WALL
 wait_log "$T/taud.log" "ready → free"
 # Random ids, lengths and data: extended classic frames, and standard-id CAN FD frames (the classic plan's ids are
 # classic standard frames, so no random frame can forge one: see docs/can-protocol.md).
@@ -392,20 +399,27 @@ start_sim "$T" --can $TAUD_CAN --fault silent@1 && start_dump "$T"
 "$TAUD" --config $TAUD_CAN --run-seconds {TAUD_RUN_S} --summary-json "$T/summary.json" >"$T/taud.log" 2>&1
 rc=$?; stop_dump; stop_sim; tail -n 4 "$T/taud.log"; end $rc
 
-begin taud-wall
-start_sim "$T" --can $TAUD_WALL --scenario {WALL_SCENARIO} --trace "$T/trace.csv" && start_dump "$T"
-start_taud "$T"
+"#
+    );
+    for (name, config) in [("taud-wall", "$TAUD_WALL"), ("taud-wall-fd", "$TAUD_WALL_FD")] {
+        let _ = write!(
+            s,
+            r#"begin {name}
+start_sim "$T" --can {config} --scenario {WALL_SCENARIO} --trace "$T/trace.csv" && start_dump "$T"
+start_taud "$T" {config}
 i=0
 # The plant's periods in the trace (its header line aside), until the scenario ran or taud ended by itself.
 while [ "$(($(wc -l <"$T/trace.csv" 2>/dev/null || echo 1) - 1))" -lt {TAUD_WALL_PERIODS} ] && kill -0 $TD 2>/dev/null; do
-    i=$((i + 1)); if [ "$i" -ge {wall_polls} ]; then echo "taud-wall: timed out"; break; fi; sleep 0.5
+    i=$((i + 1)); if [ "$i" -ge {wall_polls} ]; then echo "{name}: timed out"; break; fi; sleep 0.5
 done
 kill -TERM $TD 2>/dev/null; wait $TD; rc=$?
 stop_dump; stop_sim; tail -n 4 "$T/taud.log"; grep "event=steps" "$T/simdev.log" | tail -n 1; end $rc
-exit 0
+
 "#,
-        wall_polls = TAUD_WALL_TIMEOUT_S * 2,
-    );
+            wall_polls = TAUD_WALL_TIMEOUT_S * 2,
+        );
+    }
+    s.push_str("exit 0\n");
     s
 }
 
@@ -437,6 +451,7 @@ fn write_taud_config(root: &Path) -> Result<PathBuf> {
     let period = format!("period_s = {TAUD_GUEST_PERIOD_S} ");
     let text = guest_can_config(
         root,
+        "config/can-classic.toml",
         &[
             ("period_s = 0.001 ", period.clone()),
             ("period_s = 0.001 ", period),
@@ -458,10 +473,11 @@ fn write_taud_config(root: &Path) -> Result<PathBuf> {
     Ok(path)
 }
 
-/// `config/can-classic.toml` with the edits every guest copy needs (`vcan0`, degraded real time allowed, armed by
-/// itself, the guest's drive watchdog) and then `edits`, each `(text, replacement)` replacing its first match.
-fn guest_can_config(root: &Path, edits: &[(&str, String)]) -> Result<String> {
-    let mut text = std::fs::read_to_string(root.join("config/can-classic.toml")).context("config/can-classic.toml")?;
+/// `source` (a CAN configuration, relative to the root) with the edits every guest copy needs (`vcan0`, degraded
+/// real time allowed, armed by itself, the guest's drive watchdog) and then `edits`, each `(text, replacement)`
+/// replacing its first match.
+fn guest_can_config(root: &Path, source: &str, edits: &[(&str, String)]) -> Result<String> {
+    let mut text = std::fs::read_to_string(root.join(source)).with_context(|| source.to_owned())?;
     let common = [
         ("interface = \"can0\"", "interface = \"vcan0\"".to_owned()),
         ("\nrequired = true ", "\nrequired = false ".to_owned()),
@@ -470,7 +486,7 @@ fn guest_can_config(root: &Path, edits: &[(&str, String)]) -> Result<String> {
     ];
     for (from, to) in common.iter().chain(edits) {
         if !text.contains(from) {
-            bail!("config/can-classic.toml: `{from}` not found for the guest's copy");
+            bail!("{source}: `{from}` not found for the guest's copy");
         }
         text = text.replacen(from, to, 1);
     }
@@ -482,20 +498,24 @@ fn write_file(path: &Path, text: &str) -> Result<()> {
     std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
 }
 
-/// `taud-wall`'s configuration, relative to the workspace root (written by [`write_taud_wall_config`]).
+/// `taud-wall`'s configuration (classic plan), relative to the workspace root (written by
+/// [`write_taud_wall_config`]); also that of the `taud` fault, watchdog and flood tests.
 const TAUD_WALL_CONFIG: &str = "target/hil-config/taud-wall.toml";
+/// `taud-wall-fd`'s configuration (the FD plan).
+const TAUD_WALL_FD_CONFIG: &str = "target/hil-config/taud-wall-fd.toml";
 
-/// `config/can-classic.toml` for `taud-wall`: the guest's edits, the shipped period (1 ms) and gains
-/// (`config/gains.json`), and the walls of [`WALL_SCENARIO`] as `[[wall]]` tables (the CAN device has no scenario:
-/// its hand is in the simulated drives).
-fn write_taud_wall_config(root: &Path) -> Result<PathBuf> {
+/// `source` (`config/can-classic.toml` or `config/can-fd.toml`) for `taud-wall` at `dest`: the guest's edits, the
+/// shipped period (1 ms) and gains (`config/gains.json`), and the walls of [`WALL_SCENARIO`] as `[[wall]]` tables
+/// (the CAN device has no scenario: its hand is in the simulated drives).
+fn write_taud_wall_config(root: &Path, source: &str, dest: &str) -> Result<PathBuf> {
     let gains = root.join("config/gains.json");
     let mut text = guest_can_config(
         root,
+        source,
         &[("gain_file = \"gains.json\"", format!("gain_file = {:?}", gains.display().to_string()))],
     )?;
     text.push_str(&scenario_walls(root)?);
-    let path = root.join(TAUD_WALL_CONFIG);
+    let path = root.join(dest);
     write_file(&path, &text)?;
     Ok(path)
 }
@@ -1272,6 +1292,7 @@ mod tests {
             "random-flood",
             "taud-stale",
             "taud-wall",
+            "taud-wall-fd",
         ] {
             assert!(script.contains(&format!("begin {name}\n")), "{name}");
         }
@@ -1288,11 +1309,13 @@ mod tests {
         let root = workspace_root();
         let walls = scenario_walls(&root).unwrap();
         assert!(walls.contains("[[wall]]\npoint_offset_m = [-0.01, 0.0, 0.0]\nnormal = [1.0, 0.0, 0.0]\n"), "{walls}");
-        let text = guest_can_config(&root, &[]).unwrap();
+        let text = guest_can_config(&root, "config/can-fd.toml", &[]).unwrap();
         assert!(text.contains("interface = \"vcan0\"") && text.contains("\nauto_arm = true "));
         assert!(text.contains(&format!("drive_watchdog_s = {GUEST_WATCHDOG_S} ")));
-        let e = guest_can_config(&root, &[("no such line", String::new())]).unwrap_err().to_string();
-        assert!(e.contains("`no such line` not found"), "{e}");
+        let e = guest_can_config(&root, "config/can-classic.toml", &[("no such line", String::new())])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("config/can-classic.toml: `no such line` not found"), "{e}");
         // The drives' watchdog must outlast the dilated period, or they would zero the torque between frames.
         assert!(GUEST_WATCHDOG_S > 2.0 * f64::from(TAUD_WALL_DILATION) * 1e-3);
     }
