@@ -8,7 +8,8 @@
 //! - [`lockstep`]: serving the bus one plant period per SYNC, answer first (an emulated machine).
 //! - [`hold`]: the HIL driver's control law, gravity compensation plus a soft joint-space PD.
 //!
-//! Not here: sockets (`tau-can`), the daemon's loop (`taud`; the driver stands in for it until it runs on CAN).
+//! Not here: sockets (`tau-can`), the daemon's loop (`taud`, which the HIL tests run against these drives with
+//! `--time-dilation`; the driver remains for the conformance suite and the tests that need a drifting hold).
 
 mod drive;
 pub mod fault;

@@ -45,8 +45,9 @@ struct Args {
     /// A fault to inject, `KIND[=VALUE]@FROM[+CYCLES]` (repeatable; see `tau_simdev::fault`).
     #[arg(long = "fault")]
     faults: Vec<Fault>,
-    /// Advance the plant one period per SYNC answered instead of in real time (for an emulated machine, whose
-    /// clock does not keep up with the plant); the watchdog still runs on the wall clock.
+    /// Advance the plant exactly one period per SYNC instead of in real time (for an emulated machine, whose
+    /// clock does not keep up with the plant): the SYNC's answer goes on the bus first, then the period is
+    /// integrated (`tau_simdev::lockstep`); the watchdog still runs on the wall clock.
     #[arg(long)]
     lockstep: bool,
     /// The drive-side watchdog (s), overriding the file's `drive_watchdog_s` (an emulated machine's loop may
