@@ -46,8 +46,10 @@ pub struct RunOptions {
 /// - soft start: it ramps on the wall clock, so its wall length is N × `soft_start_s` (the same number of
 ///   cycles);
 /// - `--run-seconds`: simulated seconds (`run_seconds / period_s` cycles, N × `run_seconds` of wall time);
-/// - the supervisor's per-second line, systemd's watchdog and the shutdown bound: wall clock (the line's rate is
-///   the wall-clock cycle rate, 1/(N × period_s)).
+/// - the supervisor's per-second line and systemd's watchdog: wall clock (the line's rate is the wall-clock cycle
+///   rate, 1/(N × period_s));
+/// - the forced exit's wait for zero torque (second signal): at least two wall-clock periods
+///   (`shutdown::force_wait`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct TimeDilation(u32);
 

@@ -7,6 +7,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
+use std::time::Duration;
 
 use clap::Parser;
 use taud::config::DaemonConfig;
@@ -115,7 +116,8 @@ fn main() -> ExitCode {
         return code(exit::OK);
     }
     let link = Arc::new(tau_loop::Link::new());
-    if let Err(e) = shutdown::install(Arc::clone(&link)) {
+    let wall_period_ns = taud::daemon::TimeDilation::new(args.time_dilation).wall_period_ns(cfg.period_ns);
+    if let Err(e) = shutdown::install(Arc::clone(&link), shutdown::force_wait(Duration::from_nanos(wall_period_ns))) {
         eprintln!("taud: cannot install the signal handler: {e}");
         return code(exit::FAILURE);
     }

@@ -19,8 +19,15 @@ use tau_loop::Link;
 /// Exit code after a forced (second-signal) exit.
 pub const EXIT_FORCED: i32 = 1;
 
-/// How long a forced exit waits for the loop to confirm zero torque.
+/// How long a forced exit waits for the loop to confirm zero torque (at least; see [`force_wait`]).
 pub const FORCE_WAIT: Duration = Duration::from_millis(200);
+
+/// The forced exit's wait for a loop whose wall-clock period is `wall_period`: the loop zeroes at its next
+/// wake-up, so at least two periods (matters only under `--time-dilation`, whose period may be longer than
+/// [`FORCE_WAIT`]).
+pub fn force_wait(wall_period: Duration) -> Duration {
+    FORCE_WAIT.max(wall_period * 2)
+}
 
 /// What a signal means, given how many came before it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -68,18 +75,19 @@ impl Signals {
     }
 }
 
-/// Installs the handler (call early from `main`, before any other thread is spawned).
-pub fn install(link: Arc<Link>) -> Result<(), ctrlc::Error> {
+/// Installs the handler (call early from `main`, before any other thread is spawned); a forced exit waits up to
+/// `force_wait` for the loop's zero torque.
+pub fn install(link: Arc<Link>, force_wait: Duration) -> Result<(), ctrlc::Error> {
     let signals = Signals::new(link);
     ctrlc::set_handler(move || match signals.on_signal() {
         SignalAction::Shutdown => tracing::info!("stop requested: finishing the cycle, zero torque, disabling"),
         SignalAction::Force => {
-            let zeroed = signals.wait_zeroed(FORCE_WAIT);
+            let zeroed = signals.wait_zeroed(force_wait);
             if zeroed {
                 tracing::warn!("second signal: forced exit after zero torque");
             } else {
                 tracing::error!(
-                    "second signal: the loop did not confirm zero torque in {FORCE_WAIT:?}; exiting anyway"
+                    "second signal: the loop did not confirm zero torque in {force_wait:?}; exiting anyway"
                 );
             }
             std::process::exit(EXIT_FORCED);
@@ -104,5 +112,7 @@ mod tests {
         assert!(!s.wait_zeroed(Duration::from_millis(5)));
         link.mark_zeroed();
         assert!(s.wait_zeroed(Duration::from_millis(5)));
+        assert_eq!(force_wait(Duration::from_millis(1)), FORCE_WAIT, "at 1 kHz the fixed bound");
+        assert_eq!(force_wait(Duration::from_millis(200)), Duration::from_millis(400), "two dilated periods");
     }
 }
