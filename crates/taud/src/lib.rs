@@ -1,7 +1,7 @@
 //! `taud`, the TAU's real-time daemon, as a library for its binary and its tests: the real-time thread
 //! ([`rt`]), the clock ([`clock`]), signals ([`shutdown`]), logging ([`logging`]), systemd notification
 //! ([`notify`]) and supervision ([`supervisor`]), the daemon's own settings ([`settings`], [`config`]), the run
-//! ([`daemon`]) over the configured device ([`sim`] or [`can`]), the benchmark ([`mod@bench`]) and a stand-in
+//! ([`daemon`]) over the configured device ([`sim`] or [`can`]), time dilation for an emulated host ([`dilation`]), the benchmark ([`mod@bench`]) and a stand-in
 //! cycle function ([`demo`]).
 //!
 //! Threads: `taud-rt` (SCHED_FIFO, the loop, never logs, never allocates after set-up), `taud-supervisor`
@@ -15,6 +15,7 @@ pub mod can;
 pub mod clock;
 pub mod config;
 pub mod daemon;
+pub mod dilation;
 pub mod haptic;
 pub mod ipc;
 pub mod logging;

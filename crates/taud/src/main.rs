@@ -27,6 +27,12 @@ struct Args {
     /// Stop by itself after this many seconds (default: run until SIGINT/SIGTERM).
     #[arg(long, value_name = "S")]
     run_seconds: Option<f64>,
+    /// For an emulated host only (a VM without KVM, whose simulated device runs slower than real time): run the
+    /// loop every N × `[control] period_s` of wall clock while the control and the safety chain keep counting
+    /// control periods; `--run-seconds` and `soft_start_s` then count simulated time. Not a configuration key,
+    /// so that no production file can turn it on. See docs/can-protocol.md, "Running on an emulated host".
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    time_dilation: u32,
     /// Pin the loop thread to this CPU, overriding `rt.cpu`.
     #[arg(long, value_name = "N")]
     cpu: Option<usize>,
@@ -51,12 +57,6 @@ struct Args {
     /// No IPC services, overriding `ipc.enabled`.
     #[arg(long)]
     no_ipc: bool,
-    /// For an emulated host only (a VM without KVM, whose simulated device runs slower than real time): run the
-    /// loop every N × `[control] period_s` of wall clock while the control and the safety chain keep counting
-    /// control periods; `--run-seconds` and `soft_start_s` then count simulated time. Not a configuration key,
-    /// so that no production file can turn it on. See docs/can-protocol.md, "Running on an emulated host".
-    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
-    time_dilation: u32,
 }
 
 fn code(c: i32) -> ExitCode {
@@ -116,7 +116,7 @@ fn main() -> ExitCode {
         return code(exit::OK);
     }
     let link = Arc::new(tau_loop::Link::new());
-    let wall_period_ns = taud::daemon::TimeDilation::new(args.time_dilation).wall_period_ns(cfg.period_ns);
+    let wall_period_ns = taud::dilation::TimeDilation::new(args.time_dilation).wall_period_ns(cfg.period_ns);
     if let Err(e) = shutdown::install(Arc::clone(&link), shutdown::force_wait(Duration::from_nanos(wall_period_ns))) {
         eprintln!("taud: cannot install the signal handler: {e}");
         return code(exit::FAILURE);
@@ -132,9 +132,9 @@ fn main() -> ExitCode {
     }
     let opts = RunOptions {
         run_seconds: args.run_seconds,
+        time_dilation: args.time_dilation,
         auto_arm: args.auto_arm.then_some(true),
         supervisor: None,
-        time_dilation: args.time_dilation,
     };
     match taud::daemon::run(&cfg, &opts, link) {
         Ok(o) => {
