@@ -6,7 +6,8 @@
 //! same cycle code and compares the torques bit for bit ([`first_difference`]).
 //!
 //! Layout (all little-endian): header 64 bytes — magic `TAUREC\0\0`, format version u32, frame size u32,
-//! period_ns u64, config_hash u64, flags u8 (bit 0: the loop armed by itself), 31 reserved zero bytes. Frame
+//! period_ns u64, config_hash u64, flags u8 (bit 0: the loop armed by itself), 3 zero bytes, time dilation u32
+//! (`taud --time-dilation`; 1: none), 24 reserved zero bytes. Frame
 //! [`FRAME_BYTES`] bytes — see [`Frame::encode`].
 //!
 //! The device's side of a cycle is captured by [`RecordingDevice`] (a wrapper the daemon always runs its device
@@ -43,6 +44,8 @@ pub struct Header {
     pub config_hash: u64,
     /// The loop armed by itself (`safety.auto_arm` or `taud --auto-arm`).
     pub auto_arm: bool,
+    /// `taud --time-dilation` (1: none; the soft start's wall-clock length depends on it).
+    pub time_dilation: u32,
 }
 
 /// How the cycle's `Device::read` went.
@@ -398,6 +401,8 @@ impl<W: Write> RecordWriter<W> {
         p.u64(header.period_ns);
         p.u64(header.config_hash);
         p.u8(u8::from(header.auto_arm));
+        p.bytes(&[0; 3]);
+        p.u32(header.time_dilation);
         out.write_all(&buf)?;
         Ok(RecordWriter { out, frames: 0 })
     }
@@ -455,8 +460,9 @@ impl<R: Read> RecordReader<R> {
         if frame as usize != FRAME_BYTES {
             return Err(RecordError::FrameSize { found: frame });
         }
-        let header = Header { period_ns: g.u64(), config_hash: g.u64(), auto_arm: false };
-        let header = Header { auto_arm: g.u8() & 1 != 0, ..header };
+        let (period_ns, config_hash, flags) = (g.u64(), g.u64(), g.u8());
+        let _ = g.take::<3>();
+        let header = Header { period_ns, config_hash, auto_arm: flags & 1 != 0, time_dilation: g.u32() };
         Ok(RecordReader { input, header, index: 0 })
     }
 

@@ -9,7 +9,8 @@ use tau_record::{
     RecordingDevice, ReplayDevice, commands_bits, commands_of, first_difference,
 };
 
-const HEADER: Header = Header { period_ns: 1_000_000, config_hash: 0x1234_5678_9abc_def0, auto_arm: true };
+const HEADER: Header =
+    Header { period_ns: 1_000_000, config_hash: 0x1234_5678_9abc_def0, auto_arm: true, time_dilation: 7 };
 
 fn odd_frame(i: u64) -> Frame {
     let mut f = Frame {

@@ -23,7 +23,8 @@ fn config(dir: &Path) -> PathBuf {
         &format!("gain_file = {:?}", config.join("gains.json")),
         1,
     ) + &format!(
-        "[rt]\nrequired = false\n[safety]\nauto_arm = true\nsoft_start_s = 0.1\n[device]\nkind = \"sim\"\n\
+        "[rt]\nrequired = false\n[safety]\nauto_arm = true\nsoft_start_s = 0.1\noverruns_max = 64\noverrun_window_cycles = 64\n\
+             [device]\nkind = \"sim\"\n\
              [device.sim]\nscenario = {:?}\n[ipc]\nenabled = false\n",
         config.join("scenarios/wall-push-10n.toml")
     );
@@ -112,5 +113,20 @@ fn a_recorded_run_replays_bit_identical_and_every_damage_is_named() {
     assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
     assert_eq!(json["cycles"].as_u64(), Some(run.cycles - 1));
     assert!(json["truncated"].as_str().unwrap().contains("is cut off"), "{json}");
+
+    // Under time dilation (an emulated host): the soft start is N times longer on the wall clock, and the
+    // replay, told N by the header, ramps alike.
+    let slow = dir.join("slow.taurec");
+    let opts = taud::daemon::RunOptions {
+        run_seconds: Some(0.3),
+        time_dilation: 3,
+        record: Some(slow.clone()),
+        ..Default::default()
+    };
+    let run = taud::daemon::run(&cfg, &opts, std::sync::Arc::new(tau_loop::Link::new())).expect("the daemon runs");
+    let (out, json) = tau(&[&slow, Path::new("--config"), &cfg_path]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert_eq!((json["bit_identical"].as_bool(), json["cycles"].as_u64()), (Some(true), Some(run.cycles)));
+    assert!(json["torque_cycles"].as_u64().unwrap() > 200, "{json}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -17,6 +17,7 @@ use tau_record::{Header, RecordingDevice};
 use crate::can::{self, CanRig};
 use crate::clock::MonotonicClock;
 use crate::config::DaemonConfig;
+use crate::dilation::TimeDilation;
 use crate::haptic::HapticCycle;
 use crate::ipc::{self, IpcReport};
 use crate::record::{self, LoopHooks, RecordReport, RecordSetupError, Recorder};
@@ -29,6 +30,8 @@ use crate::supervisor::{self, SupervisorConfig, SupervisorReport, us};
 pub struct RunOptions {
     /// Stop by itself after this long (s); `None`: until a signal.
     pub run_seconds: Option<f64>,
+    /// Time dilation for an emulated host (`taud --time-dilation N`; 0 or 1: none): see [`TimeDilation`].
+    pub time_dilation: u32,
     /// Override `safety.auto_arm`.
     pub auto_arm: Option<bool>,
     /// Supervisor settings (`None`: defaults).
@@ -147,7 +150,8 @@ fn run_device<D: Device + Send + 'static>(
     after: impl FnOnce(&D) -> Option<f64>,
 ) -> Result<RunOutcome, RunError> {
     let s = &cfg.tau.daemon;
-    let mut loop_settings = cfg.loop_settings();
+    let dilation = TimeDilation::new(opts.time_dilation);
+    let mut loop_settings = dilation.loop_settings(cfg.loop_settings());
     if let Some(a) = opts.auto_arm {
         loop_settings.auto_arm = a;
     }
@@ -160,13 +164,26 @@ fn run_device<D: Device + Send + 'static>(
                 period_ns: cfg.period_ns,
                 config_hash: record::config_hash(cfg)?,
                 auto_arm: loop_settings.auto_arm,
+                time_dilation: dilation.factor(),
             },
         )),
         None => None,
     };
     let period_ns = cfg.period_ns;
     let period_s = period_ns as f64 * 1e-9;
+    // Simulated seconds under time dilation: cycles of the control period.
     let max_cycles = opts.run_seconds.map(|t| (t / period_s).round() as u64);
+    let wall_period_ns = dilation.wall_period_ns(period_ns);
+    if dilation.factor() > 1 {
+        tracing::warn!(
+            "time dilation {}: the loop runs every {:.3} ms of wall clock for a {:.3} ms control period \
+             (an emulated host only: a real device would see a {} times slower loop)",
+            dilation.factor(),
+            wall_period_ns as f64 * 1e-6,
+            period_s * 1e3,
+            dilation.factor()
+        );
+    }
     let (mut tx, rx) = tau_loop::ring::ring(s.rt.ring_capacity);
     // The publisher (and its shared memory) before the loop's mlockall(MCL_CURRENT | MCL_FUTURE): locked too.
     let (ipc, records, cmd_rx) = if s.ipc.enabled {
@@ -207,7 +224,7 @@ fn run_device<D: Device + Send + 'static>(
     let started = rt::start(&s.rt, move || {
         let clock = MonotonicClock;
         let mut core = LoopCore::new(loop_settings);
-        let mut driver = Driver::new(period_ns, clock.now_ns());
+        let mut driver = Driver::new(wall_period_ns, clock.now_ns());
         let mut guarded = DisableOnPanic::new(&mut dev);
         // The cycle boundary: queued IPC commands in (at most COMMANDS_PER_CYCLE_MAX), the recorded frame out; no
         // allocation, no lock.

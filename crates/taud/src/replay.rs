@@ -16,6 +16,7 @@ use tau_loop::{CycleInput, LoopCore, ManualClock, Mode};
 use tau_record::{Frame, RecordError, RecordReader, ReplayDevice, commands_of, first_difference};
 
 use crate::config::DaemonConfig;
+use crate::dilation::TimeDilation;
 use crate::haptic::HapticCycle;
 use crate::record;
 use crate::sim::{self, SimError};
@@ -176,7 +177,7 @@ pub fn replay(cfg: &DaemonConfig, path: &Path) -> Result<ReplayReport, ReplayErr
             now,
         });
     }
-    let mut settings = cfg.loop_settings();
+    let mut settings = TimeDilation::new(header.time_dilation).loop_settings(cfg.loop_settings());
     settings.auto_arm = header.auto_arm;
     let mut core = LoopCore::new(settings);
     let mut law = cycle_of(cfg)?;

@@ -2,11 +2,13 @@
 //! emulated in software, so boots are few); each test leaves its logs in its own folder of the results share
 //! (`target/hil/<test>/`: `candump.log`, `simdev.log`, `report.txt`), and the host checks them here.
 //!
-//! The daemon's side of the bus is the script's `drive_loop` function, `tau-hil-driver run` (a hold loop over
-//! `tau-can` with the loop's own encoder fault detectors, waiting for each answer), for the tests that need a
-//! fault within a stated number of cycles: under TCG the plant runs at about 1/25 of real time, and `taud`'s
-//! fixed period cannot wait for it (see [`TAUD_GUEST_PERIOD_S`]). `taud-stale` runs `taud` itself over vcan
-//! (`--config target/hil-config/taud-classic.toml`, written from `config/can-classic.toml` for the guest).
+//! The daemon's side of the bus: `taud` itself, with `--time-dilation` ([`TAUD_WALL_DILATION`]: under TCG the
+//! drives' plant runs far slower than real time, see docs/can-protocol.md, "Running on an emulated host"), in
+//! `taud-wall`, `taud-wall-fd`, `watchdog`, `random-flood` and the fault tests but `fault-stuck`; `taud` at a
+//! 10 ms period in `taud-stale`; the script's `drive_loop` function, `tau-hil-driver run` (a hold loop over
+//! `tau-can` with the loop's own encoder fault detectors, waiting for each answer), in the loop tests and
+//! `fault-stuck` (whose check needs the driver's drifting hold); `tau-hil-driver conformance` in the conformance
+//! tests.
 //!
 //! | test | what is checked |
 //! |---|---|
@@ -16,8 +18,10 @@
 //! | `fault-jump` | Fault (encoder jump) in the cycle that reads the jumped sample; zero torques after it |
 //! | `fault-stuck` | the stuck counts are on the bus (counter advancing, counts frozen); a still device cannot tell, so the loop holds |
 //! | `fault-flood` | 20 junk frames per cycle: the loop holds, junk counted |
-//! | `watchdog` | the driver SIGKILLed with torque on: the drives zero it within their watchdog (+ one tick) |
-//! | `random-flood` | `cangen` random ids, lengths and data while running: the loop holds, torques within limits |
+//! | `taud-wall` | `taud` against the drives with the wall-push-10n hand: Contact, the true penetration within [`WALL_PENETRATION_MAX_M`] / [`WALL_PENETRATION_MEAN_M`] (max / mean) of `tau cosim`'s over the contact phase, torques within the limits, SIGTERM → exit 0 and zero torques last on the bus |
+//! | `taud-wall-fd` | the same over the FD plan |
+//! | `watchdog` | `taud` SIGKILLed with torque on: the drives zero it within their watchdog (+ one tick) |
+//! | `random-flood` | `cangen` random ids, lengths and data while `taud` runs: it holds Free, torques within limits |
 //! | `taud-stale` | `taud` itself (the full cycle, 10 ms period) over vcan, the drives silent from the first SYNC: Fault (stale) within `stale_cycles_max` + 1 cycles, only zero torques on the bus, then none, SYNCs going on |
 //!
 //! Not here: the guest itself (`guest`), timing (the guest is not real time: judge that on the host).
@@ -47,29 +51,96 @@ const GUEST_WATCHDOG_S: f64 = 0.5;
 /// takes up to about 20 ms of the emulated CPU (s). On time-true hardware the bound is one tick (`SimDrive` tests).
 const WATCHDOG_SLACK_S: f64 = 0.025;
 
-/// The loop period of `taud` in the guest (s): 10 ms, the longest the daemon's loop supports (the guest runs it
-/// at about 100 cycles/s with a few overruns). A closed loop with the drives is out of reach under TCG whatever
-/// the period: the plant runs in the same emulated CPU at roughly 1/25 of real time (25 lockstep cycles/s at
-/// 1 ms, about 2.5 at 10 ms since the plant's step is 0.1 ms at most), and `taud`'s period is fixed, so the
-/// drives answer too late and the daemon faults stale (observed: `cycle 4: init → fault (encoder data stale)`).
-/// The daemon's own test here is therefore one whose outcome TCG cannot change: the drives silent from the
-/// first SYNC.
+/// The loop period of `taud` in `taud-stale` (s): 10 ms, the longest the daemon's loop supports, without time
+/// dilation: the drives are silent from the first SYNC, so the outcome does not depend on the guest's speed.
 const TAUD_GUEST_PERIOD_S: f64 = 0.01;
 /// How long `taud` runs in its test (s of wall time).
 const TAUD_RUN_S: f64 = 3.0;
 
+/// `taud --time-dilation` in `taud-wall`: the loop's wall-clock period is this many control periods (1 ms). The
+/// drives in lockstep take one plant period per SYNC, measured in the guest at PLANT_STEP_MS (see
+/// docs/can-protocol.md); the dilated period must hold one plant period plus the daemon's cycle with ≥ 2× margin.
+const TAUD_WALL_DILATION: u32 = 200;
+/// The scenario `taud-wall` runs (its hand drives the simulated device, its walls the daemon's config).
+const WALL_SCENARIO: &str = "config/scenarios/wall-push-10n.toml";
+/// Plant periods (1 ms each) `taud-wall` runs before SIGTERM: 1 s of the scenario (the 10 N push at 0.6 s and
+/// 0.4 s of holding it; the co-simulation's steady window is 0.8..1.0 s), N × 1 s = 200 s of guest wall time.
+const TAUD_WALL_PERIODS: u32 = 1000;
+/// The longest `taud-wall` may wait for them (s of guest wall time): twice the nominal.
+const TAUD_WALL_TIMEOUT_S: u32 = 400;
+/// From this plant time on (s) the trace is compared with the co-simulation: after the approach (the hand's
+/// target reaches the wall at 0.3 s), with the contact settled and the 10 N push at 0.6 s inside.
+const WALL_COMPARE_FROM_S: f64 = 0.4;
+/// Penetration `taud` over vcan vs the co-simulation (m): max and mean |difference| over the contact phase, the
+/// bounds of the in-process daemon-vs-co-simulation test (crates/taud/tests/daemon/main_job.rs). The bus path in
+/// lockstep has the same one period of transport delay the co-simulation models (the answer to SYNC k is read
+/// in cycle k + 1, whose torque acts over the next plant period); what it adds is the CAN plan's torque
+/// quantization and the daemon's start on the bus (a few cycles in Init and Ready before the first torque).
+const WALL_PENETRATION_MAX_M: f64 = 50e-6;
+/// See [`WALL_PENETRATION_MAX_M`].
+const WALL_PENETRATION_MEAN_M: f64 = 10e-6;
+
+/// Random frames per `cangen` in `random-flood`, and the gap between them (ms): 50 frames/s each, 20 per dilated
+/// cycle of the two together, well inside the device's per-cycle read bound (`frames_per_read_max`, 64), as
+/// the real-time rate (one per 2 ms each) is at 1 kHz.
+const RANDOM_FLOOD_FRAMES: u32 = 1000;
+/// See [`RANDOM_FLOOD_FRAMES`].
+const RANDOM_FLOOD_GAP_MS: u32 = 20;
+/// Random frames the log must show of the 2 × [`RANDOM_FLOOD_FRAMES`] sent (candump in the guest may lose some).
+const RANDOM_FLOOD_LOGGED_MIN: usize = 1000;
+
 /// SYNCs that must follow the zero torques of a fault in the log.
 const AFTER_FAULT_SYNCS_MIN: usize = 20;
 
-/// The faults injected, by test name, with what the loop must do.
-const FAULTS: [(&str, &str, Expect); 7] = [
-    ("fault-drop", "drop@300+10", Expect::Fault("stale")),
-    ("fault-delay", "delay=300@300+10", Expect::Fault("stale")),
-    ("fault-repeat", "repeat@300+10", Expect::Fault("stale")),
-    ("fault-silent", "silent@300", Expect::Fault("stale")),
-    ("fault-jump", "jump=2000@300", Expect::Fault("jump")),
-    ("fault-stuck", "stuck@300+50", Expect::Holds),
-    ("fault-flood", "flood=20@300+200", Expect::Holds),
+/// The fault window of the `taud` fault tests starts at this SYNC (10 s of guest time at the dilated period: the
+/// daemon armed and holding the drives at rest long before).
+const TAUD_FAULT_CYCLE: u64 = 50;
+/// Simulated seconds of a `taud` fault run: the stale fault by cycle 54 and the SYNCs after it (at least
+/// [`AFTER_FAULT_SYNCS_MIN`]) with margin; the flood's 100 cycles and 10 more.
+const TAUD_FAULT_RUN_S: f64 = 0.09;
+/// See [`TAUD_FAULT_RUN_S`].
+const TAUD_FLOOD_RUN_S: f64 = 0.16;
+
+/// One fault test: the drives' fault (`kind`, from the runner's fault cycle, for `cycles` SYNCs or to the end),
+/// what the loop must do, and who drives the bus: `taud` with time dilation, or `tau-hil-driver` (the stuck
+/// encoder, whose check needs a moving device: the driver drifts its hold, `taud` holds still).
+struct FaultTest {
+    name: &'static str,
+    kind: &'static str,
+    cycles: Option<u32>,
+    expect: Expect,
+    taud: bool,
+}
+
+impl FaultTest {
+    /// The first SYNC of the fault window.
+    fn start(&self) -> u64 {
+        if self.taud { TAUD_FAULT_CYCLE } else { FAULT_CYCLE }
+    }
+
+    /// `tau-simdev --fault`'s argument.
+    fn spec(&self) -> String {
+        match self.cycles {
+            Some(n) => format!("{}@{}+{n}", self.kind, self.start()),
+            None => format!("{}@{}", self.kind, self.start()),
+        }
+    }
+}
+
+const fn fault_test(name: &'static str, kind: &'static str, cycles: Option<u32>, expect: Expect) -> FaultTest {
+    FaultTest { name, kind, cycles, expect, taud: true }
+}
+
+/// The faults injected, by test name, with what the loop must do. The delay (600 ms) is three dilated periods:
+/// every delayed answer arrives after the read it was for.
+const FAULTS: [FaultTest; 7] = [
+    fault_test("fault-drop", "drop", Some(10), Expect::Fault("stale")),
+    fault_test("fault-delay", "delay=600", Some(10), Expect::Fault("stale")),
+    fault_test("fault-repeat", "repeat", Some(10), Expect::Fault("stale")),
+    fault_test("fault-silent", "silent", None, Expect::Fault("stale")),
+    fault_test("fault-jump", "jump=2000", None, Expect::Fault("jump")),
+    FaultTest { taud: false, ..fault_test("fault-stuck", "stuck", Some(50), Expect::Holds) },
+    fault_test("fault-flood", "flood=20", Some(100), Expect::Holds),
 ];
 
 #[derive(Clone, Copy, Debug)]
@@ -90,6 +161,8 @@ pub fn main(args: &[String]) -> Result<()> {
     let image = guest::prepare(&guest::default_cache_dir())?;
     let bins = build(&root)?;
     let taud_config = write_taud_config(&root)?;
+    let wall_config = write_taud_wall_config(&root, "config/can-classic.toml", TAUD_WALL_CONFIG)?;
+    let wall_fd_config = write_taud_wall_config(&root, "config/can-fd.toml", TAUD_WALL_FD_CONFIG)?;
     let results_dir = root.join("target/hil");
     if results_dir.exists() {
         std::fs::remove_dir_all(&results_dir).with_context(|| format!("clearing {}", results_dir.display()))?;
@@ -111,11 +184,18 @@ pub fn main(args: &[String]) -> Result<()> {
     let classic = tau_config::can::load_can(&root.join("config/can-classic.toml"))?;
     let fd = tau_config::can::load_can(&root.join("config/can-fd.toml"))?;
     let taud_can = tau_config::can::load_can(&taud_config)?;
-    let mut results = check_all(&outcome.results_dir, &classic, &fd);
+    let mut results = check_all(&outcome.results_dir, &classic, &fd, &wall_config);
     results.push(TestResult {
         name: "taud-stale".into(),
         outcome: check_taud_stale(&outcome.results_dir.join("taud-stale"), &taud_can),
     });
+    if only.as_ref().is_none_or(|o| o.iter().any(|n| n.starts_with("taud-wall"))) {
+        let cosim = run_cosim(&root, &outcome.results_dir.join("cosim"));
+        for (name, config) in [("taud-wall", &wall_config), ("taud-wall-fd", &wall_fd_config)] {
+            let wall = cosim.clone().and_then(|c| check_taud_wall(&outcome.results_dir.join(name), config, &c));
+            results.push(TestResult { name: name.into(), outcome: wall });
+        }
+    }
     if let Some(only) = &only {
         results.retain(|r| only.contains(&r.name));
     }
@@ -165,21 +245,17 @@ SIMDEV={simdev}
 DRIVER={driver}
 TAUD={taud}
 TAUD_CAN={taud_can}
+TAUD_WALL={taud_wall}
+TAUD_WALL_FD={taud_wall_fd}
 CLASSIC=config/can-classic.toml
 FD=config/can-fd.toml
 
-# The daemon's side of the bus: drive_loop CAN_CONFIG CYCLES REPORT [ARGS...] runs it in the foreground,
-# start_loop the same in the background with its pid in $DRV (a backgrounded function would give the subshell's).
-# When taud drives a CAN device, both become: taud --config "$1" --cycles "$2" --report "$3".
+# tau-hil-driver, the hold loop that waits for each answer (the fault tests): drive_loop CAN_CONFIG CYCLES REPORT
+# [ARGS...] runs it in the foreground.
 LOOP_ARGS="--interface vcan0 run --answer-timeout-ms 250"
 drive_loop() {{
     can=$1; cycles=$2; report=$3; shift 3
     "$DRIVER" --can "$can" $LOOP_ARGS --cycles "$cycles" --report "$report" "$@"
-}}
-start_loop() {{
-    can=$1; cycles=$2; report=$3; shift 3
-    "$DRIVER" --can "$can" $LOOP_ARGS --cycles "$cycles" --report "$report" "$@" >"$T/driver.log" 2>&1 &
-    DRV=$!
 }}
 
 start_dump() {{
@@ -190,7 +266,15 @@ start_dump() {{
         i=$((i + 1)); if [ "$i" -ge 200 ]; then echo "candump never opened its socket"; return 1; fi; sleep 0.05
     done
 }}
-stop_dump() {{ sleep 0.3; kill $DUMP 2>/dev/null; wait $DUMP 2>/dev/null || true; }}
+# candump in the emulated guest can lag the bus by seconds after a fast loop: wait until its log stops growing
+# (0.3 s without a new byte, at most 30 s), then stop it (SIGTERM: it flushes).
+stop_dump() {{
+    n=-1; i=0
+    while [ "$(wc -c <"$T/candump.log")" != "$n" ] && [ "$i" -lt 100 ]; do
+        n=$(wc -c <"$T/candump.log"); i=$((i + 1)); sleep 0.3
+    done
+    kill $DUMP 2>/dev/null; wait $DUMP 2>/dev/null || true
+}}
 
 start_sim() {{
     d=$1; shift
@@ -204,6 +288,20 @@ start_sim() {{
 }}
 stop_sim() {{ kill $SIM 2>/dev/null; wait $SIM 2>/dev/null || true; }}
 
+# taud over vcan with the guest's time dilation, in the background (pid in $TD): start_taud DIR CONFIG [ARGS...]
+start_taud() {{
+    d=$1; c=$2; shift 2
+    "$TAUD" --config "$c" --no-ipc --time-dilation {dilation} --summary-json "$d/summary.json" "$@" >"$d/taud.log" 2>&1 &
+    TD=$!
+}}
+# wait_log FILE TEXT: until FILE has TEXT (at most 60 s).
+wait_log() {{
+    i=0
+    until grep -q "$2" "$1" 2>/dev/null; do
+        i=$((i + 1)); if [ "$i" -ge 1200 ]; then echo "never in $1: $2"; return 1; fi; sleep 0.05
+    done
+}}
+
 begin() {{ T="$R/$1"; mkdir -p "$T"; echo "=== hil test $1"; }}
 end() {{ echo "$1" >"$T/exit"; echo "=== hil test done, exit $1"; }}
 
@@ -213,6 +311,9 @@ end() {{ echo "$1" >"$T/exit"; echo "=== hil test done, exit $1"; }}
         driver = shell_quote(&bins.driver.to_string_lossy()),
         taud = shell_quote(&bins.taud.to_string_lossy()),
         taud_can = TAUD_CONFIG,
+        taud_wall = TAUD_WALL_CONFIG,
+        taud_wall_fd = TAUD_WALL_FD_CONFIG,
+        dilation = TAUD_WALL_DILATION,
     );
     for (name, can) in [("conformance-classic", "$CLASSIC"), ("conformance-fd", "$FD")] {
         let _ = write!(
@@ -236,7 +337,7 @@ rc=$?; stop_dump; stop_sim; end $rc
 "#
         );
     }
-    for (name, fault, _) in FAULTS {
+    for t in FAULTS.iter().filter(|t| !t.taud) {
         let _ = write!(
             s,
             r#"begin {name}
@@ -244,33 +345,52 @@ start_sim "$T" --can $CLASSIC --fault {fault} && start_dump "$T"
 drive_loop $CLASSIC {FAULT_RUN_CYCLES} "$T/report.txt" --stale-cycles-max {STALE_CYCLES_MAX} --drift-rad-per-s 0.1 >"$T/driver.log" 2>&1
 rc=$?; stop_dump; stop_sim; grep -E "^(mode|fault)" "$T/report.txt"; end $rc
 
-"#
+"#,
+            name = t.name,
+            fault = t.spec(),
         );
     }
-    s.push_str(
+    for t in FAULTS.iter().filter(|t| t.taud) {
+        let run_s = if matches!(t.expect, Expect::Holds) { TAUD_FLOOD_RUN_S } else { TAUD_FAULT_RUN_S };
+        let _ = write!(
+            s,
+            r#"begin {name}
+start_sim "$T" --can $TAUD_WALL --fault {fault} && start_dump "$T"
+start_taud "$T" $TAUD_WALL --run-seconds {run_s}
+wait $TD; rc=$?; stop_dump; stop_sim; grep "→ fault" "$T/taud.log"; end $rc
+
+"#,
+            name = t.name,
+            fault = t.spec(),
+        );
+    }
+    // `taud` with time dilation against the drives at rest (no scenario: it holds them at the operating point).
+    let _ = write!(
+        s,
         r#"begin watchdog
-start_sim "$T" --can $CLASSIC && start_dump "$T"
-start_loop $CLASSIC 1000000 "$T/report.txt"
-sleep 3
-kill -9 $DRV; wait $DRV 2>/dev/null
-sleep 1
+start_sim "$T" --can $TAUD_WALL && start_dump "$T"
+start_taud "$T" $TAUD_WALL
+wait_log "$T/taud.log" "ready → free" && sleep 3
+kill -9 $TD; wait $TD 2>/dev/null
+sleep 1.5
 stop_dump; stop_sim; grep "event=watchdog" "$T/simdev.log"; end 0
 
 begin random-flood
-start_sim "$T" --can $CLASSIC && start_dump "$T"
-start_loop $CLASSIC 2000 "$T/report.txt"
-sleep 0.5
+start_sim "$T" --can $TAUD_WALL && start_dump "$T"
+start_taud "$T" $TAUD_WALL
+wait_log "$T/taud.log" "ready → free"
 # Random ids, lengths and data: extended classic frames, and standard-id CAN FD frames (the classic plan's ids are
 # classic standard frames, so no random frame can forge one: see docs/can-protocol.md).
-cangen vcan0 -e -g 2 -I r -L r -D r -n 2000 -i &
+cangen vcan0 -e -g {RANDOM_FLOOD_GAP_MS} -I r -L r -D r -n {RANDOM_FLOOD_FRAMES} -i &
 gen1=$!
-cangen vcan0 -f -g 2 -I r -L r -D r -n 2000 -i &
+cangen vcan0 -f -g {RANDOM_FLOOD_GAP_MS} -I r -L r -D r -n {RANDOM_FLOOD_FRAMES} -i &
 gen2=$!
-wait $DRV; rc=$?
-kill $gen1 $gen2 2>/dev/null; wait $gen1 $gen2 2>/dev/null
-stop_dump; stop_sim; grep -E "^(mode|fault|max_abs|stats)" "$T/report.txt"; end $rc
+wait $gen1 $gen2
+sleep 1
+kill -TERM $TD; wait $TD; rc=$?
+stop_dump; stop_sim; tail -n 3 "$T/taud.log"; end $rc
 
-"#,
+"#
     );
     let _ = write!(
         s,
@@ -278,9 +398,28 @@ stop_dump; stop_sim; grep -E "^(mode|fault|max_abs|stats)" "$T/report.txt"; end 
 start_sim "$T" --can $TAUD_CAN --fault silent@1 && start_dump "$T"
 "$TAUD" --config $TAUD_CAN --run-seconds {TAUD_RUN_S} --summary-json "$T/summary.json" >"$T/taud.log" 2>&1
 rc=$?; stop_dump; stop_sim; tail -n 4 "$T/taud.log"; end $rc
-exit 0
+
 "#
     );
+    for (name, config) in [("taud-wall", "$TAUD_WALL"), ("taud-wall-fd", "$TAUD_WALL_FD")] {
+        let _ = write!(
+            s,
+            r#"begin {name}
+start_sim "$T" --can {config} --scenario {WALL_SCENARIO} --trace "$T/trace.csv" && start_dump "$T"
+start_taud "$T" {config}
+i=0
+# The plant's periods in the trace (its header line aside), until the scenario ran or taud ended by itself.
+while [ "$(($(wc -l <"$T/trace.csv" 2>/dev/null || echo 1) - 1))" -lt {TAUD_WALL_PERIODS} ] && kill -0 $TD 2>/dev/null; do
+    i=$((i + 1)); if [ "$i" -ge {wall_polls} ]; then echo "{name}: timed out"; break; fi; sleep 0.5
+done
+kill -TERM $TD 2>/dev/null; wait $TD; rc=$?
+stop_dump; stop_sim; tail -n 4 "$T/taud.log"; grep "event=steps" "$T/simdev.log" | tail -n 1; end $rc
+
+"#,
+            wall_polls = TAUD_WALL_TIMEOUT_S * 2,
+        );
+    }
+    s.push_str("exit 0\n");
     s
 }
 
@@ -307,28 +446,19 @@ const TAUD_CONFIG: &str = "target/hil-config/taud-classic.toml";
 /// the gain file's hash covers the period), armed by itself, degraded real time allowed, the guest's drive
 /// watchdog.
 fn write_taud_config(root: &Path) -> Result<PathBuf> {
-    let text = std::fs::read_to_string(root.join("config/can-classic.toml")).context("config/can-classic.toml")?;
     let path = root.join(TAUD_CONFIG);
     let gains = path.with_file_name("gains.json");
     let period = format!("period_s = {TAUD_GUEST_PERIOD_S} ");
-    let edits = [
-        ("interface = \"can0\"", "interface = \"vcan0\"".to_owned()),
-        ("period_s = 0.001 ", period.clone()),
-        ("period_s = 0.001 ", period),
-        ("gain_file = \"gains.json\"", format!("gain_file = {:?}", gains.display().to_string())),
-        ("\nrequired = true ", "\nrequired = false ".to_owned()),
-        ("\nauto_arm = false ", "\nauto_arm = true ".to_owned()),
-        ("drive_watchdog_s = 0.02 ", format!("drive_watchdog_s = {GUEST_WATCHDOG_S} ")),
-    ];
-    let mut text = text;
-    for (from, to) in edits {
-        if !text.contains(from) {
-            bail!("config/can-classic.toml: `{from}` not found for the guest's copy");
-        }
-        text = text.replacen(from, &to, 1);
-    }
-    std::fs::create_dir_all(path.parent().unwrap_or(root))?;
-    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+    let text = guest_can_config(
+        root,
+        "config/can-classic.toml",
+        &[
+            ("period_s = 0.001 ", period.clone()),
+            ("period_s = 0.001 ", period),
+            ("gain_file = \"gains.json\"", format!("gain_file = {:?}", gains.display().to_string())),
+        ],
+    )?;
+    write_file(&path, &text)?;
     // The gains for the guest period (the gain file's hash covers the period): `tau design`, well under a second.
     let o = Command::new(tau_binary(root))
         .args(["design", "--config"])
@@ -343,6 +473,265 @@ fn write_taud_config(root: &Path) -> Result<PathBuf> {
     Ok(path)
 }
 
+/// `source` (a CAN configuration, relative to the root) with the edits every guest copy needs (`vcan0`, degraded
+/// real time allowed, armed by itself, the guest's drive watchdog) and then `edits`, each `(text, replacement)`
+/// replacing its first match.
+fn guest_can_config(root: &Path, source: &str, edits: &[(&str, String)]) -> Result<String> {
+    let mut text = std::fs::read_to_string(root.join(source)).with_context(|| source.to_owned())?;
+    let common = [
+        ("interface = \"can0\"", "interface = \"vcan0\"".to_owned()),
+        ("\nrequired = true ", "\nrequired = false ".to_owned()),
+        ("\nauto_arm = false ", "\nauto_arm = true ".to_owned()),
+        ("drive_watchdog_s = 0.02 ", format!("drive_watchdog_s = {GUEST_WATCHDOG_S} ")),
+    ];
+    for (from, to) in common.iter().chain(edits) {
+        if !text.contains(from) {
+            bail!("{source}: `{from}` not found for the guest's copy");
+        }
+        text = text.replacen(from, to, 1);
+    }
+    Ok(text)
+}
+
+fn write_file(path: &Path, text: &str) -> Result<()> {
+    std::fs::create_dir_all(path.parent().unwrap_or(Path::new(".")))?;
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+}
+
+/// `taud-wall`'s configuration (classic plan), relative to the workspace root (written by
+/// [`write_taud_wall_config`]); also that of the `taud` fault, watchdog and flood tests.
+const TAUD_WALL_CONFIG: &str = "target/hil-config/taud-wall.toml";
+/// `taud-wall-fd`'s configuration (the FD plan).
+const TAUD_WALL_FD_CONFIG: &str = "target/hil-config/taud-wall-fd.toml";
+
+/// `source` (`config/can-classic.toml` or `config/can-fd.toml`) for `taud-wall` at `dest`: the guest's edits, the
+/// shipped period (1 ms) and gains (`config/gains.json`), and the walls of [`WALL_SCENARIO`] as `[[wall]]` tables
+/// (the CAN device has no scenario: its hand is in the simulated drives).
+fn write_taud_wall_config(root: &Path, source: &str, dest: &str) -> Result<PathBuf> {
+    let gains = root.join("config/gains.json");
+    let mut text = guest_can_config(
+        root,
+        source,
+        &[("gain_file = \"gains.json\"", format!("gain_file = {:?}", gains.display().to_string()))],
+    )?;
+    text.push_str(&scenario_walls(root)?);
+    let path = root.join(dest);
+    write_file(&path, &text)?;
+    Ok(path)
+}
+
+/// The `[[wall]]` tables of [`WALL_SCENARIO`], as the daemon's configuration spells them.
+fn scenario_walls(root: &Path) -> Result<String> {
+    let path = root.join(WALL_SCENARIO);
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let v: toml::Table = text.parse().with_context(|| format!("{}: not TOML", path.display()))?;
+    let walls = v.get("wall").and_then(|w| w.as_array()).filter(|w| !w.is_empty());
+    let Some(walls) = walls else { bail!("{}: no [[wall]] table: taud-wall needs a wall", path.display()) };
+    let mut out = format!("\n# The walls of {WALL_SCENARIO} (written by cargo xtask hil).\n");
+    for (i, w) in walls.iter().enumerate() {
+        let (Some(p), Some(n)) = (w.get("point_offset_m"), w.get("normal")) else {
+            bail!("{}: [[wall]] {}: needs point_offset_m and normal", path.display(), i + 1);
+        };
+        let _ = write!(out, "[[wall]]\npoint_offset_m = {p}\nnormal = {n}\n");
+    }
+    Ok(out)
+}
+
+/// The co-simulation of [`WALL_SCENARIO`] on the host (`tau cosim`, every realism on): its time and penetration
+/// columns.
+fn run_cosim(root: &Path, out: &Path) -> Result<Vec<(f64, f64)>, String> {
+    let o = Command::new(tau_binary(root))
+        .arg("cosim")
+        .arg(root.join(WALL_SCENARIO))
+        .arg("--out")
+        .arg(out)
+        .output()
+        .map_err(|e| format!("running tau cosim: {e}"))?;
+    if !o.status.success() {
+        return Err(format!("tau cosim {WALL_SCENARIO} failed: {}", String::from_utf8_lossy(&o.stderr)));
+    }
+    let name = Path::new(WALL_SCENARIO).file_stem().and_then(|s| s.to_str()).unwrap_or("wall-push-10n");
+    penetration_series(&read(&out.join(format!("{name}.csv")))?)
+}
+
+/// `(t_s, penetration_m)` from a CSV with those two columns among others (the co-simulation's, `tau-simdev
+/// --trace`'s).
+fn penetration_series(csv: &str) -> Result<Vec<(f64, f64)>, String> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().ok_or("an empty CSV")?.split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).ok_or(format!("no `{name}` column in the CSV"));
+    let (t, p) = (col("t_s")?, col("penetration_m")?);
+    lines
+        .enumerate()
+        .map(|(i, l)| {
+            let f: Vec<&str> = l.split(',').collect();
+            let num =
+                |c: usize| f.get(c).and_then(|x| x.parse::<f64>().ok()).ok_or(format!("CSV line {}: `{l}`", i + 2));
+            Ok((num(t)?, num(p)?))
+        })
+        .collect()
+}
+
+/// The largest and the mean |difference| (m) of two penetration series over their common samples from `from_s`
+/// on (matched by time to the nearest period of `period_s`), and how many were compared.
+fn penetration_difference(a: &[(f64, f64)], b: &[(f64, f64)], from_s: f64, period_s: f64) -> (f64, f64, usize) {
+    let key = |t: f64| (t / period_s).round() as i64;
+    let by_time: std::collections::HashMap<i64, f64> = b.iter().map(|&(t, p)| (key(t), p)).collect();
+    let (mut max, mut sum, mut n) = (0.0f64, 0.0, 0);
+    for &(t, p) in a.iter().filter(|(t, _)| *t >= from_s - 1e-9) {
+        if let Some(q) = by_time.get(&key(t)) {
+            let d = (p - q).abs();
+            max = max.max(d);
+            sum += d;
+            n += 1;
+        }
+    }
+    (max, if n > 0 { sum / n as f64 } else { f64::INFINITY }, n)
+}
+
+/// `taud`'s `--summary-json` of a test and its mode transitions `(cycle, mode)`; an error names the log's tail.
+fn taud_summary(dir: &Path) -> Result<(serde_json::Value, Vec<(u64, String)>), String> {
+    let log = read(&dir.join("taud.log")).unwrap_or_default();
+    let tail = log.lines().rev().take(4).collect::<Vec<_>>().join(" | ");
+    let text = read(&dir.join("summary.json")).map_err(|e| format!("{e}; taud.log: {tail}"))?;
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| format!("summary.json: {e}"))?;
+    let transitions = v["transitions"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|t| Some((t[0].as_u64()?, t[1].as_str()?.to_owned())))
+        .collect();
+    Ok((v, transitions))
+}
+
+/// The largest |torque| per joint (N·m) over every torque frame of the log, and how many frames there were.
+fn bus_torque_max(log: &Log, plan: &Plan) -> ([f64; 6], usize) {
+    let (mut max, mut n) = ([0.0f64; 6], 0);
+    for f in &log.frames {
+        if let Ok(Message::Torque(fields)) = plan.decode(f.id, f.extended, f.fd, &f.data) {
+            let mut nm = [0.0; 6];
+            torques_of(plan, &fields, &mut nm);
+            n += 1;
+            for (m, x) in max.iter_mut().zip(nm) {
+                *m = m.max(x.abs());
+            }
+        }
+    }
+    (max, n)
+}
+
+/// For every SYNC answered in the log: the time (s) from the SYNC to its first encoder frame (the one carrying
+/// its counter), in log order. A SYNC not answered before the next one counts as not answered.
+fn answer_latencies_s(log: &Log, plan: &Plan) -> (Vec<f64>, usize) {
+    let (mut out, mut unanswered) = (Vec::new(), 0);
+    let mut pending: Option<(f64, u8)> = None;
+    for f in &log.frames {
+        match plan.decode(f.id, f.extended, f.fd, &f.data) {
+            Ok(Message::Sync { counter }) => {
+                unanswered += usize::from(pending.is_some());
+                pending = Some((f.t_s, counter));
+            }
+            Ok(Message::Encoder(e)) if e.frame == 0 => {
+                let mask = u8::try_from((1u16 << e.counter_bits) - 1).unwrap_or(u8::MAX);
+                if let Some((t, c)) = pending
+                    && c & mask == e.counter
+                {
+                    out.push(f.t_s - t);
+                    pending = None;
+                }
+            }
+            _ => {}
+        }
+    }
+    (out, unanswered)
+}
+
+/// The `q` quantile of `v` (sorted in place; 0 when empty).
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() { 0.0 } else { v[((v.len() as f64 * q).ceil() as usize).clamp(1, v.len()) - 1] }
+}
+
+/// `taud` (shipped gains, the real cycle, time dilation) over vcan against the drives with the scenario's hand:
+/// Contact reached, the true penetration within [`WALL_PENETRATION_MAX_M`] / [`WALL_PENETRATION_MEAN_M`] of the
+/// co-simulation over the contact phase, every torque on the bus within the limits, SIGTERM → exit 0 with the
+/// device disabled, zero torques the last on the bus.
+fn check_taud_wall(dir: &Path, config: &Path, cosim: &[(f64, f64)]) -> Result<String, String> {
+    let log = read(&dir.join("taud.log")).unwrap_or_default();
+    let tail = || log.lines().rev().take(4).collect::<Vec<_>>().join(" | ");
+    let rc = exit_code(dir)?;
+    let (v, transitions) = taud_summary(dir)?;
+    let settings = tau_config::can::load_can(config).map_err(|e| e.to_string())?;
+    let period_s = settings.plan.spec().period_s;
+    let dump = Log::parse(&read(&dir.join("candump.log"))?);
+    let (mut latencies, unanswered) = answer_latencies_s(&dump, &settings.plan);
+    let answers = format!(
+        "{} answers, p50 {:.1} / p99 {:.1} / max {:.1} ms after their SYNC ({unanswered} SYNCs unanswered before the \
+         next) against a {} ms dilated period",
+        latencies.len(),
+        quantile(&mut latencies, 0.5) * 1e3,
+        quantile(&mut latencies, 0.99) * 1e3,
+        quantile(&mut latencies, 1.0) * 1e3,
+        f64::from(TAUD_WALL_DILATION) * period_s * 1e3
+    );
+    let modes: Vec<&str> = transitions.iter().map(|(_, m)| m.as_str()).collect();
+    let contact_at = transitions.iter().find(|(_, m)| m == "contact").map(|(c, _)| *c);
+    let Some(contact_at) = contact_at else { return Err(format!("no Contact: transitions {modes:?}")) };
+    if let Some(f) = modes.iter().find(|m| m.starts_with("fault")) {
+        return Err(format!("taud faulted: {f} (transitions {modes:?}); {answers}; taud.log: {}", tail()));
+    }
+    if rc != 0 || v["mode"] != "safe-stop" || v["device_enabled"] != false {
+        return Err(format!("after SIGTERM: exit {rc}, mode {}, device enabled {}", v["mode"], v["device_enabled"]));
+    }
+    let trace = penetration_series(&read(&dir.join("trace.csv"))?)?;
+    let periods = trace.len();
+    if periods < TAUD_WALL_PERIODS as usize {
+        return Err(format!("only {periods} plant periods of {TAUD_WALL_PERIODS} in the trace; taud.log: {}", tail()));
+    }
+    let end_s = cosim.last().map_or(0.0, |x| x.0).min(trace.last().map_or(0.0, |x| x.0));
+    let compared: Vec<(f64, f64)> = trace.iter().copied().filter(|(t, _)| *t <= end_s + 1e-9).collect();
+    let (max_m, mean_m, n) = penetration_difference(&compared, cosim, WALL_COMPARE_FROM_S, period_s);
+    let expected = ((end_s - WALL_COMPARE_FROM_S) / period_s).round() as usize;
+    if n + 2 < expected {
+        return Err(format!("only {n} samples compared with the co-simulation, {expected} expected"));
+    }
+    let peak = |s: &[(f64, f64)]| s.iter().filter(|x| x.0 <= end_s + 1e-9).map(|x| x.1).fold(f64::MIN, f64::max);
+    let summary = format!(
+        "Contact at cycle {contact_at}; penetration vs co-simulation over {WALL_COMPARE_FROM_S}..{end_s} s: max {:.1} µm, \
+         mean {:.1} µm (bounds {:.0} / {:.0} µm); peak {:.1} µm vs {:.1} µm",
+        max_m * 1e6,
+        mean_m * 1e6,
+        WALL_PENETRATION_MAX_M * 1e6,
+        WALL_PENETRATION_MEAN_M * 1e6,
+        peak(&trace) * 1e6,
+        peak(cosim) * 1e6
+    );
+    if max_m > WALL_PENETRATION_MAX_M || mean_m > WALL_PENETRATION_MEAN_M {
+        return Err(summary);
+    }
+    let limits = tau_config::Config::load(config).map_err(|e| e.to_string())?.torque_nm_max;
+    let (wire_max, torque_sets) = bus_torque_max(&dump, &settings.plan);
+    if wire_max.iter().zip(&limits).any(|(m, l)| m > l) {
+        return Err(format!("torques on the bus {wire_max:?} N·m above the limits {limits:?}"));
+    }
+    let last = last_torque_set(&dump, &settings.plan).ok_or("no torque frames on the bus")?;
+    if last.iter().any(|t| *t != 0.0) {
+        return Err(format!("the last torques on the bus are {last:?} N·m, not zero"));
+    }
+
+    let steps = read(&dir.join("simdev.log"))?.lines().rev().find(|l| l.contains("event=steps")).map(str::to_owned);
+    Ok(format!(
+        "{summary}; {torque_sets} torque frames, largest {:.3} N·m (limits {:.2}..{:.2}), zero last; SIGTERM → exit 0; \
+         {} cycles, {} overruns, time dilation {TAUD_WALL_DILATION}; {answers}; drives: {}",
+        wire_max.iter().fold(0.0f64, |a, b| a.max(*b)),
+        limits.iter().fold(f64::INFINITY, |a, b| a.min(*b)),
+        limits.iter().fold(0.0f64, |a, b| a.max(*b)),
+        v["cycles"],
+        v["overruns"],
+        steps.as_deref().and_then(|l| l.split_once("event=steps ")).map_or("?", |x| x.1)
+    ))
+}
+
 fn tau_binary(root: &Path) -> PathBuf {
     let target = std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from).unwrap_or_else(|| root.join("target"));
     let target = if target.is_absolute() { target } else { root.join(target) };
@@ -353,16 +742,7 @@ fn tau_binary(root: &Path) -> PathBuf {
 /// `safety.stale_cycles_max` + 1 cycles; on the bus only zero torques (sent while enabled before the fault), then
 /// none, and the SYNCs going on.
 fn check_taud_stale(dir: &Path, settings: &CanSettings) -> Result<String, String> {
-    let log = read(&dir.join("taud.log")).unwrap_or_default();
-    let tail = || log.lines().rev().take(4).collect::<Vec<_>>().join(" | ");
-    let text = read(&dir.join("summary.json")).map_err(|e| format!("{e}; taud.log: {}", tail()))?;
-    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| format!("summary.json: {e}"))?;
-    let transitions: Vec<(u64, String)> = v["transitions"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .filter_map(|t| Some((t[0].as_u64()?, t[1].as_str()?.to_owned())))
-        .collect();
+    let (v, transitions) = taud_summary(dir)?;
     let Some((cycle, mode)) = transitions.iter().find(|(_, m)| m.starts_with("fault")) else {
         return Err(format!("taud never faulted with the drives silent: {transitions:?}"));
     };
@@ -399,19 +779,23 @@ struct TestResult {
     outcome: Result<String, String>,
 }
 
-fn check_all(dir: &Path, classic: &CanSettings, fd: &CanSettings) -> Vec<TestResult> {
+fn check_all(dir: &Path, classic: &CanSettings, fd: &CanSettings, taud_config: &Path) -> Vec<TestResult> {
     let mut out = Vec::new();
+    let taud_settings = match tau_config::can::load_can(taud_config) {
+        Ok(s) => s,
+        Err(e) => return vec![TestResult { name: "taud-config".into(), outcome: Err(e.to_string()) }],
+    };
     let mut add = |name: &str, r: Result<String, String>| out.push(TestResult { name: name.to_owned(), outcome: r });
     for name in ["conformance-classic", "conformance-fd"] {
         add(name, check_conformance(&dir.join(name)));
     }
     add("loop-classic", check_loop(&dir.join("loop-classic"), classic));
     add("loop-fd", check_loop(&dir.join("loop-fd"), fd));
-    for (name, fault, expect) in FAULTS {
-        add(name, check_fault(&dir.join(name), fault, expect, classic));
+    for t in &FAULTS {
+        add(t.name, check_fault(&dir.join(t.name), t, if t.taud { &taud_settings } else { classic }));
     }
     add("watchdog", check_watchdog(&dir.join("watchdog"), classic));
-    add("random-flood", check_random_flood(&dir.join("random-flood"), classic));
+    add("random-flood", check_random_flood(&dir.join("random-flood"), taud_config));
     out
 }
 
@@ -447,10 +831,6 @@ fn check_conformance(dir: &Path) -> Result<String, String> {
 /// The driver's `key=value` report.
 fn report_value<'a>(report: &'a str, key: &str) -> Option<&'a str> {
     report.lines().find_map(|l| l.strip_prefix(key)?.strip_prefix('='))
-}
-
-fn numbers(s: &str) -> Vec<f64> {
-    s.split(',').filter_map(|x| x.trim().parse().ok()).collect()
 }
 
 fn check_loop(dir: &Path, settings: &CanSettings) -> Result<String, String> {
@@ -489,19 +869,40 @@ fn check_loop(dir: &Path, settings: &CanSettings) -> Result<String, String> {
     ))
 }
 
-fn check_fault(dir: &Path, fault: &str, expect: Expect, settings: &CanSettings) -> Result<String, String> {
-    let report = read(&dir.join("report.txt"))?;
+/// What a fault run ended in: (mode, cause, first fault cycle), from `tau-hil-driver`'s report or `taud`'s
+/// summary (its first fault transition; "running" without one).
+fn fault_outcome(dir: &Path, taud: bool) -> Result<(String, String, u64), String> {
+    if !taud {
+        let report = read(&dir.join("report.txt"))?;
+        let value = |k: &str| report_value(&report, k).unwrap_or("?").to_owned();
+        let cycle = report_value(&report, "fault_cycle").and_then(|v| v.parse().ok()).unwrap_or(0);
+        return Ok((value("mode"), value("fault_cause"), cycle));
+    }
+    let rc = exit_code(dir)?;
+    if rc != 0 {
+        return Err(format!("taud exited with {rc}"));
+    }
+    let (_, transitions) = taud_summary(dir)?;
+    Ok(match transitions.iter().find(|(_, m)| m.starts_with("fault")) {
+        Some((c, m)) => {
+            let cause = m.strip_prefix("fault (").and_then(|x| x.strip_suffix(')')).unwrap_or(m);
+            ("fault".into(), cause.to_owned(), *c)
+        }
+        None => ("running".into(), "-".into(), 0),
+    })
+}
+
+fn check_fault(dir: &Path, test: &FaultTest, settings: &CanSettings) -> Result<String, String> {
+    let (mode, cause, fault_cycle) = fault_outcome(dir, test.taud)?;
+    let (mode, cause, expect, fault, start) = (mode.as_str(), cause.as_str(), test.expect, test.spec(), test.start());
     let log = Log::parse(&read(&dir.join("candump.log"))?);
     let plan = &settings.plan;
-    let mode = report_value(&report, "mode").unwrap_or("?");
-    let cause = report_value(&report, "fault_cause").unwrap_or("?");
-    let fault_cycle: u64 = report_value(&report, "fault_cycle").and_then(|v| v.parse().ok()).unwrap_or(0);
     match expect {
         Expect::Holds => {
             if mode != "running" {
                 return Err(format!("{fault}: the loop faulted ({cause}) at cycle {fault_cycle}"));
             }
-            if fault.starts_with("stuck") {
+            if test.kind == "stuck" {
                 let (inside, outside) = frozen_runs(&log, plan);
                 if !(45..=50).contains(&inside) || outside > 10 {
                     return Err(format!(
@@ -518,24 +919,26 @@ fn check_fault(dir: &Path, fault: &str, expect: Expect, settings: &CanSettings) 
             if junk < 1000 {
                 return Err(format!("{fault}: only {junk} flood frames in the log"));
             }
-            Ok(format!("{fault}: {junk} junk frames on the bus, loop holds"))
+            Ok(format!("{fault}: {junk} junk frames on the bus, loop holds{}", if test.taud { " (taud)" } else { "" }))
         }
         Expect::Fault(word) => {
             if mode != "fault" || !cause.contains(word) {
                 return Err(format!("{fault}: expected a fault ({word}), got mode {mode}, cause {cause}"));
             }
-            // The last answer before the fault window is read in cycle FAULT_CYCLE; the stale detector fires
+            // The last answer before the fault window is read in cycle `start`; the stale detector fires
             // `stale_cycles_max` + 1 cycles later; a jumped sample is read in the cycle after its SYNC.
             let latest = match word {
-                "stale" => FAULT_CYCLE + STALE_CYCLES_MAX + 1,
-                _ => FAULT_CYCLE + 1,
+                "stale" => start + STALE_CYCLES_MAX + 1,
+                _ => start + 1,
             };
-            if fault_cycle < FAULT_CYCLE || fault_cycle > latest {
-                return Err(format!("{fault}: fault at cycle {fault_cycle}, expected in {FAULT_CYCLE}..={latest}"));
+            if fault_cycle < start || fault_cycle > latest {
+                return Err(format!("{fault}: fault at cycle {fault_cycle}, expected in {start}..={latest}"));
             }
             let after = torques_after_fault(&log, plan)?;
             Ok(format!(
-                "{fault}: Fault ({cause}) at cycle {fault_cycle} (bound {latest}); then zero torques, {after} SYNCs without torque frames"
+                "{fault}: {} Fault ({cause}) at cycle {fault_cycle} (bound {latest}); then zero torques, {after} SYNCs \
+                 without torque frames",
+                if test.taud { "taud:" } else { "driver:" }
             ))
         }
     }
@@ -550,7 +953,7 @@ fn check_watchdog(dir: &Path, settings: &CanSettings) -> Result<String, String> 
     let trips: Vec<&str> = sim.lines().filter(|l| l.contains("event=watchdog ")).collect();
     let line = *trips.last().ok_or("the drives never tripped their watchdog")?;
     if trips.len() > 1 {
-        return Err(format!("{} watchdog trips: it also tripped while the driver ran ({})", trips.len(), trips[0]));
+        return Err(format!("{} watchdog trips: it also tripped while taud ran ({})", trips.len(), trips[0]));
     }
     let field = |key: &str| -> Option<f64> {
         line.split_whitespace().find_map(|w| w.strip_prefix(key)?.strip_prefix('=')?.parse().ok())
@@ -567,47 +970,46 @@ fn check_watchdog(dir: &Path, settings: &CanSettings) -> Result<String, String> 
     let log = Log::parse(&read(&dir.join("candump.log"))?);
     let last = last_torque_set(&log, &settings.plan).ok_or("no torque frames in the log")?;
     if last.iter().all(|t| *t == 0.0) {
-        return Err("the killed driver's last torques were zero: nothing to test".into());
+        return Err("the killed daemon's last torques were zero: nothing to test".into());
     }
     Ok(format!(
-        "driver SIGKILLed with {held:.3} N·m on (last torques on the bus non-zero); the drives zeroed it \
+        "taud SIGKILLed with {held:.3} N·m on (last torques on the bus non-zero); the drives zeroed it \
          {since_ms:.1} ms after the last torque frame (guest watchdog {:.0} ms + {:.0} ms slack)",
         GUEST_WATCHDOG_S * 1e3,
         WATCHDOG_SLACK_S * 1e3
     ))
 }
 
-fn check_random_flood(dir: &Path, settings: &CanSettings) -> Result<String, String> {
-    let report = read(&dir.join("report.txt"))?;
-    if report_value(&report, "mode") != Some("running") {
-        return Err(format!("the loop faulted: {}", report_value(&report, "fault_cause").unwrap_or("?")));
+/// `taud` over vcan while `cangen` floods the bus: it holds Free (no fault, no other mode until the SIGTERM at the
+/// end, exit 0), every torque on the bus within the limits, the random frames in the log.
+fn check_random_flood(dir: &Path, config: &Path) -> Result<String, String> {
+    let rc = exit_code(dir)?;
+    let (v, transitions) = taud_summary(dir)?;
+    let modes: Vec<&str> = transitions.iter().map(|(_, m)| m.as_str()).collect();
+    if modes != ["init", "ready", "free", "safe-stop"] || rc != 0 {
+        return Err(format!("the loop did not hold Free through the flood: transitions {modes:?}, exit {rc}"));
     }
-    let max = numbers(report_value(&report, "max_abs_torque_nm").unwrap_or(""));
-    let limit = numbers(report_value(&report, "torque_nm_max").unwrap_or(""));
-    if max.len() != 6 || limit.len() != 6 || max.iter().zip(&limit).any(|(m, l)| m > l) {
-        return Err(format!("torques {max:?} against limits {limit:?}"));
-    }
+    let settings = tau_config::can::load_can(config).map_err(|e| e.to_string())?;
+    let limits = tau_config::Config::load(config).map_err(|e| e.to_string())?.torque_nm_max;
     let log = Log::parse(&read(&dir.join("candump.log"))?);
     let foreign = log.frames.iter().filter(|f| f.extended || f.fd).count();
-    if foreign < 1000 {
-        return Err(format!("only {foreign} random frames in the log"));
+    if foreign < RANDOM_FLOOD_LOGGED_MIN {
+        return Err(format!("only {foreign} random frames in the log (at least {RANDOM_FLOOD_LOGGED_MIN})"));
     }
-    let mut wire_max = [0.0f64; 6];
-    for f in &log.frames {
-        if let Ok(Message::Torque(t)) = settings.plan.decode(f.id, f.extended, f.fd, &f.data) {
-            let mut nm = [0.0; 6];
-            torques_of(&settings.plan, &t, &mut nm);
-            for (m, x) in wire_max.iter_mut().zip(nm) {
-                *m = m.max(x.abs());
-            }
-        }
+    let (wire_max, torque_frames) = bus_torque_max(&log, &settings.plan);
+    if wire_max.iter().zip(&limits).any(|(m, l)| m > l) {
+        return Err(format!("torques on the bus {wire_max:?} N·m above the limits {limits:?}"));
     }
-    if wire_max.iter().zip(&limit).any(|(m, l)| m > l) {
-        return Err(format!("torques on the bus {wire_max:?} above the limits {limit:?}"));
-    }
-    let stats = report_value(&report, "stats").unwrap_or("");
+    let counters = read(&dir.join("taud.log"))?
+        .lines()
+        .rev()
+        .find_map(|l| l.split_once("CAN device counters: ").map(|x| x.1.to_owned()))
+        .unwrap_or_default();
     Ok(format!(
-        "{foreign} random frames; loop held; largest torque on the bus {:.3} N·m; {stats}",
+        "{foreign} random frames; taud held Free for {} cycles (time dilation {TAUD_WALL_DILATION}), {} overruns; \
+         {torque_frames} torque frames, largest {:.3} N·m; {counters}",
+        v["cycles"],
+        v["overruns"],
         wire_max.iter().fold(0.0f64, |a, b| a.max(*b))
     ))
 }
@@ -869,14 +1271,84 @@ mod tests {
             taud: "/w/t/taud".into(),
         });
         assert!(script.contains("SIMDEV=/w/t/tau-simdev\n"));
-        for (name, fault, _) in FAULTS {
+        for t in &FAULTS {
+            let (name, fault) = (t.name, t.spec());
             assert!(
                 script.contains(&format!("begin {name}\n")) && script.contains(&format!("--fault {fault} ")),
                 "{name}"
             );
+            let block = script.split(&format!("begin {name}\n")).nth(1).and_then(|b| b.split("\nbegin ").next());
+            let runner = if t.taud { "start_taud " } else { "drive_loop " };
+            assert!(block.is_some_and(|b| b.contains(runner)), "{name} runs {runner}");
         }
-        for name in ["conformance-classic", "conformance-fd", "loop-classic", "loop-fd", "watchdog", "random-flood"] {
+        assert_eq!(FAULTS[0].spec(), "drop@50+10");
+        assert_eq!(FAULTS[5].spec(), "stuck@300+50");
+        for name in [
+            "conformance-classic",
+            "conformance-fd",
+            "loop-classic",
+            "loop-fd",
+            "watchdog",
+            "random-flood",
+            "taud-stale",
+            "taud-wall",
+            "taud-wall-fd",
+        ] {
             assert!(script.contains(&format!("begin {name}\n")), "{name}");
         }
+        assert!(script.contains(&format!("--time-dilation {TAUD_WALL_DILATION} ")));
+        assert!(script.contains(&format!("--scenario {WALL_SCENARIO} --trace ")));
+        let only = select(&script, Some(&["taud-wall".to_owned()]));
+        assert!(
+            only.contains("begin taud-wall\n") && !only.contains("begin taud-stale\n") && only.ends_with("exit 0\n")
+        );
+    }
+
+    #[test]
+    fn the_wall_config_is_the_guests_with_the_scenarios_wall_and_the_shipped_gains() {
+        let root = workspace_root();
+        let walls = scenario_walls(&root).unwrap();
+        assert!(walls.contains("[[wall]]\npoint_offset_m = [-0.01, 0.0, 0.0]\nnormal = [1.0, 0.0, 0.0]\n"), "{walls}");
+        let text = guest_can_config(&root, "config/can-fd.toml", &[]).unwrap();
+        assert!(text.contains("interface = \"vcan0\"") && text.contains("\nauto_arm = true "));
+        assert!(text.contains(&format!("drive_watchdog_s = {GUEST_WATCHDOG_S} ")));
+        let e = guest_can_config(&root, "config/can-classic.toml", &[("no such line", String::new())])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("config/can-classic.toml: `no such line` not found"), "{e}");
+        // The drives' watchdog must outlast the dilated period, or they would zero the torque between frames.
+        assert!(GUEST_WATCHDOG_S > 2.0 * f64::from(TAUD_WALL_DILATION) * 1e-3);
+    }
+
+    #[test]
+    fn penetration_series_compare_by_time_from_the_window_start() {
+        let csv = "t_s,x,penetration_m\n0,9,1e-6\n0.001,9,2e-6\n0.002,9,4e-6\n";
+        let a = penetration_series(csv).unwrap();
+        assert_eq!(a, vec![(0.0, 1e-6), (0.001, 2e-6), (0.002, 4e-6)]);
+        let b = vec![(0.0, 0.0), (0.001, 1e-6), (0.002, 1e-6), (0.003, 1.0)];
+        let (max, mean, n) = penetration_difference(&a, &b, 0.001, 1e-3);
+        assert_eq!(n, 2);
+        assert!((max - 3e-6).abs() < 1e-12 && (mean - 2e-6).abs() < 1e-12, "{max} {mean}");
+        assert!(penetration_series("t_s,x\n0,1\n").unwrap_err().contains("no `penetration_m` column"));
+        assert!(penetration_series("t_s,penetration_m\n0,oops\n").unwrap_err().contains("CSV line 2"));
+    }
+
+    #[test]
+    fn answer_latencies_pair_each_sync_with_its_counter() {
+        let s = classic();
+        // 50 cycles: answers 0.1 ms after their SYNC.
+        let log = Log::parse(&log_of(&s.plan, 50, 0.1));
+        let (mut lat, unanswered) = answer_latencies_s(&log, &s.plan);
+        assert_eq!((lat.len(), unanswered), (50, 0));
+        assert!((quantile(&mut lat, 1.0) - 1e-4).abs() < 1e-9);
+        // Without the encoder frames of cycle 10 (counter 10): that SYNC is unanswered.
+        let text: String = log_of(&s.plan, 50, 0.1)
+            .lines()
+            .enumerate()
+            .filter(|(i, _)| !(i / 5 == 10 && (1..=2).contains(&(i % 5))))
+            .map(|(_, l)| format!("{l}\n"))
+            .collect();
+        let (lat, unanswered) = answer_latencies_s(&Log::parse(&text), &s.plan);
+        assert_eq!((lat.len(), unanswered), (49, 1));
     }
 }

@@ -87,6 +87,7 @@ fn the_real_time_cycle_does_not_allocate() {
         period_ns: cfg.period_ns,
         config_hash: taud::record::config_hash(&cfg).expect("hash"),
         auto_arm: settings.auto_arm,
+        time_dilation: 1,
     };
     let (record_tx, record_rx) = tau_loop::ring::ring(taud::record::RECORD_RING);
     let recorder = taud::record::Recorder::start(&record_path, header, record_rx).expect("the recorder starts");
