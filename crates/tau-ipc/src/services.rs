@@ -142,8 +142,13 @@ pub fn node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
 /// there yet (iceoryx2 creates it).
 pub fn access_problem(root: &std::path::Path) -> Option<String> {
     let nodes = root.join("nodes");
-    let hint = "every tau process must run as the daemon's user or a member of its group, see docs/ipc.md, \
-                Permissions";
+    // The group hint only where it is the permissions (not, e.g., a read-only file system).
+    let hint = |e: &std::io::Error| match e.kind() {
+        std::io::ErrorKind::PermissionDenied => {
+            "; every tau process must run as the daemon's user or a member of its group, see docs/ipc.md, Permissions"
+        }
+        _ => "",
+    };
     // The first folder on the way that exists and cannot be entered, or the nodes folder not writable.
     for dir in nodes.ancestors().collect::<Vec<_>>().into_iter().rev() {
         match std::fs::read_dir(dir) {
@@ -151,9 +156,10 @@ pub fn access_problem(root: &std::path::Path) -> Option<String> {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return None,
             Err(e) => {
                 return Some(format!(
-                    "the iceoryx2 root {}: cannot open {}: {e}; {hint}",
+                    "the iceoryx2 root {}: cannot open {}: {e}{}",
                     root.display(),
-                    dir.display()
+                    dir.display(),
+                    hint(&e)
                 ));
             }
         }
@@ -165,9 +171,10 @@ pub fn access_problem(root: &std::path::Path) -> Option<String> {
             None
         }
         Err(e) => Some(format!(
-            "the iceoryx2 root {}: cannot create files in {}: {e}; {hint}",
+            "the iceoryx2 root {}: cannot create files in {}: {e}{}",
             root.display(),
-            nodes.display()
+            nodes.display(),
+            hint(&e)
         )),
     }
 }
@@ -211,5 +218,26 @@ pub(crate) fn spawn_ready<R: Send + 'static>(
             Ok(Err(e)) => Err(e),
             _ => Err(IpcError::ice(format!("thread {name}"), "ended before its services existed")),
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::access_problem;
+
+    #[test]
+    fn a_reachable_or_missing_root_is_no_problem_and_a_file_in_the_way_is_named() {
+        let dir = std::env::temp_dir().join(format!("tau-ipc-access-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        assert_eq!(access_problem(&dir.join("iceoryx2")), None, "not there yet: iceoryx2 creates it");
+        std::fs::create_dir_all(dir.join("iceoryx2/nodes")).unwrap();
+        assert_eq!(access_problem(&dir.join("iceoryx2")), None);
+        assert_eq!(std::fs::read_dir(dir.join("iceoryx2/nodes")).unwrap().count(), 0, "the probe is removed");
+        // A plain file where the nodes folder should be: named, without the group hint (not a permission problem).
+        std::fs::remove_dir(dir.join("iceoryx2/nodes")).unwrap();
+        std::fs::write(dir.join("iceoryx2/nodes"), b"").unwrap();
+        let p = access_problem(&dir.join("iceoryx2")).expect("a problem");
+        assert!(p.contains("cannot open") && p.contains("iceoryx2/nodes") && !p.contains("group"), "{p}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

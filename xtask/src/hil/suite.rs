@@ -288,7 +288,8 @@ start_sim() {{
 }}
 stop_sim() {{ kill $SIM 2>/dev/null; wait $SIM 2>/dev/null || true; }}
 
-# taud over vcan with the guest's time dilation, in the background (pid in $TD): start_taud DIR CONFIG [ARGS...]
+# taud over vcan with the guest's time dilation, in the background (pid in $TD): start_taud DIR CONFIG [ARGS...].
+# No IPC: not under test here, and iceoryx2's /tmp root is read-only in the guest when the repository is under /tmp.
 start_taud() {{
     d=$1; c=$2; shift 2
     "$TAUD" --config "$c" --no-ipc --time-dilation {dilation} --summary-json "$d/summary.json" "$@" >"$d/taud.log" 2>&1 &
@@ -396,7 +397,8 @@ stop_dump; stop_sim; tail -n 3 "$T/taud.log"; end $rc
         s,
         r#"begin taud-stale
 start_sim "$T" --can $TAUD_CAN --fault silent@1 && start_dump "$T"
-"$TAUD" --config $TAUD_CAN --run-seconds {TAUD_RUN_S} --summary-json "$T/summary.json" >"$T/taud.log" 2>&1
+# No IPC (as start_taud): the guest's /tmp is the host's, read-only, when the repository lives under /tmp.
+"$TAUD" --config $TAUD_CAN --no-ipc --run-seconds {TAUD_RUN_S} --summary-json "$T/summary.json" >"$T/taud.log" 2>&1
 rc=$?; stop_dump; stop_sim; tail -n 4 "$T/taud.log"; end $rc
 
 "#
@@ -1271,6 +1273,9 @@ mod tests {
             taud: "/w/t/taud".into(),
         });
         assert!(script.contains("SIMDEV=/w/t/tau-simdev\n"));
+        // Every taud runs without IPC: the guest's /tmp (iceoryx2's root) is read-only when the repository is in /tmp.
+        let tauds: Vec<&str> = script.lines().filter(|l| l.trim_start().starts_with("\"$TAUD\"")).collect();
+        assert!(tauds.len() >= 2 && tauds.iter().all(|l| l.contains(" --no-ipc ")), "{tauds:?}");
         for t in &FAULTS {
             let (name, fault) = (t.name, t.spec());
             assert!(
