@@ -96,6 +96,16 @@ fn main() -> ExitCode {
         cfg.tau.daemon.ipc.enabled = false;
     }
     if args.check {
+        // Everything the run builds before its first cycle except the device itself: the gains for the period, the
+        // scenario and its hand, the walls, the control cycle.
+        let built = match &cfg.tau.daemon.device {
+            tau_config::DeviceSettings::Sim(_) => taud::sim::build(&cfg).map(drop),
+            tau_config::DeviceSettings::Can(_) => taud::can::cycle(&cfg).map(drop),
+        };
+        if let Err(e) = built {
+            eprintln!("taud: {}: {e}", args.config.display());
+            return code(exit::CONFIG);
+        }
         let rt = &cfg.tau.daemon.rt;
         eprintln!(
             "taud: {} is valid (period {} ns, SCHED_FIFO {}, rt.required = {}, auto_arm = {})",

@@ -44,6 +44,19 @@ fn check_rejects_with_file_line_and_key() {
 }
 
 #[test]
+fn check_builds_the_cycle_and_names_a_missing_scenario() {
+    let path = config_with("check-scenario", "[device]\nkind = \"sim\"\n[device.sim]\nscenario = \"missing.toml\"\n");
+    let o = taud(&["--check", "--config", path.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let missing = path.with_file_name("missing.toml");
+    assert!(
+        stderr(&o).contains(&format!("[device.sim] scenario: {}: cannot read the file", missing.display())),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
 fn kinematic_errors_keep_their_line_numbers_around_the_daemon_tables() {
     // The daemon's tables first, then the kinematic file with its workspace broken.
     let text = crate::model_config_text();
