@@ -9,7 +9,7 @@
 //! (`examples/python`, run by `cargo xtask test`).
 
 use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -42,9 +42,13 @@ impl Daemon {
     }
 
     fn start_with(name: &str, instance: &str, seconds: f64, args: &[&str]) -> Daemon {
+        Daemon::start_exe(Path::new(env!("CARGO_BIN_EXE_taud")), name, instance, seconds, args)
+    }
+
+    fn start_exe(exe: &Path, name: &str, instance: &str, seconds: f64, args: &[&str]) -> Daemon {
         let path = config(name, instance);
         let summary = path.with_file_name("summary.json");
-        let child = Command::new(env!("CARGO_BIN_EXE_taud"))
+        let child = Command::new(exe)
             .args(["--config", path.to_str().unwrap(), "--summary-json", summary.to_str().unwrap()])
             .args(["--run-seconds", &seconds.to_string()])
             .args(args)
@@ -132,8 +136,27 @@ pub(crate) fn monitor_exe() -> PathBuf {
     exe
 }
 
+/// `target/release/NAME` of package `package`, built (or found up to date) by cargo: timing comparisons run the
+/// optimised binaries the rig runs, whatever profile the tests were built with (an unoptimised loop with the
+/// in-process plant has no margin left in its 1 ms period, and its overruns measure the build, not the IPC).
+fn release_exe(package: &str, name: &str) -> PathBuf {
+    let target = std::env::current_exe().unwrap().parent().unwrap().parent().unwrap().parent().unwrap().to_path_buf();
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let ok = Command::new(cargo)
+        .args(["build", "--release", "--locked", "-p", package, "--bin", name])
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(ok.success(), "building {name} (release)");
+    target.join("release").join(name)
+}
+
 fn monitor(instance: &str, count: Option<u32>) -> Child {
-    let mut c = Command::new(monitor_exe());
+    monitor_with(&monitor_exe(), instance, count)
+}
+
+fn monitor_with(exe: &Path, instance: &str, count: Option<u32>) -> Child {
+    let mut c = Command::new(exe);
     c.args(["--instance", instance, "--json"]);
     if let Some(n) = count {
         c.args(["--count", &n.to_string()]);
@@ -151,22 +174,23 @@ fn first_line(child: &mut Child) -> serde_json::Value {
 fn monitors_attaching_and_detaching_leave_the_overrun_count_and_a_killed_monitor_is_replaced() {
     const SECONDS: f64 = 8.0;
     let inst = instance("mon");
-    let baseline = Daemon::start("ipc-mon-base", &format!("{inst}b"), SECONDS).finish();
-    let daemon = Daemon::start("ipc-mon", &inst, SECONDS);
+    let (taud, tau_monitor) = (release_exe("taud", "taud"), release_exe("tau-monitor", "tau-monitor"));
+    let baseline = Daemon::start_exe(&taud, "ipc-mon-base", &format!("{inst}b"), SECONDS, &[]).finish();
+    let daemon = Daemon::start_exe(&taud, "ipc-mon", &inst, SECONDS, &[]);
     let _ = reader(&inst, "mon-test-wait"); // the services exist
     let started = Instant::now();
     for k in 0..20 {
-        let mut m = monitor(&inst, Some(20));
+        let mut m = monitor_with(&tau_monitor, &inst, Some(20));
         let v = first_line(&mut m);
         assert!(v["cycle"].as_u64().unwrap() > 0, "monitor {k} reads states");
         assert!(m.wait().unwrap().success());
     }
     // SIGKILL: its node dies without cleaning up; the next monitor's node creation removes it and attaches.
-    let mut killed = monitor(&inst, None);
+    let mut killed = monitor_with(&tau_monitor, &inst, None);
     first_line(&mut killed);
     killed.kill().unwrap();
     killed.wait().unwrap();
-    let mut next = monitor(&inst, Some(5));
+    let mut next = monitor_with(&tau_monitor, &inst, Some(5));
     assert!(first_line(&mut next)["cycle"].as_u64().unwrap() > 0, "a new monitor attaches after a SIGKILL");
     assert!(next.wait().unwrap().success());
     assert!(started.elapsed().as_secs_f64() < SECONDS, "the monitors ran while the loop did");
