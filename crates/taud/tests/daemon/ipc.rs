@@ -151,10 +151,6 @@ fn release_exe(package: &str, name: &str) -> PathBuf {
     target.join("release").join(name)
 }
 
-fn monitor(instance: &str, count: Option<u32>) -> Child {
-    monitor_with(&monitor_exe(), instance, count)
-}
-
 fn monitor_with(exe: &Path, instance: &str, count: Option<u32>) -> Child {
     let mut c = Command::new(exe);
     c.args(["--instance", instance, "--json"]);
