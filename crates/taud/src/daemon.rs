@@ -12,7 +12,7 @@ use std::sync::Arc;
 use tau_config::DeviceSettings;
 use tau_device::{Device, DisableOnPanic, JOINTS};
 use tau_loop::{Clock, Driver, Link, LoopCore, Mode, Phase, StepEnd, Timing};
-use tau_record::{Header, RecordingDevice};
+use tau_record::RecordingDevice;
 
 use crate::can::{self, CanRig};
 use crate::clock::MonotonicClock;
@@ -158,15 +158,7 @@ fn run_device<D: Device + Send + 'static>(
     // Every device runs wrapped, so that a recording knows what each call returned (a few byte stores a cycle).
     let mut dev = RecordingDevice::new(dev);
     let record_header = match &opts.record {
-        Some(path) => Some((
-            path,
-            Header {
-                period_ns: cfg.period_ns,
-                config_hash: record::config_hash(cfg)?,
-                auto_arm: loop_settings.auto_arm,
-                time_dilation: dilation.factor(),
-            },
-        )),
+        Some(path) => Some((path, record::header(cfg, &loop_settings, dilation.factor())?)),
         None => None,
     };
     let period_ns = cfg.period_ns;

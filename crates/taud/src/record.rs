@@ -159,6 +159,23 @@ pub fn config_hash(cfg: &DaemonConfig) -> Result<u64, RecordSetupError> {
     Ok(h)
 }
 
+/// The header of a recording of a run of `cfg` with the loop settings `settings` under time dilation `dilation`.
+///
+/// # Errors
+/// A file the configuration hash covers cannot be read.
+pub fn header(
+    cfg: &DaemonConfig,
+    settings: &tau_loop::LoopSettings,
+    dilation: u32,
+) -> Result<Header, RecordSetupError> {
+    Ok(Header {
+        period_ns: cfg.period_ns,
+        config_hash: config_hash(cfg)?,
+        auto_arm: settings.auto_arm,
+        time_dilation: dilation,
+    })
+}
+
 /// The recorder thread.
 pub struct Recorder {
     stop: Arc<AtomicBool>,

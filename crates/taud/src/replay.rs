@@ -184,8 +184,9 @@ pub fn replay(cfg: &DaemonConfig, path: &Path) -> Result<ReplayReport, ReplayErr
     let mut dev = ReplayDevice::new();
     let clock = ManualClock::new(0); // only the phase timings read the clock
     let mut report = ReplayReport { cycles: 0, torque_cycles: 0, difference: None, truncated: None };
-    let mut index = 0u64;
     loop {
+        // No gap so far: the frame's index in the file is the number of cycles replayed.
+        let index = core.cycles();
         let frame = match reader.next_frame() {
             Ok(Some(f)) => f,
             Ok(None) => break,
@@ -195,14 +196,14 @@ pub fn replay(cfg: &DaemonConfig, path: &Path) -> Result<ReplayReport, ReplayErr
             }
             Err(e) => return Err(format(e)),
         };
-        let expected = core.cycles() + 1;
+        let expected = index + 1;
         if frame.cycle != expected {
             return Err(ReplayError::Gap {
                 path: path.to_path_buf(),
                 index,
                 found: frame.cycle,
                 expected,
-                last: core.cycles(),
+                last: index,
             });
         }
         for c in &frame.commands[..usize::from(frame.n_commands)] {
@@ -229,7 +230,6 @@ pub fn replay(cfg: &DaemonConfig, path: &Path) -> Result<ReplayReport, ReplayErr
             report.difference = Some(d);
             break;
         }
-        index += 1;
     }
     Ok(report)
 }

@@ -17,7 +17,7 @@ use std::sync::Arc;
 
 use tau_ipc::{Command, CommandSink, WallSpec};
 use tau_loop::{Clock, Driver, Link, LoopCore, ManualClock, Mode, StepEnd};
-use tau_record::{Header, RecordingDevice};
+use tau_record::RecordingDevice;
 use taud::clock::MonotonicClock;
 use taud::config::DaemonConfig;
 
@@ -83,12 +83,7 @@ fn the_real_time_cycle_does_not_allocate() {
     let point_m: [f64; 3] = rig.walls.first().map_or([0.14, 0.0, 0.0], |w| w.point_m().into());
     // The recorder, as `taud --record` starts it.
     let record_path = std::env::temp_dir().join(format!("taud-alloc-{}.taurec", std::process::id()));
-    let header = Header {
-        period_ns: cfg.period_ns,
-        config_hash: taud::record::config_hash(&cfg).expect("hash"),
-        auto_arm: settings.auto_arm,
-        time_dilation: 1,
-    };
+    let header = taud::record::header(&cfg, &settings, 1).expect("hash");
     let (record_tx, record_rx) = tau_loop::ring::ring(taud::record::RECORD_RING);
     let recorder = taud::record::Recorder::start(&record_path, header, record_rx).expect("the recorder starts");
 
