@@ -57,6 +57,9 @@ fn cargo(args: &[&str]) -> Result<()> {
     run(&cargo, args)
 }
 
+/// The property tests' seed in CI (`cargo xtask test`): fixed, so that every run of one commit draws the same cases.
+const PROPTEST_CI_SEED: &str = "20261217";
+
 /// Runs `cargo test …`, echoing its output, and adds up the `test result:` lines of every test binary.
 fn cargo_test_counted(args: &[&str]) -> Result<(usize, usize)> {
     use std::io::{BufRead, BufReader};
@@ -66,6 +69,9 @@ fn cargo_test_counted(args: &[&str]) -> Result<(usize, usize)> {
         .args(args)
         // Tests that need root (system accounts for the multi-user IPC test) must run here, not pass by skipping.
         .env("TAU_REQUIRE_ROOT_TESTS", "1")
+        // Property tests draw from one fixed seed (plus the saved regression cases) so that a landing does not
+        // depend on luck; exploring new seeds is a separate, deliberate run (`PROPTEST_RNG_SEED` unset).
+        .env("PROPTEST_RNG_SEED", PROPTEST_CI_SEED)
         .stdout(std::process::Stdio::piped())
         .spawn()
         .with_context(|| format!("cannot start {cargo}"))?;
