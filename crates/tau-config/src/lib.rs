@@ -79,13 +79,18 @@ pub struct Config {
 impl Config {
     /// Reads and validates a configuration file.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+        Config::parse(&Config::read(path)?, path)
+    }
+
+    /// Reads a configuration file's text (for a caller that validates more of it than [`Config::parse`] does and
+    /// positions its own errors in the same text: the file is read once).
+    pub fn read(path: &Path) -> Result<String, ConfigError> {
+        std::fs::read_to_string(path).map_err(|e| ConfigError {
             file: path.to_path_buf(),
             position: None,
             key: String::new(),
             message: format!("cannot read the file: {e}"),
-        })?;
-        Config::parse(&text, path)
+        })
     }
 
     /// Validates configuration text; `name` is used in error messages as the file.

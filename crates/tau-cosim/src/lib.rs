@@ -4,25 +4,20 @@
 //! transport delay, torque saturation; each switchable), scripted hands, metrics, plots and the stiffness sweep
 //! against a classic spring–damper wall.
 //!
-//! - [`Scenario`]: the scenario file (`config/scenarios/*.toml`), validated, with expected metrics.
-//! - [`run()`]: one deterministic run, every cycle recorded; [`metrics::evaluate`]: its metrics.
+//! - [`run()`]: one deterministic run of a scenario (`tau_setup::Scenario`, `config/scenarios/*.toml`) on a
+//!   configuration's [`tau_setup::Setup`], every cycle recorded; [`metrics::evaluate`]: its metrics.
 //! - [`output`]: CSV, `metrics.json`, SVG plots. [`sweep`]: the largest stable stiffness over period and Q.
 //! - [`loop_analysis`]: the spectral radius of the sampled loop with the delay and the estimator.
 //!
-//! Not here: the control cycle (`tau-cycle`), the plant (`tau-sim`), the command line (`tau cosim`).
+//! Not here: the scenario file and the configuration's model and gains (`tau-setup`), the control cycle
+//! (`tau-cycle`), the plant (`tau-sim`), the command line (`tau cosim`).
 
 pub mod loop_analysis;
 pub mod metrics;
 pub mod output;
 mod run;
-mod scenario;
 mod spring_damper;
 pub mod sweep;
 
-pub use run::{Run, RunError, Sample, Setup, WeightOverrides, run};
-pub use scenario::{
-    Analysis, COUNTS_PER_REV_DEFAULT, ContactSpec, Controller, Estimator, Expectation, HandSpec, STEP_S_MAX,
-    SUBSTEPS_DEFAULT, Scenario, ScenarioError, ServoSpec, Simulation, SpringDamperSpec, VELOCITY_FILTER_HZ_DEFAULT,
-    WallSpec,
-};
+pub use run::{Run, RunError, Sample, run};
 pub use spring_damper::{SpringDamper, SpringDamperOutput};

@@ -81,7 +81,7 @@ pub fn spectral_radius(
 mod tests {
     use super::*;
 
-    fn radius(setup: &crate::Setup, weights: &tau_design::Weights, filter_hz: f64, delay: bool) -> f64 {
+    fn radius(setup: &tau_setup::Setup, weights: &tau_design::Weights, filter_hz: f64, delay: bool) -> f64 {
         let home = setup.model.platform_pose(&setup.origin());
         let lin = tau_dynamics::linearize(&setup.model, &home, &tau_dynamics::LinearizeOptions::default())
             .expect("linearizes");
@@ -94,7 +94,7 @@ mod tests {
     #[test]
     fn thesis_weights_designed_without_the_delay_are_unstable_behind_it_and_stable_when_designed_with_it() {
         let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/tau.toml");
-        let setup = crate::Setup::load(&root).expect("setup");
+        let setup = tau_setup::Setup::load(&root).expect("setup");
         let thesis = tau_design::Weights {
             period_s: 1e-3,
             q_velocity: 1.0,
@@ -106,7 +106,7 @@ mod tests {
             observer_process_noise_rad_per_s2: tau_config::OBSERVER_PROCESS_NOISE_RAD_PER_S2_DEFAULT,
             observer_measurement_noise_rad: tau_config::OBSERVER_MEASUREMENT_NOISE_RAD_DEFAULT,
         };
-        let filter = crate::VELOCITY_FILTER_HZ_DEFAULT;
+        let filter = tau_setup::scenario::VELOCITY_FILTER_HZ_DEFAULT;
         // And the configuration's own (tuned) weights, with the torque-rate term.
         let configured = tau_design::Weights::of(&setup.config);
         assert!(configured.weighs_rate() && configured.transport_delay_periods == 1, "{configured:?}");

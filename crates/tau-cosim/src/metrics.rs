@@ -10,40 +10,10 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 use crate::run::{Run, Sample};
-use crate::scenario::{Expectation, Scenario};
+use tau_setup::scenario::{Expectation, Scenario};
 
 /// Every key [`evaluate`] may produce (an `[expect]` key must be one of them).
-pub const KNOWN_KEYS: &[&str] = &[
-    "simulated_s",
-    "wall_clock_s",
-    "speed_x_real_time",
-    "diverged",
-    "fault_cycles",
-    "stiffness_static_n_per_m",
-    "stiffness_dynamic_n_per_m",
-    "penetration_peak_m",
-    "penetration_steady_m",
-    "penetration_approach_peak_m",
-    "penetration_ripple_m",
-    "force_steady_n",
-    "oscillation",
-    "settling_time_s",
-    "contact_fraction",
-    "slide_distance_m",
-    "release_delay_s",
-    "contact_after_release",
-    "penetration_after_release_max_m",
-    "torque_beyond_gravity_after_release_max_nm",
-    "torque_beyond_gravity_max_nm",
-    "hand_force_max_n",
-    "hand_force_rms_n",
-    "tcp_tracking_error_max_m",
-    "overshoot_pct",
-    "rise_time_s",
-    "joint_deviation_max_rad",
-    "tcp_deviation_max_m",
-    "orientation_deviation_max_rad",
-];
+pub use tau_setup::scenario::METRIC_KEYS as KNOWN_KEYS;
 
 /// A metric value.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -231,7 +201,13 @@ fn walls(m: &mut Metrics, scenario: &Scenario, run: &Run, pre: &[&Sample], post:
     }
 }
 
-fn servo_metrics(m: &mut Metrics, scenario: &Scenario, s: &[Sample], post: &[&Sample], servo: crate::ServoSpec) {
+fn servo_metrics(
+    m: &mut Metrics,
+    scenario: &Scenario,
+    s: &[Sample],
+    post: &[&Sample],
+    servo: tau_setup::scenario::ServoSpec,
+) {
     let a = &scenario.analysis;
     let step = Vector3::from(servo.step_m);
     let size = step.norm();

@@ -10,7 +10,7 @@ use tau_plot::{Panel, Series};
 
 use crate::metrics::Metrics;
 use crate::run::{Run, Sample};
-use crate::scenario::{Expectation, Scenario};
+use tau_setup::scenario::{Expectation, Scenario};
 
 /// The CSV header (one row per control cycle; SI units in the names).
 pub fn csv_header() -> String {

@@ -8,32 +8,27 @@
 //!
 //! Not here: the scenario schema (`scenario.rs`), the metrics (`metrics.rs`), files (`output.rs`).
 
-use std::cell::OnceCell;
-use std::path::Path;
 use std::time::Instant;
 
 use nalgebra::{Vector3, Vector6};
-use tau_config::{Config, GainFile};
-use tau_cycle::{Cycle, DesignMatrices, Tuning, VelocityEstimator};
-use tau_design::Weights;
-use tau_dynamics::{Dynamics, LinearModel, LinearizeOptions, State};
+use tau_cycle::{Cycle, Tuning, VelocityEstimator};
+use tau_dynamics::State;
 use tau_haptics::{Mode, Wall};
 use tau_kinematics::{Joints, Pose};
 use tau_law::JointReference;
 use tau_sim::{Hand, Plant, PlantSettings, Realism};
 
-use crate::scenario::{Controller, STEP_S_MAX, Scenario};
+use tau_setup::scenario::{Controller, STEP_S_MAX, Scenario};
+use tau_setup::{Setup, SetupError};
+
 use crate::spring_damper::SpringDamper;
 
 /// Why a run could not start (a run that diverges is not an error: it is recorded and reported).
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
-    /// The configuration or gain file was rejected.
-    #[error("{0}")]
-    Config(#[from] tau_config::ConfigError),
-    /// The model, linearization or a redesign failed.
-    #[error("{0}")]
-    Design(String),
+    /// The configuration, the gain file, the model or a redesign failed.
+    #[error(transparent)]
+    Setup(#[from] SetupError),
     /// The scenario's walls, thresholds or start pose are unusable.
     #[error("scenario {scenario}: {message}")]
     Scenario {
@@ -42,102 +37,6 @@ pub enum RunError {
         /// What is wrong.
         message: String,
     },
-}
-
-/// Everything shared by the runs of one configuration: the model, the committed gains and (on demand) the
-/// linearization a redesign starts from.
-#[derive(Debug)]
-pub struct Setup {
-    /// The validated configuration.
-    pub config: Config,
-    /// The nonlinear model.
-    pub model: Dynamics,
-    /// The committed gains (config/gains.json, hash-checked): law and observer.
-    pub gains: Tuning,
-    linear: OnceCell<LinearModel>,
-}
-
-impl Setup {
-    /// Loads the configuration and its hash-checked gain file.
-    ///
-    /// # Errors
-    /// [`RunError::Config`] for a rejected file, [`RunError::Design`] for a model that cannot be built.
-    pub fn load(config_path: &Path) -> Result<Setup, RunError> {
-        let config = Config::load(config_path)?;
-        let file = GainFile::load(&config.gain_file(), &config)?;
-        let model = tau_design::model(&config).map_err(|e| RunError::Design(e.to_string()))?;
-        let gains = Tuning::from_gain_file(&file, config.torque_nm_max)
-            .map_err(|e| RunError::Design(format!("{}: {e}", config.gain_file().display())))?;
-        Ok(Setup { config, model, gains, linear: OnceCell::new() })
-    }
-
-    /// The gains for a period and joint-angle weight: the committed ones when they match the configuration,
-    /// otherwise a redesign on the (cached) linearization at the operating point.
-    ///
-    /// # Errors
-    /// [`RunError::Design`] when the linearization or the LQR design fails.
-    pub fn gains_for(&self, period_s: f64, overrides: &WeightOverrides) -> Result<Tuning, RunError> {
-        let c = &self.config.control;
-        let weights = Weights {
-            period_s,
-            q_angle: overrides.q_angle.unwrap_or(c.q_angle),
-            q_velocity: overrides.q_velocity.unwrap_or(c.q_velocity),
-            q_integral: overrides.q_integral.unwrap_or(c.q_integral),
-            r_torque: c.r_torque,
-            transport_delay_periods: c.transport_delay_periods,
-            r_torque_rate: overrides.r_torque_rate.unwrap_or(c.r_torque_rate),
-            observer_process_noise_rad_per_s2: overrides
-                .observer_process_noise_rad_per_s2
-                .unwrap_or(c.observer_process_noise_rad_per_s2),
-            observer_measurement_noise_rad: c.observer_measurement_noise_rad,
-        };
-        if weights == Weights::of(&self.config) && period_s == self.gains.law.period_s {
-            return Ok(self.gains.clone());
-        }
-        let q_angle = weights.q_angle;
-        let linear = match self.linear.get() {
-            Some(l) => l.clone(),
-            None => {
-                let home = self.model.platform_pose(&self.config.kinematics.geometry().home);
-                let l = tau_dynamics::linearize(&self.model, &home, &LinearizeOptions::default())
-                    .map_err(|e| RunError::Design(format!("linearization: {e}")))?;
-                self.linear.get_or_init(|| l).clone()
-            }
-        };
-        let design = tau_design::design_from_linear(linear, &weights)
-            .map_err(|e| RunError::Design(format!("design at h = {period_s} s, q_angle = {q_angle}: {e}")))?;
-        let matrices = DesignMatrices {
-            l: &design.lqi.l,
-            l_i: &design.lqi.l_i,
-            l_u: &design.lqi.l_u,
-            observer_phi: &design.observer.phi,
-            observer_gamma: &design.observer.gamma,
-            observer_k: &design.observer.k,
-            period_s,
-            delay_periods: weights.transport_delay_periods,
-        };
-        Tuning::from_matrices(&matrices, self.config.torque_nm_max).map_err(|e| RunError::Design(e.to_string()))
-    }
-
-    /// The operating point (TCP at the workspace centre, platform level).
-    pub fn origin(&self) -> Pose {
-        self.config.kinematics.geometry().home
-    }
-}
-
-/// LQR weights that override the configuration's (`None`: the configuration's).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct WeightOverrides {
-    /// Weight per joint angle.
-    pub q_angle: Option<f64>,
-    /// Weight per joint velocity.
-    pub q_velocity: Option<f64>,
-    /// Weight per integral state.
-    pub q_integral: Option<f64>,
-    /// Observer process noise (rad/s²).
-    pub observer_process_noise_rad_per_s2: Option<f64>,
-    /// Weight per torque change per period.
-    pub r_torque_rate: Option<f64>,
 }
 
 /// One recorded control cycle. Angles and positions are the TRUE plant's at the start of the cycle; torques are

@@ -18,8 +18,9 @@ use serde::Serialize;
 use tau_plot::{Panel, Series};
 
 use crate::metrics::{Metrics, Value, evaluate};
-use crate::run::{RunError, Setup, WeightOverrides, run};
-use crate::scenario::{Controller, Scenario, SpringDamperSpec};
+use crate::run::{RunError, run};
+use tau_setup::scenario::{Controller, Scenario, SpringDamperSpec};
+use tau_setup::{Setup, WeightOverrides};
 
 /// Largest peak-to-peak penetration over the final window of a stable run (m).
 pub const STABLE_RIPPLE_M: f64 = 50e-6;

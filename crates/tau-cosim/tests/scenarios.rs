@@ -6,7 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
-use tau_cosim::{Scenario, Setup};
+use tau_setup::{Scenario, Setup};
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")

@@ -8,16 +8,16 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Vector3;
-use tau_cycle::{Cycle, EstimatorKind, Tuning};
+use tau_cycle::{Cycle, EstimatorKind};
 use tau_dynamics::Dynamics;
 use tau_haptics::{ContactConfig, Wall};
 use tau_kinematics::Pose;
 
 fn step(c: &mut Criterion) {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/tau.toml");
-    let config = tau_config::Config::load(&root).expect("config");
-    let file = tau_config::GainFile::load(&config.gain_file(), &config).expect("gains");
-    let tuning = Tuning::from_gain_file(&file, config.torque_nm_max).expect("tuning");
+    // As the daemon and the co-simulator load it: the configuration and its hash-checked gain file.
+    let setup = tau_setup::Setup::load(&root).expect("configuration and gains");
+    let (config, tuning) = (&setup.config, setup.gains.clone());
     let kin = config.kinematics.clone();
     let home = kin.geometry().home;
     let wall = Wall::new(home.position_m + Vector3::new(0.01, 0.0, 0.0), -Vector3::x()).expect("wall");

@@ -14,7 +14,7 @@
 
 mod tuning;
 
-pub use tuning::{DesignMatrices, Tuning};
+pub use tuning::{DesignMatrices, GainRows, Tuning};
 
 use nalgebra::Vector6;
 use tau_dynamics::Dynamics;

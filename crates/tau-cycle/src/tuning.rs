@@ -1,11 +1,11 @@
-//! [`Tuning`]: the runtime gains of one controller (law and observer) from the gain file `tau design` writes or
-//! from a fresh design's matrices, checked once at start-up. The co-simulator and the daemon build their cycle
-//! from this one place.
+//! [`Tuning`]: the runtime gains of one controller (law and observer) from the rows of a gain file ([`GainRows`],
+//! as `tau design` writes them) or from a fresh design's matrices, checked once at start-up. The co-simulator and
+//! the daemon build their cycle from this one place.
 //!
-//! Not here: designing (`tau-design`), reading the file and its hash check (`tau_config::GainFile::load`).
+//! Not here: designing (`tau-design`), reading the file and its hash check (`tau_config::GainFile::load`,
+//! `tau_setup::Setup`).
 
 use nalgebra::DMatrix;
-use tau_config::GainFile;
 use tau_law::{Gains, GainsError, JOINTS, OBSERVER_STATES, ObserverGains};
 
 /// The law's gains and the observer's, as one value.
@@ -45,6 +45,28 @@ fn fixed<const R: usize, const C: usize>(matrix: &'static str, m: &DMatrix<f64>)
     Ok(std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)])))
 }
 
+/// The gain matrices as rows, borrowed from a gain file (`tau_config::GainFile`), with the period and delay they
+/// were designed for.
+#[derive(Clone, Copy, Debug)]
+pub struct GainRows<'a> {
+    /// `L` (6 rows of 12).
+    pub l: &'a [Vec<f64>],
+    /// `l_i` (6 × 6).
+    pub l_i: &'a [Vec<f64>],
+    /// `l_u` (6 × 6).
+    pub l_u: &'a [Vec<f64>],
+    /// Observer `Φ` (18 × 18).
+    pub observer_phi: &'a [Vec<f64>],
+    /// Observer `Γ` (18 × 6).
+    pub observer_gamma: &'a [Vec<f64>],
+    /// Observer `K` (18 × 6).
+    pub observer_k: &'a [Vec<f64>],
+    /// Control period (s).
+    pub period_s: f64,
+    /// Transport delay designed for (periods).
+    pub delay_periods: u32,
+}
+
 /// Rows (as in the gain file) to a matrix; ragged rows become NaN entries that validation then names.
 fn from_rows(rows: &[Vec<f64>]) -> DMatrix<f64> {
     let (r, c) = (rows.len(), rows.first().map_or(0, Vec::len));
@@ -68,14 +90,14 @@ impl Tuning {
         Ok(Tuning { law, observer })
     }
 
-    /// From a loaded (hash-checked) gain file and the configuration's torque limits.
+    /// From the rows of a gain file and the configuration's torque limits.
     ///
     /// # Errors
     /// As [`Tuning::from_matrices`].
-    pub fn from_gain_file(file: &GainFile, torque_nm_max: [f64; JOINTS]) -> Result<Tuning, GainsError> {
-        let (l, l_i, l_u) = (from_rows(&file.l), from_rows(&file.l_i), from_rows(&file.l_u));
+    pub fn from_rows(rows: &GainRows<'_>, torque_nm_max: [f64; JOINTS]) -> Result<Tuning, GainsError> {
+        let (l, l_i, l_u) = (from_rows(rows.l), from_rows(rows.l_i), from_rows(rows.l_u));
         let (phi, gamma, k) =
-            (from_rows(&file.observer_phi), from_rows(&file.observer_gamma), from_rows(&file.observer_k));
+            (from_rows(rows.observer_phi), from_rows(rows.observer_gamma), from_rows(rows.observer_k));
         Tuning::from_matrices(
             &DesignMatrices {
                 l: &l,
@@ -84,8 +106,8 @@ impl Tuning {
                 observer_phi: &phi,
                 observer_gamma: &gamma,
                 observer_k: &k,
-                period_s: file.period_s,
-                delay_periods: file.transport_delay_periods,
+                period_s: rows.period_s,
+                delay_periods: rows.delay_periods,
             },
             torque_nm_max,
         )

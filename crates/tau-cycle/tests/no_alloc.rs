@@ -4,7 +4,7 @@
 //! Not here: the daemon's loop around the cycle (its own zero-allocation test is in `taud`).
 
 use nalgebra::Vector3;
-use tau_cycle::{Cycle, EstimatorKind, Tuning, VelocityEstimator};
+use tau_cycle::{Cycle, EstimatorKind, VelocityEstimator};
 use tau_dynamics::{Dynamics, DynamicsParams};
 use tau_haptics::{ContactConfig, Environment, Mode, Renderer, Wall};
 use tau_kinematics::{Geometry, Kinematics, Pose};
@@ -34,9 +34,9 @@ fn ten_thousand_cycles_allocate_nothing() {
 #[test]
 fn ten_thousand_cycles_of_the_shipped_controller_allocate_nothing() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/tau.toml");
-    let config = tau_config::Config::load(&root).expect("config");
-    let file = tau_config::GainFile::load(&config.gain_file(), &config).expect("gains");
-    let tuning = Tuning::from_gain_file(&file, config.torque_nm_max).expect("tuning");
+    // As the daemon and the co-simulator load it: the configuration and its hash-checked gain file.
+    let setup = tau_setup::Setup::load(&root).expect("configuration and gains");
+    let (config, tuning) = (&setup.config, setup.gains.clone());
     assert!(tuning.law.l_u.iter().flatten().any(|v| *v != 0.0), "the shipped design feeds back the previous command");
     let kin = config.kinematics.clone();
     let ws = kin.geometry().workspace.clone();

@@ -4,7 +4,7 @@
 //! [`CommandResponse`] whose message names the field and the allowed range. A rejected request changes nothing.
 //!
 //! Not here: the iceoryx2 service and the server thread (`server.rs`), applying a command in the loop
-//! (`tau-bridge` and the daemon).
+//! (`taud`'s `bridge.rs` and the daemon).
 #![allow(unsafe_code)] // The `ZeroCopySend` derive emits `unsafe impl`; the payloads are plain numbers.
 
 use std::fmt;

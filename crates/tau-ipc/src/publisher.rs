@@ -8,7 +8,7 @@
 //! loop drops and counts records (carried in [`State::ring_dropped`] and [`Stats::ring_dropped`]); the loop
 //! never waits.
 //!
-//! Not here: turning cycle records into states (`tau-bridge`), reading (`client.rs`).
+//! Not here: turning cycle records into states (`taud`'s `bridge.rs`), reading (`client.rs`).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};

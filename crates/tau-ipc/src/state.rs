@@ -7,7 +7,7 @@
 //! for another layout fails to open the service (iceoryx2 compares type name and size) instead of reading
 //! garbage; the first field repeats it ([`STATE_VERSION`]) for readers that do not check names.
 //!
-//! Not here: building a `State` from the loop's record (`tau-bridge`), the services (`services.rs`).
+//! Not here: building a `State` from the loop's record (`taud`'s `bridge.rs`), the services (`services.rs`).
 #![allow(unsafe_code)] // The `ZeroCopySend` derive emits `unsafe impl`; the payloads are plain numbers.
 
 use iceoryx2::prelude::ZeroCopySend;

@@ -60,10 +60,23 @@ pub enum ReadOutcome {
     Error(u8),
 }
 
-/// A command applied at this cycle's boundary, as plain numbers (kind codes as in `tau-ipc`'s requests).
+/// The kind codes of a [`RecordedCommand`]: part of the file format (the same numbers as `tau-ipc`'s request
+/// kinds, which a test in `taud` checks, so that recordings made before and after stay readable).
+pub mod command_kind {
+    /// Move wall `index` to (`point_m`, `normal`).
+    pub const MOVE_WALL: u32 = 1;
+    /// Add a wall (`point_m`, `normal`).
+    pub const ADD_WALL: u32 = 2;
+    /// Remove wall `index`.
+    pub const REMOVE_WALL: u32 = 3;
+    /// Set the stiffness scale (`value`).
+    pub const SET_STIFFNESS: u32 = 4;
+}
+
+/// A command applied at this cycle's boundary, as plain numbers.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct RecordedCommand {
-    /// Request kind code.
+    /// Kind code ([`command_kind`]).
     pub kind: u32,
     /// Wall index.
     pub index: u32,

@@ -20,10 +20,11 @@ pub use drive::{DriveEvent, DriveStats, FLOOD_ID, SimDrive};
 
 use anyhow::{Context, Result};
 use nalgebra::Vector3;
-use tau_cosim::{STEP_S_MAX, Scenario, Setup};
 use tau_dynamics::State;
 use tau_kinematics::Pose;
 use tau_protocol::Plan;
+use tau_setup::scenario::STEP_S_MAX;
+use tau_setup::{Scenario, Setup};
 use tau_sim::{Hand, Plant, PlantSettings, Realism};
 
 /// The plant the drives move: the configuration's model at the operating point (or the scenario's start), the
@@ -36,7 +37,7 @@ pub fn plant(setup: &Setup, scenario: Option<&Scenario>, plan: &Plan) -> Result<
             let o = origin.position_m;
             (Vector3::from(s.start_offset_m), s.hand.to_world(&[o.x, o.y, o.z]), s.simulation.clone())
         }
-        None => (Vector3::zeros(), Hand::default(), tau_cosim::Simulation::default()),
+        None => (Vector3::zeros(), Hand::default(), tau_setup::scenario::Simulation::default()),
     };
     let start_tcp = Pose::new(origin.position_m + offset, origin.orientation);
     let start = State::at_rest(setup.model.platform_pose(&start_tcp));

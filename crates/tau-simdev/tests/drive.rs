@@ -16,7 +16,7 @@ fn repo(p: &str) -> std::path::PathBuf {
 
 fn drive(faults: &[&str]) -> (SimDrive, Plan, f64) {
     let settings = tau_config::can::load_can(&repo("config/can-classic.toml")).unwrap();
-    let setup = tau_cosim::Setup::load(&repo("config/tau.toml")).unwrap();
+    let setup = tau_setup::Setup::load(&repo("config/tau.toml")).unwrap();
     let plant = tau_simdev::plant(&setup, None, &settings.plan).unwrap();
     let faults = faults.iter().map(|f| f.parse::<Fault>().unwrap()).collect();
     (

@@ -6,8 +6,8 @@
 use tau_device::{Device, EncoderSample, JOINTS, ReadStatus};
 use tau_simdev::hold::Hold;
 
-fn setup() -> tau_cosim::Setup {
-    tau_cosim::Setup::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/tau.toml")).unwrap()
+fn setup() -> tau_setup::Setup {
+    tau_setup::Setup::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/tau.toml")).unwrap()
 }
 
 fn drift_rad(sample_every: u32) -> f64 {

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use tau_cosim::{Scenario, Setup};
+use tau_setup::{Scenario, Setup};
 
 use crate::{ConfigArg, Failure, print_json};
 

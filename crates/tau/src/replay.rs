@@ -1,9 +1,9 @@
 //! `tau replay FILE [--config C]`: feeds a `taud --record` recording through the daemon's own loop and cycle
-//! code offline (`taud::replay`) and checks that every torque is bit-identical. Prints the outcome as JSON;
+//! code offline (`tau_setup::replay`) and checks that every torque is bit-identical. Prints the outcome as JSON;
 //! exit 0 identical, 1 with the first difference (also on stderr), 2 when the file or the configuration is not
 //! the recording's.
 //!
-//! Not here: the replay itself (`taud::replay`), the format (`tau-record`).
+//! Not here: the replay itself (`tau_setup::replay`), the format (`tau-record`).
 
 use std::path::PathBuf;
 
@@ -21,8 +21,8 @@ pub struct ReplayArgs {
 
 /// Runs the replay.
 pub fn run(args: ReplayArgs) -> Result<(), Failure> {
-    let cfg = taud::config::DaemonConfig::load(&args.config).map_err(|e| Failure::Input(e.to_string()))?;
-    let report = taud::replay::replay(&cfg, &args.file).map_err(|e| Failure::Input(e.to_string()))?;
+    let cfg = tau_setup::DaemonConfig::load(&args.config).map_err(|e| Failure::Input(e.to_string()))?;
+    let report = tau_setup::replay::replay(&cfg, &args.file).map_err(|e| Failure::Input(e.to_string()))?;
     print_json(&serde_json::json!({
         "file": args.file,
         "config": args.config,

@@ -50,7 +50,7 @@ fn a_recorded_run_replays_bit_identical_and_every_damage_is_named() {
     std::fs::create_dir_all(&dir).unwrap();
     let cfg_path = config(&dir);
     let rec = dir.join("run.taurec");
-    let cfg = taud::config::DaemonConfig::load(&cfg_path).unwrap();
+    let cfg = tau_setup::DaemonConfig::load(&cfg_path).unwrap();
     let opts = taud::daemon::RunOptions { run_seconds: Some(2.0), record: Some(rec.clone()), ..Default::default() };
     let run = taud::daemon::run(&cfg, &opts, std::sync::Arc::new(tau_loop::Link::new())).expect("the daemon runs");
     let report = run.record.expect("recorded");
@@ -129,4 +129,18 @@ fn a_recorded_run_replays_bit_identical_and_every_damage_is_named() {
     assert_eq!((json["bit_identical"].as_bool(), json["cycles"].as_u64()), (Some(true), Some(run.cycles)));
     assert!(json["torque_cycles"].as_u64().unwrap() > 200, "{json}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A recording made by the daemon before its start-up moved into `tau-setup` (commit 9bb6b29: `taud --config
+/// tests/fixtures/replay-1/tau.toml --run-seconds 1.2 --auto-arm --no-ipc --record run.taurec`, the wall-push
+/// scenario, Contact from cycle 272) replays bit-identical through today's build path. The fixture keeps its own
+/// copies of the configuration, gain file and scenario (the recording's hash covers their bytes), so a change to
+/// `config/` does not invalidate it; a change of the recording format or of the cycle's numerics does, on purpose.
+#[test]
+fn a_recording_made_before_the_start_up_crate_replays_bit_identical() {
+    let fixture = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/replay-1");
+    let (out, json) = tau(&[&fixture.join("run.taurec"), Path::new("--config"), &fixture.join("tau.toml")]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(json["bit_identical"], true, "{json}");
+    assert_eq!((json["cycles"].as_u64(), json["torque_cycles"].as_u64()), (Some(1201), Some(1197)), "{json}");
 }

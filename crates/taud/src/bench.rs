@@ -12,7 +12,8 @@ use std::sync::Arc;
 
 use tau_loop::{Link, Phase, Summary};
 
-use crate::config::DaemonConfig;
+use tau_setup::DaemonConfig;
+
 use crate::daemon::{self, RunOptions, RunOutcome};
 
 /// The loop's wake-up p99 may be at most this multiple of cyclictest's.

@@ -1,5 +1,6 @@
-//! The daemon's run, wired: the configured device (the in-process simulated TAU, `sim.rs`, or the SocketCAN
-//! device, `can.rs`) + the control cycle (`haptic.rs`) → `tau_loop::Driver` on the real-time thread; with `[ipc]
+//! The daemon's run, wired: the device and the control cycle that `tau_setup::build` makes from the configuration
+//! (the in-process simulated TAU, or the drives over SocketCAN, whose interface is opened here) →
+//! `tau_loop::Driver` on the real-time thread; with `[ipc]
 //! enabled` the state publisher on the other end of the ring (tapping every record on to the supervisor) and the
 //! command server, whose queue the loop empties at each cycle boundary (`ipc.rs`); without, the supervisor on the
 //! ring directly; the real-time report logged once; a summary at the end. `main` and the tests call [`run`].
@@ -9,20 +10,17 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use tau_config::DeviceSettings;
 use tau_device::{Device, DisableOnPanic, JOINTS};
 use tau_loop::{Clock, Driver, Link, LoopCore, Mode, Phase, StepEnd, Timing};
 use tau_record::RecordingDevice;
 
-use crate::can::{self, CanRig};
+use tau_protocol::CanSettings;
+use tau_setup::{DaemonConfig, DevicePlan, HapticCycle, Rig, SetupError, SimPlan, TimeDilation};
+
 use crate::clock::MonotonicClock;
-use crate::config::DaemonConfig;
-use crate::dilation::TimeDilation;
-use crate::haptic::HapticCycle;
 use crate::ipc::{self, IpcReport};
 use crate::record::{self, LoopHooks, RecordReport, RecordSetupError, Recorder};
 use crate::rt::{self, RtError, RtReport};
-use crate::sim::{self, SimRig};
 use crate::supervisor::{self, SupervisorConfig, SupervisorReport, us};
 
 /// Options of one run.
@@ -86,7 +84,24 @@ pub enum RunError {
     Thread(String),
     /// The device or the control cycle could not be built from the configuration.
     #[error(transparent)]
-    Setup(#[from] sim::SimError),
+    Setup(#[from] SetupError),
+    /// The CAN interface could not be opened.
+    #[error(
+        "{}: [device.can] interface `{interface}`: cannot open it: {source} (is the interface up? `ip link set \
+         {interface} up type can bitrate {bitrate_bps}`; in a VM without CAN hardware: `ip link add dev vcan0 type \
+         vcan`)",
+        file.display()
+    )]
+    CanOpen {
+        /// The configuration file.
+        file: PathBuf,
+        /// The interface.
+        interface: String,
+        /// Its nominal bit rate (bit/s).
+        bitrate_bps: u32,
+        /// Why.
+        source: std::io::Error,
+    },
     /// The inter-process interface could not be started.
     #[error("[ipc]: {0}")]
     Ipc(#[from] tau_ipc::IpcError),
@@ -106,9 +121,9 @@ struct LoopResult<D> {
 
 /// Runs the daemon against the configured device until `link` asks it to stop (or `run_seconds` pass).
 pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<RunOutcome, RunError> {
-    match &cfg.tau.daemon.device {
-        DeviceSettings::Sim(_) => {
-            let SimRig { device, cycle, walls, scenario } = sim::build(cfg)?;
+    let Rig { cycle, walls, device } = tau_setup::build(cfg)?;
+    match device {
+        DevicePlan::Sim(SimPlan { device, scenario }) => {
             match &scenario {
                 Some(sc) => tracing::info!(
                     "device: simulated TAU, scenario {} ({}), {} wall(s)",
@@ -118,10 +133,10 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<Run
                 ),
                 None => tracing::info!("device: simulated TAU, no scenario (no hand), {} wall(s)", walls.len()),
             }
-            run_device(cfg, opts, link, device, cycle, move |d| SimRig::true_penetration_m(d, &walls))
+            run_device(cfg, opts, link, device, cycle, move |d| SimPlan::true_penetration_m(d, &walls))
         }
-        DeviceSettings::Can(settings) => {
-            let CanRig { device, cycle, walls } = can::build(cfg, settings)?;
+        DevicePlan::Can(settings) => {
+            let device = open_can(cfg, &settings)?;
             let load = settings.plan.bus_load();
             tracing::info!(
                 "device: SocketCAN on {}, {} frames per cycle, worst-case bus load {:.1} % (budget {:.0} %), {} wall(s)",
@@ -137,6 +152,16 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<Run
             })
         }
     }
+}
+
+/// Opens the configured CAN interface (the one thing `--check` does not do).
+fn open_can(cfg: &DaemonConfig, settings: &CanSettings) -> Result<tau_can::CanDevice<tau_can::SocketBus>, RunError> {
+    tau_can::open(settings).map_err(|source| RunError::CanOpen {
+        file: cfg.tau.source.clone(),
+        interface: settings.interface.clone(),
+        bitrate_bps: settings.plan.spec().nominal_bitrate_bps,
+        source,
+    })
 }
 
 /// The run over one device; `after` gives the true penetration (m) from the device once the loop ended (`None`:

@@ -7,10 +7,10 @@
 //! The publisher copies every record into a second ring (the tap) for the supervisor, which thus sees the
 //! same records as without IPC.
 //!
-//! Not here: the services (`tau-ipc`), the record → state mapping and the queues (`tau-bridge`), applying the
-//! commands (`haptic.rs`, the loop's `Commands`).
+//! Not here: the services (`tau-ipc`), the record → state mapping and the queues (`bridge.rs`), applying the
+//! commands (`tau_setup::HapticCycle`, the loop's `Commands`).
 
-use tau_bridge::{CommandReceiver, RingSource};
+use crate::bridge::{CommandReceiver, RingSource};
 use tau_ipc::{
     CommandLimits, IpcError, PublisherHandle, PublisherReport, PublisherSettings, ServerHandle, ServerReport,
     ServerSettings, ServiceNames,
@@ -18,7 +18,7 @@ use tau_ipc::{
 use tau_loop::CycleRecord;
 use tau_loop::ring::Consumer;
 
-use crate::config::DaemonConfig;
+use tau_setup::DaemonConfig;
 
 /// Capacity of the command queue towards the loop.
 pub const COMMAND_QUEUE: usize = 64;
@@ -76,7 +76,7 @@ pub fn start(
     let (tap_tx, records) = tau_loop::ring::ring(tap_capacity);
     let publisher =
         tau_ipc::publisher::spawn(RingSource::new(rx).with_tap(tap_tx), PublisherSettings::new(names.clone()))?;
-    let (cmd_tx, commands) = tau_bridge::command_queue(COMMAND_QUEUE);
+    let (cmd_tx, commands) = crate::bridge::command_queue(COMMAND_QUEUE);
     let server = tau_ipc::server::spawn(cmd_tx, ServerSettings::new(names, limits(cfg), initial_walls))?;
     Ok(Started { ipc: Ipc { publisher, server }, records, commands })
 }

@@ -1,30 +1,26 @@
 //! `taud`, the TAU's real-time daemon, as a library for its binary and its tests: the real-time thread
 //! ([`rt`]), the clock ([`clock`]), signals ([`shutdown`]), logging ([`logging`]), systemd notification
-//! ([`notify`]) and supervision ([`supervisor`]), the daemon's own settings ([`settings`], [`config`]), the run
-//! ([`daemon`]) over the configured device ([`sim`] or [`can`]), time dilation for an emulated host ([`dilation`]), the benchmark ([`mod@bench`]) and a stand-in
-//! cycle function ([`demo`]).
+//! ([`notify`]) and supervision ([`supervisor`]), the run ([`daemon`]) over the device and the cycle that
+//! `tau_setup::build` makes from the configuration, the IPC services ([`ipc`], joined to the loop by [`bridge`]),
+//! the recording ([`record`]) and the benchmark ([`mod@bench`]).
 //!
 //! Threads: `taud-rt` (SCHED_FIFO, the loop, never logs, never allocates after set-up), `taud-supervisor`
 //! (drains records, logs, notifies systemd), `taud-ipc-pub` / `taud-ipc-cmd` (iceoryx2: [`ipc`]), ctrlc's
 //! `ctrl-c` (signals), and `main` (waits).
 //!
-//! Not here: the cycle's logic (`tau-loop`), the hardware (`tau-device`, `tau-can`), IPC (`tau-ipc`).
+//! Not here: building the cycle and the device from the configuration (`tau-setup`), the loop's logic
+//! (`tau-loop`), the hardware (`tau-device`, `tau-can`), iceoryx2 (`tau-ipc`).
 
 pub mod bench;
-pub mod can;
+pub mod bridge;
 pub mod clock;
-pub mod config;
 pub mod daemon;
-pub mod dilation;
-pub mod haptic;
 pub mod ipc;
 pub mod logging;
 pub mod notify;
 pub mod record;
-pub mod replay;
 pub mod rt;
 pub mod shutdown;
-pub mod sim;
 pub mod supervisor;
 mod sys;
 

@@ -10,7 +10,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use clap::Parser;
-use taud::config::DaemonConfig;
+use tau_setup::{DaemonConfig, DevicePlan, TimeDilation};
 use taud::daemon::{RunError, RunOptions};
 use taud::{exit, logging, notify, shutdown};
 
@@ -96,16 +96,16 @@ fn main() -> ExitCode {
         cfg.tau.daemon.ipc.enabled = false;
     }
     if args.check {
-        // Everything the run builds before its first cycle except the device itself: the gains for the period, the
-        // scenario and its hand, the walls, the control cycle.
-        let built = match &cfg.tau.daemon.device {
-            tau_config::DeviceSettings::Sim(_) => taud::sim::build(&cfg).map(drop),
-            tau_config::DeviceSettings::Can(_) => taud::can::cycle(&cfg).map(drop),
+        // Everything the run builds before its first cycle (the same `tau_setup::build`) except opening a CAN
+        // interface: the gains for the period, the scenario and its hand, the walls, the control cycle, the
+        // simulated device.
+        let rig = match tau_setup::build(&cfg) {
+            Ok(rig) => rig,
+            Err(e) => {
+                eprintln!("taud: {}: {e}", args.config.display());
+                return code(exit::CONFIG);
+            }
         };
-        if let Err(e) = built {
-            eprintln!("taud: {}: {e}", args.config.display());
-            return code(exit::CONFIG);
-        }
         let rt = &cfg.tau.daemon.rt;
         eprintln!(
             "taud: {} is valid (period {} ns, SCHED_FIFO {}, rt.required = {}, auto_arm = {})",
@@ -115,7 +115,7 @@ fn main() -> ExitCode {
             rt.required,
             cfg.tau.daemon.safety.auto_arm
         );
-        if let tau_config::DeviceSettings::Can(can) = &cfg.tau.daemon.device {
+        if let DevicePlan::Can(can) = &rig.device {
             let load = can.plan.bus_load();
             eprintln!(
                 "taud: device: SocketCAN on {}, {} frames per {:.0} µs cycle, worst-case bus load {:.1} % \
@@ -130,7 +130,7 @@ fn main() -> ExitCode {
         return code(exit::OK);
     }
     let link = Arc::new(tau_loop::Link::new());
-    let wall_period_ns = taud::dilation::TimeDilation::new(args.time_dilation).wall_period_ns(cfg.period_ns);
+    let wall_period_ns = TimeDilation::new(args.time_dilation).wall_period_ns(cfg.period_ns);
     if let Err(e) = shutdown::install(Arc::clone(&link), shutdown::force_wait(Duration::from_nanos(wall_period_ns))) {
         eprintln!("taud: cannot install the signal handler: {e}");
         return code(exit::FAILURE);

@@ -7,7 +7,7 @@
 //! the frame and counts it. The recorder thread drains the ring into a buffered file every few milliseconds.
 //! A recording with a dropped frame cannot be replayed past it (`tau replay` says where).
 //!
-//! The header's configuration hash ([`config_hash`]) covers every file the cycle is built from: the
+//! The header's configuration hash (`tau_setup::hash`) covers every file the cycle is built from: the
 //! configuration, the gain file and the simulated device's scenario.
 //!
 //! Not here: the file format (`tau-record`), the replay (`replay.rs`).
@@ -19,18 +19,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use tau_bridge::{COMMANDS_PER_CYCLE_MAX, CommandReceiver, recorded_command};
-use tau_config::DeviceSettings;
 use tau_device::Device;
 use tau_loop::ring::{Consumer, Producer};
 use tau_loop::{Commands, CycleHooks, CycleInput, CycleRecord};
-use tau_record::{
-    COMMANDS_PER_FRAME, FNV_OFFSET, Frame, Header, RecordWriter, RecordedCommand, RecordingDevice, commands_bits,
-    fnv1a_from,
-};
+use tau_record::{COMMANDS_PER_FRAME, Frame, Header, RecordWriter, RecordedCommand, RecordingDevice, commands_bits};
 
-use crate::config::DaemonConfig;
-use crate::haptic::HapticCycle;
+use tau_setup::{DaemonConfig, HapticCycle};
+
+use crate::bridge::{COMMANDS_PER_CYCLE_MAX, CommandReceiver};
 
 const _: () = assert!(COMMANDS_PER_CYCLE_MAX <= COMMANDS_PER_FRAME, "a frame holds every command of a cycle");
 
@@ -74,7 +70,7 @@ impl<D: Device> CycleHooks<HapticCycle, RecordingDevice<D>> for LoopHooks {
         self.taken += q.take(c, |cmd| {
             f.apply(cmd);
             if let Some(slot) = applied.get_mut(usize::from(*n)) {
-                *slot = recorded_command(&cmd);
+                *slot = cmd.recorded();
                 *n += 1;
             }
         }) as u64;
@@ -116,13 +112,8 @@ pub enum RecordSetupError {
         source: std::io::Error,
     },
     /// A file the header's hash covers could not be read.
-    #[error("--record: cannot read {path} for the configuration hash: {source}")]
-    Hash {
-        /// The file.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Hash(#[from] tau_setup::hash::HashError),
     /// The header could not be written, or the thread not spawned.
     #[error("--record {path}: {message}")]
     Start {
@@ -131,32 +122,6 @@ pub enum RecordSetupError {
         /// Why.
         message: String,
     },
-}
-
-/// The files the cycle is built from, in a fixed order: the configuration, the gain file, the scenario.
-pub fn hashed_files(cfg: &DaemonConfig) -> Vec<PathBuf> {
-    let mut files = vec![cfg.tau.source.clone(), cfg.tau.gain_file()];
-    if let DeviceSettings::Sim(sim) = &cfg.tau.daemon.device
-        && let Some(s) = &sim.scenario
-    {
-        files.push(s.clone());
-    }
-    files
-}
-
-/// FNV-1a 64 over the bytes of [`hashed_files`] (each preceded by its length, so no two sets collide by
-/// concatenation).
-///
-/// # Errors
-/// A file that cannot be read.
-pub fn config_hash(cfg: &DaemonConfig) -> Result<u64, RecordSetupError> {
-    let mut h = FNV_OFFSET;
-    for path in hashed_files(cfg) {
-        let bytes = std::fs::read(&path).map_err(|source| RecordSetupError::Hash { path: path.clone(), source })?;
-        h = fnv1a_from(h, &(bytes.len() as u64).to_le_bytes());
-        h = fnv1a_from(h, &bytes);
-    }
-    Ok(h)
 }
 
 /// The header of a recording of a run of `cfg` with the loop settings `settings` under time dilation `dilation`.
@@ -170,7 +135,7 @@ pub fn header(
 ) -> Result<Header, RecordSetupError> {
     Ok(Header {
         period_ns: cfg.period_ns,
-        config_hash: config_hash(cfg)?,
+        config_hash: tau_setup::hash::config_hash(cfg)?,
         auto_arm: settings.auto_arm,
         time_dilation: dilation,
     })

@@ -102,7 +102,7 @@ fn run(args: Args) -> Result<()> {
             drift_rad_per_s,
             report,
         } => {
-            let setup = tau_cosim::Setup::load(&config)?;
+            let setup = tau_setup::Setup::load(&config)?;
             let gravity = setup.model.equilibrium_torques(&setup.model.home()).context("gravity torques at home")?;
             let torque_nm_max = setup.config.torque_nm_max;
             let period_s = settings.plan.spec().period_s;

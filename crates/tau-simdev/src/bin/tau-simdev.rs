@@ -74,7 +74,7 @@ struct Trace {
 }
 
 impl Trace {
-    fn open(path: &std::path::Path, scenario: Option<&tau_cosim::Scenario>, setup: &tau_cosim::Setup) -> Result<Trace> {
+    fn open(path: &std::path::Path, scenario: Option<&tau_setup::Scenario>, setup: &tau_setup::Setup) -> Result<Trace> {
         let scenario = scenario.context("--trace needs --scenario (its walls define the penetration)")?;
         let origin = setup.origin().position_m;
         let walls = scenario
@@ -181,8 +181,8 @@ fn run(args: Args) -> Result<()> {
         }
         settings.drive_watchdog_s = w;
     }
-    let setup = tau_cosim::Setup::load(&args.config)?;
-    let scenario = args.scenario.as_deref().map(tau_cosim::Scenario::load).transpose()?;
+    let setup = tau_setup::Setup::load(&args.config)?;
+    let scenario = args.scenario.as_deref().map(tau_setup::Scenario::load).transpose()?;
     let plant = tau_simdev::plant(&setup, scenario.as_ref(), &settings.plan)?;
     let period_s = settings.plan.spec().period_s;
     let drive = SimDrive::new(settings.plan.clone(), plant, settings.drive_watchdog_s, args.faults.clone());

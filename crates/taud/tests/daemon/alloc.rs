@@ -18,8 +18,8 @@ use std::sync::Arc;
 use tau_ipc::{Command, CommandSink, WallSpec};
 use tau_loop::{Clock, Driver, Link, LoopCore, ManualClock, Mode, StepEnd};
 use tau_record::RecordingDevice;
+use tau_setup::DaemonConfig;
 use taud::clock::MonotonicClock;
-use taud::config::DaemonConfig;
 
 use crate::rig::Faulty;
 
@@ -58,8 +58,7 @@ fn the_real_time_cycle_does_not_allocate() {
     let cfg = DaemonConfig::load(&path).expect("config");
     assert_eq!(cfg.period_ns, PERIOD_NS);
     let settings = cfg.loop_settings();
-    let rig = taud::sim::build(&cfg).expect("the simulated device and the cycle");
-    let (sim, mut law) = (rig.device, rig.cycle);
+    let (sim, mut law, walls) = crate::rig::sim_rig(&cfg);
     let link = Arc::new(Link::new());
     let (mut tx, mut rx) = tau_loop::ring::ring(cfg.tau.daemon.rt.ring_capacity);
     let rt_link = Arc::clone(&link);
@@ -78,9 +77,9 @@ fn the_real_time_cycle_does_not_allocate() {
     });
 
     // The command server's stand-in: batches of every command kind, pushed while the loop runs.
-    let (mut cmd_tx, cmd_rx) = tau_bridge::command_queue(taud::ipc::COMMAND_QUEUE);
-    let walls0 = rig.walls.len();
-    let point_m: [f64; 3] = rig.walls.first().map_or([0.14, 0.0, 0.0], |w| w.point_m().into());
+    let (mut cmd_tx, cmd_rx) = taud::bridge::command_queue(taud::ipc::COMMAND_QUEUE);
+    let walls0 = walls.len();
+    let point_m: [f64; 3] = walls.first().map_or([0.14, 0.0, 0.0], |w| w.point_m().into());
     // The recorder, as `taud --record` starts it.
     let record_path = std::env::temp_dir().join(format!("taud-alloc-{}.taurec", std::process::id()));
     let header = taud::record::header(&cfg, &settings, 1).expect("hash");
@@ -216,7 +215,7 @@ fn the_real_time_cycle_does_not_allocate() {
     // The recording holds every cycle and replays bit for bit.
     let recorded = recorder.finish().expect("the recorder ends");
     assert_eq!((recorded.frames, recorded.dropped, recorded.error.as_deref()), (seen.cycles, 0, None), "{recorded:?}");
-    let replayed = taud::replay::replay(&cfg, &record_path).expect("the recording replays");
+    let replayed = tau_setup::replay::replay(&cfg, &record_path).expect("the recording replays");
     let _ = std::fs::remove_file(&record_path);
     eprintln!("replay: {replayed:?}");
     assert_eq!(replayed.difference, None, "bit-identical");

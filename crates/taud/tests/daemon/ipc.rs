@@ -303,8 +303,8 @@ fn every_command_is_accepted_and_applied_and_every_bad_request_rejected_with_its
     // boundaries — is bit-identical.
     assert_eq!(s["record"]["frames"], s["cycles"], "{}", s["record"]);
     assert_eq!((s["record"]["dropped"].as_u64(), s["record"]["error"].is_null()), (Some(0), true));
-    let cfg = taud::config::DaemonConfig::load(&config).unwrap();
-    let replayed = taud::replay::replay(&cfg, &recording).expect("the recording replays");
+    let cfg = tau_setup::DaemonConfig::load(&config).unwrap();
+    let replayed = tau_setup::replay::replay(&cfg, &recording).expect("the recording replays");
     let _ = std::fs::remove_file(&recording);
     eprintln!("replay: {replayed:?}");
     assert_eq!(replayed.difference, None, "bit-identical");

@@ -4,6 +4,8 @@
 //! Not here: unit tests of the modules (next to them), the loop's logic (`tau-loop`'s tests).
 
 mod alloc;
+mod bridge_alloc;
+mod bridge_stream;
 mod cli;
 mod faults;
 mod ipc;

@@ -8,8 +8,8 @@
 use std::process::Command;
 use std::time::Duration;
 
-use tau_cosim::{Scenario, Setup};
 use tau_loop::Mode;
+use tau_setup::{Scenario, Setup, SimPlan};
 
 use crate::rig::Rig;
 
@@ -30,7 +30,7 @@ fn the_daemons_loop_matches_the_cosimulation_of_its_scenario() {
     let (mut worst, mut sum, mut n, mut contact_at) = (0.0_f64, 0.0, 0, None);
     for sample in &run.samples {
         // The daemon's cycle k sees the plant after k periods, as the co-simulation's sample k does.
-        let truth = taud::sim::SimRig::true_penetration_m(&rig.dev.sim, &rig.walls).unwrap();
+        let truth = SimPlan::true_penetration_m(&rig.dev.sim, &rig.walls).unwrap();
         let r = rig.step();
         if contact_at.is_none() && rig.core.mode() == Mode::Contact {
             contact_at = Some(r.cycle);
@@ -53,7 +53,7 @@ fn the_daemons_loop_matches_the_cosimulation_of_its_scenario() {
     for _ in 0..4000 {
         rig.step();
         assert_eq!(rig.core.mode(), Mode::Contact, "still in contact");
-        deepest = deepest.max(taud::sim::SimRig::true_penetration_m(&rig.dev.sim, &rig.walls).unwrap());
+        deepest = deepest.max(SimPlan::true_penetration_m(&rig.dev.sim, &rig.walls).unwrap());
     }
     eprintln!("held 4 s more: deepest penetration {deepest:e} m");
     assert!(deepest < 50e-6, "deepest penetration {deepest} m while holding");

@@ -10,9 +10,8 @@ use std::rc::Rc;
 use tau_device::{Device, DeviceError, EncoderSample, JOINTS, ReadStatus};
 use tau_loop::ring::{Consumer, Producer, ring};
 use tau_loop::{CycleRecord, Driver, Link, LoopCore, ManualClock, Mode, StepEnd};
+use tau_setup::{DaemonConfig, DevicePlan, HapticCycle, SimPlan};
 use tau_sim::SimDevice;
-use taud::config::DaemonConfig;
-use taud::haptic::HapticCycle;
 
 /// The simulated device with faults to inject. With none set it is the plain `SimDevice`.
 pub struct Faulty {
@@ -118,6 +117,14 @@ impl Device for Faulty {
     }
 }
 
+/// The simulated device, the cycle and its walls, built as the daemon builds them (`tau_setup::build`) from a
+/// configuration with `[device] kind = "sim"`.
+pub fn sim_rig(cfg: &DaemonConfig) -> (SimDevice, HapticCycle, Vec<tau_haptics::Wall>) {
+    let tau_setup::Rig { cycle, walls, device } = tau_setup::build(cfg).expect("the simulated device and the cycle");
+    let DevicePlan::Sim(SimPlan { device, .. }) = device else { panic!("the configuration's device is not simulated") };
+    (device, cycle, walls)
+}
+
 /// The loop, the device and the cycle, stepped by hand.
 pub struct Rig {
     pub core: LoopCore,
@@ -138,17 +145,17 @@ impl Rig {
     pub fn new(path: &Path) -> Rig {
         let mut cfg = DaemonConfig::load(path).expect("config");
         cfg.tau.daemon.safety.auto_arm = true;
-        let rig = taud::sim::build(&cfg).expect("the simulated device and the cycle build");
+        let (device, cycle, walls) = sim_rig(&cfg);
         let clock = Rc::new(ManualClock::new(0));
         let (tx, rx) = ring(64);
         Rig {
             core: LoopCore::new(cfg.loop_settings()),
-            dev: Faulty::new(rig.device, Rc::clone(&clock)),
-            cycle: rig.cycle,
+            dev: Faulty::new(device, Rc::clone(&clock)),
+            cycle,
             driver: Driver::new(cfg.period_ns, 0),
             clock,
             link: Link::new(),
-            walls: rig.walls,
+            walls,
             tx,
             rx,
             log: Vec::new(),

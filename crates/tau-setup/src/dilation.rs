@@ -1,6 +1,7 @@
 //! [`TimeDilation`]: `taud --time-dilation N`, the loop's wall-clock period stretched for an emulated host (a VM
 //! without KVM, whose simulated drives run far slower than real time) while the daemon keeps counting control
-//! periods. Applied once, before the loop starts (`daemon.rs`); nothing of it runs on the real-time thread.
+//! periods. Applied once, before the loop starts (`taud`'s `daemon.rs`, `tau replay`); nothing of it runs on the
+//! real-time thread.
 //!
 //! Not here: the loop's deadline grid (`tau_loop::Scheduler`), the forced exit's wait (`shutdown::force_wait`).
 
@@ -24,7 +25,7 @@
 pub struct TimeDilation(u32);
 
 impl TimeDilation {
-    /// The dilation of [`RunOptions::time_dilation`] (0 is taken as 1).
+    /// The dilation of `taud --time-dilation N` (0 is taken as 1).
     pub fn new(n: u32) -> TimeDilation {
         TimeDilation(n.max(1))
     }

@@ -8,17 +8,16 @@
 //!   `SetOutput(true)` and `SetOutput(false)` become the loop's own [`Commands`]; the others go to the cycle function (walls,
 //!   stiffness) through a callback. The loop side allocates nothing, takes no lock and handles a bounded
 //!   number of commands per cycle.
-//! - [`recorded_command`] / [`replayed_command`]: a command the cycle function applied, as the recording's
-//!   plain numbers and back (`taud --record`, `tau replay`).
+//! - [`cycle_command`]: an IPC command for the cycle function (walls, stiffness) as the cycle's own
+//!   [`CycleCommand`] (which a recording holds: `tau_setup::CycleCommand::recorded`).
 //!
 //! Not here: iceoryx2 (only `tau-ipc` links it; nothing here calls it on the loop's thread), threads.
 
-use tau_ipc::command::kind;
 use tau_ipc::state::{PHASES, flags};
-use tau_ipc::{Command, CommandSink, PhaseSummary, State, StateSource, WallSpec};
+use tau_ipc::{Command, CommandSink, PhaseSummary, State, StateSource};
 use tau_loop::ring::{Consumer, Producer};
 use tau_loop::{Commands, CycleRecord, Phase, Timing};
-use tau_record::RecordedCommand;
+use tau_setup::CycleCommand;
 
 const _: () = assert!(PHASES == Phase::COUNT);
 
@@ -142,9 +141,9 @@ impl CommandReceiver {
     /// At a cycle boundary: takes up to [`COMMANDS_PER_CYCLE_MAX`] commands in order. `ClearFault` sets
     /// `commands.clear`, `SetOutput(true)` sets `commands.arm` (and cancels an earlier disarm of the same
     /// boundary), `SetOutput(false)` sets `commands.disarm` (and cancels an earlier arm); every other command
-    /// (walls, stiffness) is passed to `apply`, which must not allocate, lock or block. Every command taken is
-    /// also passed to `taken` (e.g. to record it). Returns how many were taken. Allocation-free and lock-free.
-    pub fn take(&mut self, commands: &mut Commands, mut apply: impl FnMut(Command)) -> usize {
+    /// (walls, stiffness) is passed to `apply` as a [`CycleCommand`]; `apply` must not allocate, lock or block.
+    /// Returns how many were taken. Allocation-free and lock-free.
+    pub fn take(&mut self, commands: &mut Commands, mut apply: impl FnMut(CycleCommand)) -> usize {
         let mut n = 0;
         while n < COMMANDS_PER_CYCLE_MAX {
             let Some(cmd) = self.0.pop() else { break };
@@ -153,7 +152,12 @@ impl CommandReceiver {
                 Command::ClearFault => commands.clear = true,
                 Command::SetOutput(true) => (commands.arm, commands.disarm) = (true, false),
                 Command::SetOutput(false) => (commands.arm, commands.disarm) = (false, true),
-                other => apply(other),
+                Command::MoveWall { index, wall } => {
+                    apply(CycleCommand::MoveWall { index, point_m: wall.point_m, normal: wall.normal })
+                }
+                Command::AddWall(wall) => apply(CycleCommand::AddWall { point_m: wall.point_m, normal: wall.normal }),
+                Command::RemoveWall { index } => apply(CycleCommand::RemoveWall { index }),
+                Command::SetStiffnessScale(s) => apply(CycleCommand::SetStiffnessScale(s)),
             }
         }
         n
@@ -168,43 +172,6 @@ impl CommandReceiver {
     pub fn is_empty(&self) -> bool {
         self.0.is_empty()
     }
-}
-
-/// A command the cycle function applied, as the recording stores it (the kind codes of `tau_ipc::command::kind`).
-pub fn recorded_command(cmd: &Command) -> RecordedCommand {
-    let wall = |kind, index: usize, w: &WallSpec| RecordedCommand {
-        kind,
-        index: u32::try_from(index).unwrap_or(u32::MAX),
-        point_m: w.point_m,
-        normal: w.normal,
-        value: 0.0,
-    };
-    match *cmd {
-        Command::MoveWall { index, wall: w } => wall(kind::MOVE_WALL, index, &w),
-        Command::AddWall(w) => wall(kind::ADD_WALL, 0, &w),
-        Command::RemoveWall { index } => {
-            RecordedCommand { kind: kind::REMOVE_WALL, index: index as u32, ..Default::default() }
-        }
-        Command::SetStiffnessScale(s) => RecordedCommand { kind: kind::SET_STIFFNESS, value: s, ..Default::default() },
-        Command::SetOutput(on) => {
-            RecordedCommand { kind: kind::SET_OUTPUT, value: f64::from(u8::from(on)), ..Default::default() }
-        }
-        Command::ClearFault => RecordedCommand { kind: kind::CLEAR_FAULT, ..Default::default() },
-    }
-}
-
-/// The command a recording holds; `None` for a kind code no command has.
-pub fn replayed_command(r: &RecordedCommand) -> Option<Command> {
-    let wall = WallSpec { point_m: r.point_m, normal: r.normal };
-    Some(match r.kind {
-        kind::MOVE_WALL => Command::MoveWall { index: r.index as usize, wall },
-        kind::ADD_WALL => Command::AddWall(wall),
-        kind::REMOVE_WALL => Command::RemoveWall { index: r.index as usize },
-        kind::SET_STIFFNESS => Command::SetStiffnessScale(r.value),
-        kind::SET_OUTPUT => Command::SetOutput(r.value != 0.0),
-        kind::CLEAR_FAULT => Command::ClearFault,
-        _ => return None,
-    })
 }
 
 #[cfg(test)]
@@ -275,7 +242,7 @@ mod tests {
         let mut other = Vec::new();
         assert_eq!(rx.take(&mut commands, |c| other.push(c)), COMMANDS_PER_CYCLE_MAX);
         assert!(commands.clear && commands.arm && !commands.disarm && !commands.shutdown);
-        assert_eq!(other, vec![Command::RemoveWall { index: 1 }, Command::SetStiffnessScale(0.5)]);
+        assert_eq!(other, vec![CycleCommand::RemoveWall { index: 1 }, CycleCommand::SetStiffnessScale(0.5)]);
         let mut commands = Commands::default();
         assert_eq!(rx.take(&mut commands, |c| other.push(c)), 1);
         assert_eq!(commands, Commands { disarm: true, ..Commands::default() });
@@ -283,23 +250,43 @@ mod tests {
         assert!(rx.is_empty());
     }
 
+    /// The recording's kind codes are the IPC requests' (recordings made before the cycle had its own command
+    /// type replay unchanged).
     #[test]
-    fn commands_survive_the_recording() {
+    fn the_recordings_command_codes_are_the_ipc_kinds() {
+        use tau_ipc::command::kind;
+        use tau_record::command_kind;
+        assert_eq!(
+            [command_kind::MOVE_WALL, command_kind::ADD_WALL, command_kind::REMOVE_WALL, command_kind::SET_STIFFNESS],
+            [kind::MOVE_WALL, kind::ADD_WALL, kind::REMOVE_WALL, kind::SET_STIFFNESS]
+        );
+    }
+
+    /// Every IPC command for the cycle reaches it as the same numbers, and survives the recording.
+    #[test]
+    fn cycle_commands_pass_the_queue_and_survive_the_recording() {
+        use tau_ipc::WallSpec;
         let w = WallSpec { point_m: [0.1, -0.2, 0.3], normal: [0.0, -0.0, 1.0] };
-        for cmd in [
-            Command::MoveWall { index: 3, wall: w },
-            Command::AddWall(w),
-            Command::RemoveWall { index: 15 },
-            Command::SetStiffnessScale(0.37),
-            Command::SetOutput(true),
-            Command::SetOutput(false),
-            Command::ClearFault,
-        ] {
-            let r = recorded_command(&cmd);
-            let back = tau_record::Frame { commands: [r; 4], n_commands: 1, ..Default::default() };
-            let back = tau_record::Frame::decode(&back.encode(), 0, 0).unwrap();
-            assert_eq!(replayed_command(&back.commands[0]), Some(cmd), "{cmd:?}");
+        let cases = [
+            (
+                Command::MoveWall { index: 3, wall: w },
+                CycleCommand::MoveWall { index: 3, point_m: w.point_m, normal: w.normal },
+            ),
+            (Command::AddWall(w), CycleCommand::AddWall { point_m: w.point_m, normal: w.normal }),
+            (Command::RemoveWall { index: 15 }, CycleCommand::RemoveWall { index: 15 }),
+            (Command::SetStiffnessScale(0.37), CycleCommand::SetStiffnessScale(0.37)),
+        ];
+        let (mut tx, mut rx) = command_queue(8);
+        for (ipc, expected) in cases {
+            assert!(tx.push(ipc));
+            let mut got = None;
+            assert_eq!(rx.take(&mut Commands::default(), |c| got = Some(c)), 1);
+            assert_eq!(got, Some(expected), "{ipc:?}");
+            let frame = tau_record::Frame { commands: [expected.recorded(); 4], n_commands: 1, ..Default::default() };
+            let back = tau_record::Frame::decode(&frame.encode(), 0, 0).unwrap();
+            assert_eq!(CycleCommand::from_recorded(&back.commands[0]), Some(expected), "{expected:?}");
         }
-        assert_eq!(replayed_command(&RecordedCommand { kind: 99, ..Default::default() }), None);
+        let unknown = tau_record::RecordedCommand { kind: 99, ..Default::default() };
+        assert_eq!(CycleCommand::from_recorded(&unknown), None);
     }
 }

@@ -6,7 +6,10 @@
 //! error names the file. Positions are offsets from the operating point (the workspace centre, thesis Table 3),
 //! in metres, world frame (z up, gravity along −z).
 //!
-//! Not here: running the scenario (`run.rs`), computing the metrics (`metrics.rs`).
+//! The simulated device of the daemon (`[device] kind = "sim"`), the simulated drives (`tau-simdev`) and the
+//! co-simulator (`tau cosim`) all load scenarios here.
+//!
+//! Not here: running the scenario (`tau-cosim`), computing the metrics (`tau_cosim::metrics`).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -24,6 +27,40 @@ pub const SUBSTEPS_DEFAULT: u32 = 10;
 pub const VELOCITY_FILTER_HZ_DEFAULT: f64 = 800.0;
 /// Finest integration step the co-simulator accepts (s): 10 kHz or faster.
 pub const STEP_S_MAX: f64 = 1e-4;
+
+/// Every metric the co-simulator may produce (`tau_cosim::metrics::evaluate`, the keys of `metrics.json`): an
+/// `[expect]` or `[acceptance]` key must be one of them.
+pub const METRIC_KEYS: &[&str] = &[
+    "simulated_s",
+    "wall_clock_s",
+    "speed_x_real_time",
+    "diverged",
+    "fault_cycles",
+    "stiffness_static_n_per_m",
+    "stiffness_dynamic_n_per_m",
+    "penetration_peak_m",
+    "penetration_steady_m",
+    "penetration_approach_peak_m",
+    "penetration_ripple_m",
+    "force_steady_n",
+    "oscillation",
+    "settling_time_s",
+    "contact_fraction",
+    "slide_distance_m",
+    "release_delay_s",
+    "contact_after_release",
+    "penetration_after_release_max_m",
+    "torque_beyond_gravity_after_release_max_nm",
+    "torque_beyond_gravity_max_nm",
+    "hand_force_max_n",
+    "hand_force_rms_n",
+    "tcp_tracking_error_max_m",
+    "overshoot_pct",
+    "rise_time_s",
+    "joint_deviation_max_rad",
+    "tcp_deviation_max_m",
+    "orientation_deviation_max_rad",
+];
 
 /// Which controller runs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
@@ -390,11 +427,8 @@ impl Scenario {
         for (table, key) in
             self.expect.keys().map(|k| ("expect", k)).chain(self.acceptance.keys().map(|k| ("acceptance", k)))
         {
-            if !crate::metrics::KNOWN_KEYS.contains(&key.as_str()) {
-                return Err(format!(
-                    "key `{table}.{key}`: not a metric; known: {}",
-                    crate::metrics::KNOWN_KEYS.join(", ")
-                ));
+            if !METRIC_KEYS.contains(&key.as_str()) {
+                return Err(format!("key `{table}.{key}`: not a metric; known: {}", METRIC_KEYS.join(", ")));
             }
         }
         Ok(())

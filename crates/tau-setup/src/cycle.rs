@@ -8,23 +8,87 @@
 //! `tau-cycle` runs as one step, so its time is charged to the `control` phase; `fk`, `collide` and `ik` stay
 //! empty (a split needs marks inside `tau-cycle`).
 //!
-//! [`HapticCycle::apply`] applies a validated IPC command (move / add / remove a wall, the stiffness scale) at a
-//! cycle boundary, in place: the walls live in a fixed array of `MAX_WALLS`, the renderer gets a new
-//! environment built on the stack; nothing allocates.
+//! [`HapticCycle::apply`] applies a [`CycleCommand`] (move / add / remove a wall, the stiffness scale: an IPC
+//! command the daemon validated, or one a recording holds) at a cycle boundary, in place: the walls live in a
+//! fixed array of `MAX_WALLS`, the renderer gets a new environment built on the stack; nothing allocates.
+//! [`CycleCommand::recorded`] and [`CycleCommand::from_recorded`] are its form in a recording (`tau-record`).
 //!
-//! Not here: the cycle's numerics (`tau-cycle`), building it from the configuration (`sim.rs`).
+//! Not here: the cycle's numerics (`tau-cycle`), building it from the configuration (`rig.rs`), the IPC
+//! command's wire form and validation (`tau-ipc`; the daemon maps it to a [`CycleCommand`]).
 
 use tau_cycle::{Cycle, CycleFault, Stage};
 use tau_device::{EncoderSample, JOINTS};
 use tau_haptics::{MAX_WALLS, Mode as ContactMode, Wall};
-use tau_ipc::Command;
 use tau_kinematics::{Joints, Pose};
 use tau_loop::{CycleFn, CycleRecord, FkStatus, Lap, Phase};
+use tau_record::{RecordedCommand, command_kind};
 
 /// `cycle_fn_fault` code: gravity compensation failed at the measured pose.
 pub const FAULT_GRAVITY: u8 = 1;
 /// `cycle_fn_fault` code: the control law refused its inputs.
 pub const FAULT_LAW: u8 = 2;
+
+/// A command for the cycle function, applied at a cycle boundary (the loop's own commands — output on/off,
+/// clear — never reach the cycle).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CycleCommand {
+    /// Replace wall `index` (world frame).
+    MoveWall {
+        /// Which wall (0-based).
+        index: usize,
+        /// A point on the surface (m).
+        point_m: [f64; 3],
+        /// The outward normal.
+        normal: [f64; 3],
+    },
+    /// Append a wall (world frame).
+    AddWall {
+        /// A point on the surface (m).
+        point_m: [f64; 3],
+        /// The outward normal.
+        normal: [f64; 3],
+    },
+    /// Remove wall `index`; the walls after it move down by one.
+    RemoveWall {
+        /// Which wall (0-based).
+        index: usize,
+    },
+    /// Scale the position stiffness of the controller (fraction of the designed gains).
+    SetStiffnessScale(f64),
+}
+
+impl CycleCommand {
+    /// The command as a recording holds it (plain numbers, a kind code of [`command_kind`]).
+    pub fn recorded(&self) -> RecordedCommand {
+        let index_of = |i: usize| u32::try_from(i).unwrap_or(u32::MAX);
+        match *self {
+            CycleCommand::MoveWall { index, point_m, normal } => {
+                RecordedCommand { kind: command_kind::MOVE_WALL, index: index_of(index), point_m, normal, value: 0.0 }
+            }
+            CycleCommand::AddWall { point_m, normal } => {
+                RecordedCommand { kind: command_kind::ADD_WALL, index: 0, point_m, normal, value: 0.0 }
+            }
+            CycleCommand::RemoveWall { index } => {
+                RecordedCommand { kind: command_kind::REMOVE_WALL, index: index_of(index), ..Default::default() }
+            }
+            CycleCommand::SetStiffnessScale(s) => {
+                RecordedCommand { kind: command_kind::SET_STIFFNESS, value: s, ..Default::default() }
+            }
+        }
+    }
+
+    /// The command a recording holds; `None` for a kind code no cycle command has.
+    pub fn from_recorded(r: &RecordedCommand) -> Option<CycleCommand> {
+        let (point_m, normal) = (r.point_m, r.normal);
+        Some(match r.kind {
+            command_kind::MOVE_WALL => CycleCommand::MoveWall { index: r.index as usize, point_m, normal },
+            command_kind::ADD_WALL => CycleCommand::AddWall { point_m, normal },
+            command_kind::REMOVE_WALL => CycleCommand::RemoveWall { index: r.index as usize },
+            command_kind::SET_STIFFNESS => CycleCommand::SetStiffnessScale(r.value),
+            _ => return None,
+        })
+    }
+}
 
 /// The control cycle as the loop's cycle function.
 pub struct HapticCycle {
@@ -57,13 +121,13 @@ impl HapticCycle {
         (self.applied, self.refused)
     }
 
-    /// At a cycle boundary: applies a wall or stiffness command in place (the loop's own commands — output
-    /// on/off, clear — never reach here). Returns whether it changed anything. No allocation, no lock.
-    pub fn apply(&mut self, cmd: Command) -> bool {
+    /// At a cycle boundary: applies a wall or stiffness command in place. Returns whether it changed anything.
+    /// No allocation, no lock.
+    pub fn apply(&mut self, cmd: CycleCommand) -> bool {
         let before = (self.walls, self.n_walls);
         let walls_changed = match cmd {
-            Command::MoveWall { index, wall } if index < self.n_walls => {
-                match Wall::new(wall.point_m.into(), wall.normal.into()) {
+            CycleCommand::MoveWall { index, point_m, normal } if index < self.n_walls => {
+                match Wall::new(point_m.into(), normal.into()) {
                     Ok(w) => {
                         self.walls[index] = w;
                         true
@@ -71,8 +135,8 @@ impl HapticCycle {
                     Err(_) => false,
                 }
             }
-            Command::AddWall(wall) if self.n_walls < MAX_WALLS => {
-                match Wall::new(wall.point_m.into(), wall.normal.into()) {
+            CycleCommand::AddWall { point_m, normal } if self.n_walls < MAX_WALLS => {
+                match Wall::new(point_m.into(), normal.into()) {
                     Ok(w) => {
                         self.walls[self.n_walls] = w;
                         self.n_walls += 1;
@@ -81,12 +145,12 @@ impl HapticCycle {
                     Err(_) => false,
                 }
             }
-            Command::RemoveWall { index } if index < self.n_walls => {
+            CycleCommand::RemoveWall { index } if index < self.n_walls => {
                 self.walls.copy_within(index + 1..self.n_walls, index);
                 self.n_walls -= 1;
                 true
             }
-            Command::SetStiffnessScale(s) => {
+            CycleCommand::SetStiffnessScale(s) => {
                 let ok = self.cycle.law_mut().set_stiffness_scale(s).is_ok();
                 self.count(ok);
                 return ok;

@@ -1,6 +1,7 @@
-//! Loading the daemon's configuration file through `tau_config` (one loader, one error path: file, line, key),
-//! plus the one check that is the daemon's own: the loop period (`[control] period_s`, the period the controller
-//! was designed for) must be one the real-time loop supports.
+//! [`DaemonConfig`]: the daemon's configuration file read once and validated through `tau_config` (one loader,
+//! one error path: file, line, key), plus the one check that is the loop's own: the loop period (`[control]
+//! period_s`, the period the controller was designed for) must be one the real-time loop supports. The daemon,
+//! `taud --check` and `tau replay` start from it.
 //!
 //! Not here: the schema and its validation (`tau-config`: `[rt]`, `[safety]`, `[device]`, `[[wall]]` beside the
 //! model's sections).
@@ -28,21 +29,20 @@ pub type LoadError = ConfigError;
 impl DaemonConfig {
     /// Reads and validates `path`.
     pub fn load(path: &Path) -> Result<DaemonConfig, LoadError> {
-        let tau = Config::load(path)?;
-        // The text again only to position an error about the period (the file was just read).
-        DaemonConfig::checked(tau, || std::fs::read_to_string(path).unwrap_or_default(), path)
+        // Read once: the same text is parsed and, for an error about the period, searched for its line.
+        DaemonConfig::parse(&Config::read(path)?, path)
     }
 
     /// Validates configuration text; `path` names it in errors.
     pub fn parse(text: &str, path: &Path) -> Result<DaemonConfig, LoadError> {
-        DaemonConfig::checked(Config::parse(text, path)?, || text.to_string(), path)
+        DaemonConfig::checked(Config::parse(text, path)?, text, path)
     }
 
-    fn checked(tau: Config, text: impl Fn() -> String, path: &Path) -> Result<DaemonConfig, LoadError> {
+    fn checked(tau: Config, text: &str, path: &Path) -> Result<DaemonConfig, LoadError> {
         let period_ns = (tau.control.period_s * 1e9).round() as u64;
         if !PERIOD_NS_RANGE.contains(&period_ns) {
             return Err(Config::error_at(
-                &text(),
+                text,
                 path,
                 "control.period_s",
                 format!(

@@ -1,25 +1,23 @@
 //! `tau replay FILE`: a recording of `taud --record` fed through the same loop and cycle code offline
-//! (`tau_loop::LoopCore` + [`HapticCycle`] built from the same configuration as the daemon built it), over a
+//! (`tau_loop::LoopCore` + the [`crate::HapticCycle`] that [`crate::build`] builds for the daemon), over a
 //! `tau_record::ReplayDevice` that answers every device call as the live device did, with the recorded loop
 //! requests and IPC commands applied at the same cycle boundaries. Every torque written (and the torque asked
 //! for, the mode and the fault) must be bit-identical; the first difference is reported with its cycle.
 //!
-//! Not here: the file format (`tau-record`), the recording (`record.rs`), the command line (`tau`).
+//! Not here: the file format (`tau-record`), the recording (`taud`'s `record.rs`), the command line (`tau`).
 
 use std::fs::File;
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
-use tau_bridge::replayed_command;
-use tau_config::DeviceSettings;
 use tau_loop::{CycleInput, LoopCore, ManualClock, Mode};
 use tau_record::{Frame, RecordError, RecordReader, ReplayDevice, commands_of, first_difference};
 
 use crate::config::DaemonConfig;
+use crate::cycle::CycleCommand;
 use crate::dilation::TimeDilation;
-use crate::haptic::HapticCycle;
-use crate::record;
-use crate::sim::{self, SimError};
+use crate::hash::{HashError, config_hash};
+use crate::{SetupError, build};
 
 /// What differs first between the recording and the replay.
 #[derive(Clone, Debug, PartialEq)]
@@ -119,18 +117,10 @@ pub enum ReplayError {
     },
     /// The cycle could not be built from the configuration.
     #[error(transparent)]
-    Setup(#[from] SimError),
+    Setup(#[from] SetupError),
     /// A file the hash covers could not be read.
     #[error(transparent)]
-    Hash(#[from] record::RecordSetupError),
-}
-
-/// The cycle function exactly as the daemon builds it for `cfg`'s device (without opening any device).
-fn cycle_of(cfg: &DaemonConfig) -> Result<HapticCycle, SimError> {
-    Ok(match &cfg.tau.daemon.device {
-        DeviceSettings::Sim(_) => sim::build(cfg)?.cycle,
-        DeviceSettings::Can(_) => crate::can::cycle(cfg)?.0,
-    })
+    Hash(#[from] HashError),
 }
 
 fn bits(x: f64) -> String {
@@ -168,7 +158,7 @@ pub fn replay(cfg: &DaemonConfig, path: &Path) -> Result<ReplayReport, ReplayErr
     let format = |source| ReplayError::Format { path: path.to_path_buf(), source };
     let mut reader = RecordReader::new(BufReader::new(file)).map_err(format)?;
     let header = reader.header();
-    let now = record::config_hash(cfg)?;
+    let now = config_hash(cfg)?;
     if header.config_hash != now {
         return Err(ReplayError::Config {
             path: path.to_path_buf(),
@@ -180,7 +170,8 @@ pub fn replay(cfg: &DaemonConfig, path: &Path) -> Result<ReplayReport, ReplayErr
     let mut settings = TimeDilation::new(header.time_dilation).loop_settings(cfg.loop_settings());
     settings.auto_arm = header.auto_arm;
     let mut core = LoopCore::new(settings);
-    let mut law = cycle_of(cfg)?;
+    // The cycle function exactly as the daemon builds it for `cfg`'s device (no device is opened).
+    let mut cycle = build(cfg)?.cycle;
     let mut dev = ReplayDevice::new();
     let clock = ManualClock::new(0); // only the phase timings read the clock
     let mut report = ReplayReport { cycles: 0, torque_cycles: 0, difference: None, truncated: None };
@@ -207,13 +198,13 @@ pub fn replay(cfg: &DaemonConfig, path: &Path) -> Result<ReplayReport, ReplayErr
             });
         }
         for c in &frame.commands[..usize::from(frame.n_commands)] {
-            let cmd = replayed_command(c).ok_or(ReplayError::Command {
+            let cmd = CycleCommand::from_recorded(c).ok_or(ReplayError::Command {
                 path: path.to_path_buf(),
                 index,
                 cycle: frame.cycle,
                 kind: c.kind,
             })?;
-            law.apply(cmd);
+            cycle.apply(cmd);
         }
         dev.play(&frame);
         let input = CycleInput {
@@ -223,7 +214,7 @@ pub fn replay(cfg: &DaemonConfig, path: &Path) -> Result<ReplayReport, ReplayErr
             overruns: frame.overruns,
             commands: commands_of(frame.loop_commands),
         };
-        let rec = core.cycle(&mut dev, &mut law, &clock, &input);
+        let rec = core.cycle(&mut dev, &mut cycle, &clock, &input);
         report.cycles += 1;
         report.torque_cycles += u64::from(rec.torque_nm.iter().any(|t| *t != 0.0));
         if let Some(d) = compare(&frame, rec) {

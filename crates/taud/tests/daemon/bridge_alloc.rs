@@ -1,11 +1,11 @@
-//! The loop's side of the command queue allocates nothing: thousands of cycles taking commands, after warm-up.
+//! The loop's side of the command queue (`taud::bridge`) allocates nothing: thousands of cycles taking commands,
+//! after warm-up (counted by the test binary's allocator, `alloc.rs`).
+//!
+//! Not here: the daemon's own zero-allocation run (`alloc.rs`).
 
-use tau_bridge::command_queue;
 use tau_ipc::{Command, CommandSink, WallSpec};
 use tau_loop::Commands;
-
-#[global_allocator]
-static GLOBAL: tau_testkit::CountingAllocator = tau_testkit::CountingAllocator;
+use taud::bridge::command_queue;
 
 #[test]
 fn taking_commands_at_the_cycle_boundary_does_not_allocate() {

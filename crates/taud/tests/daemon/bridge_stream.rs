@@ -2,16 +2,18 @@
 //! process: a stream of 10 000 records at the loop's 1 kHz pace arrives with consecutive counters; a late
 //! subscriber gets the present state at once; subscribers attach and detach while the stream goes on without
 //! the loop's side noticing; fault transitions are announced.
+//!
+//! Not here: the daemon's publisher wiring (`ipc.rs`), the binary (`cli.rs`).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use tau_bridge::RingSource;
 use tau_ipc::services::FAULT_CLEARED_EVENT;
 use tau_ipc::{FaultListener, PublisherSettings, Reader, ServiceNames, State, Stats, publisher};
 use tau_loop::CycleRecord;
 use tau_loop::ring::{Producer, ring};
+use taud::bridge::RingSource;
 
 fn names(test: &str) -> ServiceNames {
     ServiceNames::new(&format!("tau-test-{}-{test}", std::process::id())).unwrap()

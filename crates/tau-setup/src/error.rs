@@ -1,0 +1,59 @@
+//! [`SetupError`]: why a configuration could not be turned into what runs; each variant keeps its source error
+//! and says what to fix.
+//!
+//! Not here: the configuration's own errors (`tau_config::ConfigError`, with file, line and key), a scenario's
+//! (`ScenarioError`).
+
+use std::path::PathBuf;
+
+/// Why the gains, the model, the scenario, the walls or the cycle could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    /// The configuration or its gain file was rejected.
+    #[error("{0}")]
+    Config(#[from] tau_config::ConfigError),
+    /// The nonlinear model could not be built from the configuration.
+    #[error("{0}")]
+    Model(tau_design::DesignError),
+    /// The gain file's matrices are refused by the law or the observer.
+    #[error("{}: {source}", path.display())]
+    Gains {
+        /// The gain file.
+        path: PathBuf,
+        /// Why.
+        source: tau_law::GainsError,
+    },
+    /// The linearization at the operating point failed (for a redesign).
+    #[error("linearization: {0}")]
+    Linearize(tau_dynamics::DynamicsError),
+    /// The LQR or observer design failed (for a redesign).
+    #[error("design at h = {period_s} s, q_angle = {q_angle}: {source}")]
+    Design {
+        /// The period designed for (s).
+        period_s: f64,
+        /// The joint-angle weight.
+        q_angle: f64,
+        /// Why.
+        source: tau_design::DesignError,
+    },
+    /// A redesign's matrices are refused by the law or the observer.
+    #[error("{0}")]
+    DesignedGains(tau_law::GainsError),
+    /// The simulated device's scenario was rejected.
+    #[error("[device.sim] scenario: {0}")]
+    Scenario(#[from] crate::ScenarioError),
+    /// A wall is unusable.
+    #[error("{}: wall: {source}", file.display())]
+    Wall {
+        /// The configuration file.
+        file: PathBuf,
+        /// Why.
+        source: tau_haptics::WallError,
+    },
+    /// The simulated device's start pose has no joint angles.
+    #[error("the simulated device's start pose: {0}")]
+    StartPose(tau_dynamics::DynamicsError),
+    /// The control cycle refused its parts.
+    #[error("the control cycle: {0}")]
+    Cycle(tau_cycle::BuildError),
+}

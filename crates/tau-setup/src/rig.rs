@@ -1,0 +1,151 @@
+//! [`build`]: a validated [`DaemonConfig`] turned into the [`Rig`] the daemon runs — the model and the
+//! hash-checked gains ([`Setup`], redesigned for the loop period and the scenario's weights exactly as `tau cosim`
+//! does), the walls (`[[wall]]`, else the scenario's), the control cycle ([`HapticCycle`]) and the device chosen
+//! by `[device] kind`: the in-process simulated TAU built here (`"sim"`: the optional scenario of `[device.sim]
+//! scenario` with its hand, start pose, contact thresholds and velocity filter, `[device.sim]`'s own keys over the
+//! scenario's `[simulation]`), or the CAN plan of the drives (`"can"`: the cycle starts at the operating point,
+//! arming resets it bumplessly at the measured pose; the daemon opens the socket). `taud`, `taud --check` and
+//! `tau replay` all build through here, so `--check` builds exactly what the run builds but the socket.
+//!
+//! Not here: the cycle function (`cycle.rs`), the plant (`tau-sim`), opening a CAN interface (`tau-can`, in the
+//! daemon), the co-simulation loop (`tau-cosim`).
+
+use nalgebra::Vector3;
+use tau_config::DeviceSettings;
+use tau_cycle::{Cycle, Tuning};
+use tau_dynamics::State;
+use tau_haptics::Wall;
+use tau_kinematics::Pose;
+use tau_protocol::CanSettings;
+use tau_sim::{Hand, Plant, PlantSettings, Realism, SimDevice};
+
+use crate::config::DaemonConfig;
+use crate::cycle::HapticCycle;
+use crate::scenario::{STEP_S_MAX, Scenario, Simulation};
+use crate::{Setup, SetupError};
+
+/// What the daemon runs: the cycle, its walls and the device.
+pub struct Rig {
+    /// The control cycle.
+    pub cycle: HapticCycle,
+    /// The walls rendered (world frame).
+    pub walls: Vec<Wall>,
+    /// The device `[device] kind` chose.
+    pub device: DevicePlan,
+}
+
+/// The device of a [`Rig`] (built once at start-up: the size difference of the variants does not matter).
+#[allow(clippy::large_enum_variant)]
+pub enum DevicePlan {
+    /// The in-process simulated TAU (`[device] kind = "sim"`), built.
+    Sim(SimPlan),
+    /// The drives on a CAN bus (`[device] kind = "can"`): the settings to open the interface with.
+    Can(CanSettings),
+}
+
+/// The simulated device and the scenario it was built from.
+pub struct SimPlan {
+    /// The simulated TAU behind the `Device` boundary.
+    pub device: SimDevice,
+    /// The scenario, if any.
+    pub scenario: Option<Scenario>,
+}
+
+impl SimPlan {
+    /// The true penetration of the simulated TCP into the deepest wall (m, positive inside); `None` without walls.
+    pub fn true_penetration_m(device: &SimDevice, walls: &[Wall]) -> Option<f64> {
+        let tcp = device.plant().tcp().position_m;
+        walls.iter().map(|w| w.penetration_m(&tcp)).reduce(f64::max)
+    }
+}
+
+/// Builds the rig from a validated configuration (everything before the first cycle except opening a CAN socket).
+///
+/// # Errors
+/// [`SetupError`]: the gain file, the model, a redesign, the scenario, a wall, the simulated start pose, the cycle.
+pub fn build(cfg: &DaemonConfig) -> Result<Rig, SetupError> {
+    match &cfg.tau.daemon.device {
+        DeviceSettings::Sim(dev) => {
+            let scenario = dev.scenario.as_deref().map(Scenario::load).transpose()?;
+            let Control { setup, gains, walls, origin, sim } = control(cfg, scenario.as_ref())?;
+            let period_s = cfg.period_ns as f64 * 1e-9;
+            let offset = |o: [f64; 3]| origin.position_m + Vector3::from(o);
+            let start_offset_m = scenario.as_ref().map_or([0.0; 3], |s| s.start_offset_m);
+            let start_tcp = Pose::new(offset(start_offset_m), origin.orientation);
+            let hand = scenario.as_ref().map_or_else(Hand::default, |s| s.hand.to_world(&origin.position_m.into()));
+            // Keep the integration step at STEP_S_MAX or finer whatever the period (as the co-simulator does).
+            let substeps = dev.substeps.unwrap_or(sim.substeps).max((period_s / STEP_S_MAX - 1e-9).ceil() as u32);
+            let settings = PlantSettings {
+                period_s,
+                substeps,
+                counts_per_rev: [dev.counts_per_rev.unwrap_or(sim.counts_per_rev); 6],
+                torque_nm_max: cfg.tau.torque_nm_max,
+                realism: Realism {
+                    quantization: dev.quantization.unwrap_or(sim.quantization),
+                    transport_delay: dev.transport_delay.unwrap_or(sim.transport_delay),
+                    torque_saturation: dev.torque_saturation.unwrap_or(sim.torque_saturation),
+                },
+            };
+            let model = setup.model.clone();
+            let plant = Plant::new(model.clone(), settings, State::at_rest(model.platform_pose(&start_tcp)), hand);
+            let q0 = plant.encoders().map_err(SetupError::StartPose)?;
+            let contact = scenario.as_ref().and_then(|s| s.contact).map(|c| c.config()).unwrap_or_default();
+            let cycle = Cycle::build(model, &walls, contact, &gains, sim.estimator_kind(), &q0, &start_tcp)
+                .map_err(SetupError::Cycle)?;
+            Ok(Rig {
+                cycle: HapticCycle::new(cycle, start_tcp),
+                walls,
+                device: DevicePlan::Sim(SimPlan { device: SimDevice::new(plant), scenario }),
+            })
+        }
+        DeviceSettings::Can(settings) => {
+            let Control { setup, gains, walls, origin, sim } = control(cfg, None)?;
+            // The drives' pose is unknown until they answer: the cycle starts at the operating point.
+            let q0 = cfg.tau.kinematics.home_joints();
+            let cycle =
+                Cycle::build(setup.model, &walls, Default::default(), &gains, sim.estimator_kind(), &q0, &origin)
+                    .map_err(SetupError::Cycle)?;
+            Ok(Rig {
+                cycle: HapticCycle::new(cycle, origin),
+                walls,
+                device: DevicePlan::Can(settings.as_ref().clone()),
+            })
+        }
+    }
+}
+
+/// What every device's control cycle is built from.
+struct Control {
+    /// The model and the hash-checked gain file.
+    setup: Setup,
+    /// The gains for this period and these weights.
+    gains: Tuning,
+    /// The walls rendered (world frame).
+    walls: Vec<Wall>,
+    /// The operating point.
+    origin: Pose,
+    /// The scenario's `[simulation]` (defaults without one): estimator, weight overrides, plant realism.
+    sim: Simulation,
+}
+
+/// The model and gains (redesigned for the loop period and the scenario's weights), the walls (`[[wall]]`, else
+/// the scenario's), the operating point.
+fn control(cfg: &DaemonConfig, scenario: Option<&Scenario>) -> Result<Control, SetupError> {
+    let setup = Setup::new(cfg.tau.clone())?;
+    let period_s = cfg.period_ns as f64 * 1e-9;
+    let sim = scenario.map(|s| s.simulation.clone()).unwrap_or_default();
+    let gains = setup.gains_for(period_s, &sim.weight_overrides())?;
+    let origin = setup.origin();
+    let offset = |o: [f64; 3]| origin.position_m + Vector3::from(o);
+    let wall_offsets: Vec<([f64; 3], [f64; 3])> = if cfg.tau.daemon.walls.is_empty() {
+        scenario.iter().flat_map(|s| &s.wall).map(|w| (w.point_offset_m, w.normal)).collect()
+    } else {
+        cfg.tau.daemon.walls.iter().map(|w| (w.point_offset_m, w.normal)).collect()
+    };
+    let walls = wall_offsets
+        .into_iter()
+        .map(|(p, n)| Wall::new(offset(p), n.into()))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|source| SetupError::Wall { file: cfg.tau.source.clone(), source })?;
+    Ok(Control { setup, gains, walls, origin, sim })
+}
