@@ -1,6 +1,10 @@
 //! Helpers for the end-to-end tests in `tests/tests/`: locating and running the workspace's binaries.
 //!
+//! `layering`: the crate graph's rules and their checker (the test is `tests/tests/layering.rs`).
+//!
 //! Not here: unit tests of a crate's internals (they live beside the crate).
+
+pub mod layering;
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
