@@ -1,7 +1,7 @@
 //! `cargo xtask …`: the project's workflows as Rust instead of shell scripts.
 //!
-//! - `cargo xtask test`: everything CI checks (formatting, lints, the whole test suite); installs what the
-//!   tests need first.
+//! - `cargo xtask test`: everything CI checks (formatting, unused dependencies, lints, the whole test suite);
+//!   installs what the tests need first.
 //! - `cargo xtask demo`: the main job on a fresh machine.
 //! - `cargo xtask bench [FILTER]`: runs the criterion benches and prints their medians as a table
 //!   (the numbers in `docs/performance.md`).
@@ -114,9 +114,25 @@ fn ensure_test_packages() -> Result<()> {
     run("apt-get", &args)
 }
 
+/// cargo-machete's version: 0.10.1 uses `Path::is_empty`, unstable on the Rust 1.95 of the CI machine.
+const MACHETE_VERSION: &str = "0.9.1";
+
+/// Fails on any unused dependency in the workspace (`cargo machete`); installs cargo-machete first if it is missing.
+/// A false positive is named in the crate's `[package.metadata.cargo-machete] ignored = [...]`, with why.
+fn unused_dependencies() -> Result<()> {
+    let cargo_bin = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let installed = Command::new(&cargo_bin).args(["machete", "--version"]).output().is_ok_and(|o| o.status.success());
+    if !installed {
+        cargo(&["install", "cargo-machete", "--version", MACHETE_VERSION, "--locked"])?;
+    }
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    cargo(&["machete", root.to_str().context("the workspace path is not UTF-8")?])
+}
+
 fn test() -> Result<()> {
     ensure_test_packages()?;
     cargo(&["fmt", "--all", "--", "--check"])?;
+    unused_dependencies()?;
     cargo(&["build", "--workspace", "--all-targets", "--locked"])?;
     cargo(&["clippy", "--workspace", "--all-targets", "--locked", "--", "-D", "warnings"])?;
     // The HIL guest: installs qemu and Debian's kernel (cached), boots it, checks vcan and the job contract.
