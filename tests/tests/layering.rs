@@ -31,8 +31,8 @@ const RULES: Rules = Rules {
         &["tau-design", "tau-cycle"],
         // 4: start-up, a configuration into the running cycle and device.
         &["tau-setup"],
-        // 5 (`tau-bridge` until it is folded into taud).
-        &["tau-cosim", "tau-bridge"],
+        // 5: the co-simulator.
+        &["tau-cosim"],
         // 6: binaries.
         &["taud", "tau", "tau-monitor", "tau-simdev", "xtask", "tau-tests"],
     ],

@@ -13,7 +13,7 @@ use std::time::Instant;
 use nalgebra::{Vector3, Vector6};
 use tau_cycle::{Cycle, Tuning, VelocityEstimator};
 use tau_dynamics::State;
-use tau_haptics::{Mode, Wall};
+use tau_haptics::{ContactMode, Wall};
 use tau_kinematics::{Joints, Pose};
 use tau_law::JointReference;
 use tau_sim::{Hand, Plant, PlantSettings, Realism};
@@ -177,8 +177,8 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
                 Some(s) => {
                     let ik = |tcp: &Pose| kin.inverse(tcp, &kin.home_joints()).map_err(|e| bad(format!("servo: {e}")));
                     let target = Pose::new(start_tcp.position_m + Vector3::from(s.step_m), start_tcp.orientation);
-                    let before = JointReference { q_rad: ik(&start_tcp)?, q_dot_rad_s: Vector6::zeros() };
-                    let after = JointReference { q_rad: ik(&target)?, q_dot_rad_s: Vector6::zeros() };
+                    let before = JointReference { q_rad: ik(&start_tcp)?, qd_rad_per_s: Vector6::zeros() };
+                    let after = JointReference { q_rad: ik(&target)?, qd_rad_per_s: Vector6::zeros() };
                     let after_tcp_m = arr3(&target.position_m);
                     Brain::Servo(Box::new(Servo { cycle, before, after, at_s: s.at_s, after_tcp_m }))
                 }
@@ -237,7 +237,7 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
         let command = match &mut brain {
             Brain::Position(cycle) => {
                 let out = cycle.step(&q_enc, 1.0);
-                sample.contact = out.mode() == Mode::Contact;
+                sample.contact = out.mode() == ContactMode::Contact;
                 if let Some(r) = out.render.and_then(|r| r.reference) {
                     sample.reference_q_rad = Some(arr6(&r.q_rad));
                     sample.reference_tcp_m = Some(arr3(&r.tcp.position_m));

@@ -70,7 +70,7 @@ impl SpringDamper {
 
     /// One cycle from the encoder angles.
     pub fn step(&mut self, q_measured: &Joints) -> SpringDamperOutput {
-        let (_, q_dot) = self.estimator.update(q_measured);
+        let (_, qd) = self.estimator.update(q_measured);
         let mut out = SpringDamperOutput {
             torques_nm: Vector6::zeros(),
             gravity_nm: Vector6::zeros(),
@@ -85,7 +85,7 @@ impl SpringDamper {
         let Ok(gravity) = self.model.equilibrium_torques(&self.model.platform_pose(&fk.tcp)) else {
             return out;
         };
-        let twist = fk.jacobian * q_dot;
+        let twist = fk.jacobian * qd;
         let v = Vector3::new(twist[0], twist[1], twist[2]);
         let mut force = Vector3::zeros();
         for wall in &self.walls {

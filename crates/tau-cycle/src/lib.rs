@@ -19,7 +19,7 @@ pub use tuning::{DesignMatrices, GainRows, Tuning};
 use nalgebra::Vector6;
 use tau_dynamics::Dynamics;
 use tau_haptics::{
-    ContactConfig, ContactConfigError, Environment, EnvironmentError, Measurement, Mode, RenderOutput, Renderer, Wall,
+    ContactConfig, ContactConfigError, Environment, EnvironmentError, Measurement, ContactMode, RenderOutput, Renderer, Wall,
 };
 use tau_kinematics::{FkError, FkSolution, Joints, Kinematics, Pose};
 use tau_law::{ControlLaw, GainsError, JointReference, JointState, Observer, Torques};
@@ -165,7 +165,7 @@ pub struct CycleOutput {
     /// Gravity compensation at the measured pose (N·m).
     pub gravity_nm: Vector6<f64>,
     /// Joint velocity estimate (rad/s).
-    pub q_dot_rad_s: Vector6<f64>,
+    pub qd_rad_per_s: Vector6<f64>,
     /// The joint angles the law used (rad): the measured ones, or the observer's estimate.
     pub q_law_rad: Vector6<f64>,
     /// Forward kinematics of the measured angles.
@@ -180,8 +180,8 @@ pub struct CycleOutput {
 
 impl CycleOutput {
     /// Free or in contact.
-    pub fn mode(&self) -> Mode {
-        self.render.map_or(Mode::Free, |r| r.mode)
+    pub fn mode(&self) -> ContactMode {
+        self.render.map_or(ContactMode::Free, |r| r.mode)
     }
 
     /// Deepest penetration into any plane (m, ≥ 0).
@@ -299,11 +299,11 @@ impl Cycle {
     /// On an FK refusal the returned output already carries the fault and zero torques.
     #[allow(clippy::result_large_err)] // returned by value on purpose: the cycle must not allocate (no Box)
     fn measure(&mut self, q_measured: &Joints) -> Result<(CycleOutput, FkSolution), CycleOutput> {
-        let (q_law, q_dot) = self.estimator.update(q_measured);
+        let (q_law, qd) = self.estimator.update(q_measured);
         let mut out = CycleOutput {
             torques_nm: Vector6::zeros(),
             gravity_nm: Vector6::zeros(),
-            q_dot_rad_s: q_dot,
+            qd_rad_per_s: qd,
             q_law_rad: q_law,
             fk: None,
             render: None,
@@ -340,7 +340,7 @@ impl Cycle {
             return out;
         };
         out.gravity_nm = gravity;
-        let state = JointState { q_rad: out.q_law_rad, q_dot_rad_s: out.q_dot_rad_s };
+        let state = JointState { q_rad: out.q_law_rad, qd_rad_per_s: out.qd_rad_per_s };
         let torques = self.law.update(&state, reference, &gravity, limit_scale);
         out.law = Some(torques);
         match torques.fault {
@@ -380,7 +380,7 @@ impl Cycle {
             Ok(m) => m,
             Err(out) => return out,
         };
-        let measurement = Measurement::from_fk(&fk, *q_measured, out.q_dot_rad_s);
+        let measurement = Measurement::from_fk(&fk, *q_measured, out.qd_rad_per_s);
         let render = self.renderer.step(&self.kinematics, &measurement, &self.last_interaction_nm);
         mark(Stage::Rendering);
         out.render = Some(render);
@@ -388,7 +388,7 @@ impl Cycle {
             out.fault = Some(CycleFault::Law(e));
             return out;
         }
-        let reference = render.reference.map(|r| JointReference { q_rad: r.q_rad, q_dot_rad_s: r.q_dot_rad_s });
+        let reference = render.reference.map(|r| JointReference { q_rad: r.q_rad, qd_rad_per_s: r.qd_rad_per_s });
         self.control(out, &fk, reference.as_ref(), limit_scale)
     }
 }

@@ -6,7 +6,7 @@
 use nalgebra::Vector3;
 use tau_cycle::{Cycle, EstimatorKind, VelocityEstimator};
 use tau_dynamics::{Dynamics, DynamicsParams};
-use tau_haptics::{ContactConfig, Environment, Mode, Renderer, Wall};
+use tau_haptics::{ContactConfig, Environment, ContactMode, Renderer, Wall};
 use tau_kinematics::{Geometry, Kinematics, Pose};
 use tau_law::{ControlLaw, Gains};
 
@@ -69,7 +69,7 @@ fn run_without_allocating(mut cycle: Cycle, kin: &Kinematics) {
             );
             let q = kin.inverse(&tool, &kin.home_joints()).unwrap();
             let out = cycle.step(&q, 1.0);
-            contacts += usize::from(out.mode() == Mode::Contact);
+            contacts += usize::from(out.mode() == ContactMode::Contact);
             checksum += out.torques_nm.sum();
         }
     });

@@ -15,8 +15,8 @@ pub use error::DeviceError;
 pub use guard::DisableOnPanic;
 pub use loopback::{LoopbackDevice, LoopbackParams};
 
-/// Number of actuated joints (and encoders, and motors) of the TAU.
-pub const JOINTS: usize = 6;
+/// Number of actuated joints (and encoders, and motors) of the TAU: the one definition is the kinematics'.
+pub use tau_kinematics::JOINTS;
 
 /// One encoder sample: the six actuated joint angles and the device's rolling sample counter.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

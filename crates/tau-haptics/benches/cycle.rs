@@ -37,8 +37,8 @@ fn cycle(c: &mut Criterion) {
                 if let Some(map) = out.integral_projector {
                     let _ = law.remap_integral(&map);
                 }
-                let reference = out.reference.map(|r| JointReference { q_rad: r.q_rad, q_dot_rad_s: r.q_dot_rad_s });
-                let measured = JointState { q_rad: m.q_rad, q_dot_rad_s: m.q_dot_rad_s };
+                let reference = out.reference.map(|r| JointReference { q_rad: r.q_rad, qd_rad_per_s: r.qd_rad_per_s });
+                let measured = JointState { q_rad: m.q_rad, qd_rad_per_s: m.qd_rad_per_s };
                 let torques = law.update(&measured, reference.as_ref(), &gravity_nm, 1.0);
                 interaction_nm = torques.interaction_nm;
                 torques.command_nm

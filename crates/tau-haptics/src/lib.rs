@@ -19,7 +19,7 @@
 //!
 //! ```
 //! use nalgebra::{UnitQuaternion, Vector3, Vector6};
-//! use tau_haptics::{ContactConfig, Environment, Measurement, Mode, Renderer, Wall};
+//! use tau_haptics::{ContactConfig, Environment, Measurement, ContactMode, Renderer, Wall};
 //! use tau_kinematics::{Geometry, Kinematics, Pose};
 //! use tau_law::{ControlLaw, Gains, JointReference, JointState};
 //!
@@ -41,16 +41,16 @@
 //! let tool = Pose::new(ws.center_m - Vector3::new(0.0, 0.0, 0.0102), UnitQuaternion::identity());
 //! let q = kin.inverse(&tool, &kin.home_joints())?;
 //! let fk = kin.forward(&q, &kin.geometry().home)?;
-//! let q_dot = Vector6::zeros();
+//! let qd = Vector6::zeros();
 //!
-//! let out = renderer.step(&kin, &Measurement::from_fk(&fk, q, q_dot), &interaction_nm);
+//! let out = renderer.step(&kin, &Measurement::from_fk(&fk, q, qd), &interaction_nm);
 //! if let Some(map) = out.integral_projector {
 //!     law.remap_integral(&map)?; // a wall was let go while another still holds the tool
 //! }
-//! let reference = out.reference.map(|r| JointReference { q_rad: r.q_rad, q_dot_rad_s: r.q_dot_rad_s });
-//! let torques = law.update(&JointState { q_rad: q, q_dot_rad_s: q_dot }, reference.as_ref(), &gravity_nm, 1.0);
+//! let reference = out.reference.map(|r| JointReference { q_rad: r.q_rad, qd_rad_per_s: r.qd_rad_per_s });
+//! let torques = law.update(&JointState { q_rad: q, qd_rad_per_s: qd }, reference.as_ref(), &gravity_nm, 1.0);
 //! interaction_nm = torques.interaction_nm; // feeds the next cycle's release decision
-//! assert_eq!(out.mode, Mode::Contact);
+//! assert_eq!(out.mode, ContactMode::Contact);
 //! assert!(torques.command_nm.amax() > 0.0 && torques.fault.is_none());
 //! # let _ = interaction_nm;
 //! # Ok(())
@@ -69,5 +69,5 @@ mod wall;
 pub use contact::{ContactConfig, ContactConfigError, ContactState, WallEvent};
 pub use environment::{BOUNDARY_WALLS, Collision, Environment, EnvironmentError, MAX_PLANES, MAX_WALLS};
 pub use projection::{PROJECTION_TOLERANCE_M, Projection, ProjectionError, project_onto};
-pub use render::{Measurement, Mode, Reference, RenderError, RenderOutput, Renderer};
+pub use render::{Measurement, ContactMode, Reference, RenderError, RenderOutput, Renderer};
 pub use wall::{Wall, WallError, WallSet};

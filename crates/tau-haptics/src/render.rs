@@ -43,13 +43,13 @@ pub struct Measurement {
     /// Joint angles (rad).
     pub q_rad: Joints,
     /// Joint velocities (rad/s).
-    pub q_dot_rad_s: Joints,
+    pub qd_rad_per_s: Joints,
 }
 
 impl Measurement {
     /// The measurement from an FK solution and the encoder readings it was computed from.
-    pub fn from_fk(fk: &FkSolution, q_rad: Joints, q_dot_rad_s: Joints) -> Measurement {
-        Measurement { tcp: fk.tcp, forward_jacobian: fk.jacobian, q_rad, q_dot_rad_s }
+    pub fn from_fk(fk: &FkSolution, q_rad: Joints, qd_rad_per_s: Joints) -> Measurement {
+        Measurement { tcp: fk.tcp, forward_jacobian: fk.jacobian, q_rad, qd_rad_per_s }
     }
 }
 
@@ -61,14 +61,14 @@ pub struct Reference {
     /// Its inverse kinematics (rad).
     pub q_rad: Joints,
     /// Reference joint velocity (rad/s): the sliding part of the measured twist, through the inverse Jacobian.
-    pub q_dot_rad_s: Joints,
+    pub qd_rad_per_s: Joints,
     /// Planes whose constraint is active at the contact point.
     pub active: WallSet,
 }
 
 /// Whether any wall holds the tool.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Mode {
+pub enum ContactMode {
     /// No wall in contact: the controller compensates gravity only.
     Free,
     /// At least one wall in contact: the controller holds [`Reference`].
@@ -109,7 +109,7 @@ impl std::error::Error for RenderError {}
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderOutput {
     /// Free or contact.
-    pub mode: Mode,
+    pub mode: ContactMode,
     /// The reference for the position controller (`None` in free space).
     pub reference: Option<Reference>,
     /// Penetration against every plane.
@@ -196,7 +196,7 @@ impl Renderer {
         let collision = self.environment.collide(&m.tcp.position_m);
         let previous = self.contact();
         let mut out = RenderOutput {
-            mode: if previous.is_empty() { Mode::Free } else { Mode::Contact },
+            mode: if previous.is_empty() { ContactMode::Free } else { ContactMode::Contact },
             reference: None,
             collision,
             contact: previous,
@@ -229,12 +229,12 @@ impl Renderer {
         out.entered = contact.difference(previous);
         out.released = previous.difference(contact);
         if contact.is_empty() {
-            out.mode = Mode::Free;
+            out.mode = ContactMode::Free;
             self.last = None;
             self.held_orientation = None;
             return out;
         }
-        out.mode = Mode::Contact;
+        out.mode = ContactMode::Contact;
         let orientation = *self.held_orientation.get_or_insert(m.tcp.orientation);
 
         match self.reference(kin, m, contact, &orientation) {
@@ -270,16 +270,16 @@ impl Renderer {
         .map_err(RenderError::Projection)?;
         let tcp = Pose::new(projection.point_m, *orientation);
         let q_rad = kin.inverse(&tcp, &m.q_rad).map_err(RenderError::Ik)?;
-        let twist = m.forward_jacobian * m.q_dot_rad_s;
+        let twist = m.forward_jacobian * m.qd_rad_per_s;
         let v_ref = projection.tangent_projector * Vector3::new(twist[0], twist[1], twist[2]);
         // The orientation is held: no angular reference velocity.
         let twist_ref = Vector6::new(v_ref.x, v_ref.y, v_ref.z, 0.0, 0.0, 0.0);
         let inverse = kin.inverse_jacobian(&tcp, &q_rad).ok_or(RenderError::SingularJacobian)?;
-        let q_dot_rad_s = inverse * twist_ref;
-        if !(q_rad.iter().chain(q_dot_rad_s.iter()).all(|v| v.is_finite())) {
+        let qd_rad_per_s = inverse * twist_ref;
+        if !(q_rad.iter().chain(qd_rad_per_s.iter()).all(|v| v.is_finite())) {
             return Err(RenderError::SingularJacobian);
         }
-        Ok((Reference { tcp, q_rad, q_dot_rad_s, active: projection.active }, projection))
+        Ok((Reference { tcp, q_rad, qd_rad_per_s, active: projection.active }, projection))
     }
 
     /// The last reference with zero velocity, while some wall is in contact.
@@ -287,7 +287,7 @@ impl Renderer {
         if contact.is_empty() {
             return None;
         }
-        self.last.map(|r| Reference { q_dot_rad_s: Joints::zeros(), ..r })
+        self.last.map(|r| Reference { qd_rad_per_s: Joints::zeros(), ..r })
     }
 }
 
@@ -307,6 +307,6 @@ fn measurement_is_finite(m: &Measurement, interaction_nm: &Vector6<f64>) -> bool
         && finite(m.tcp.orientation.as_vector().as_slice())
         && finite(m.forward_jacobian.as_slice())
         && finite(m.q_rad.as_slice())
-        && finite(m.q_dot_rad_s.as_slice())
+        && finite(m.qd_rad_per_s.as_slice())
         && finite(interaction_nm.as_slice())
 }

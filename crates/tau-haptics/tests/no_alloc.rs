@@ -7,7 +7,7 @@
 mod common;
 
 use nalgebra::Vector6;
-use tau_haptics::{ContactConfig, Mode, Renderer, WallSet};
+use tau_haptics::{ContactConfig, ContactMode, Renderer, WallSet};
 use tau_law::{JointReference, JointState};
 
 #[global_allocator]
@@ -49,11 +49,11 @@ impl Loop {
                 coverage.faults += 1;
             }
         }
-        let reference = out.reference.map(|r| JointReference { q_rad: r.q_rad, q_dot_rad_s: r.q_dot_rad_s });
-        let measured = JointState { q_rad: m.q_rad, q_dot_rad_s: m.q_dot_rad_s };
+        let reference = out.reference.map(|r| JointReference { q_rad: r.q_rad, qd_rad_per_s: r.qd_rad_per_s });
+        let measured = JointState { q_rad: m.q_rad, qd_rad_per_s: m.qd_rad_per_s };
         let torques = self.law.update(&measured, reference.as_ref(), &gravity_nm, 1.0);
         self.interaction_nm = torques.interaction_nm;
-        coverage.contact_cycles += usize::from(out.mode == Mode::Contact);
+        coverage.contact_cycles += usize::from(out.mode == ContactMode::Contact);
         coverage.corner_cycles += usize::from(out.contact.len() >= 2);
         coverage.boundary_cycles += usize::from(!out.contact.intersection(boundary).is_empty());
         coverage.entries += out.entered.len();

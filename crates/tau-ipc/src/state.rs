@@ -12,8 +12,9 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
-/// Number of joints of the TAU.
-pub const JOINTS: usize = 6;
+/// Joints in the payload layout (`tau::State.v1`): a constant of the versioned wire layout, which clients read
+/// without linking the robot's model; equal to `tau_kinematics::JOINTS` (checked at compile time in taud's `bridge.rs`).
+pub const PAYLOAD_JOINTS: usize = 6;
 /// Number of timed phases of a cycle (read, fk, collide, ik, control, write, cycle, wakeup).
 pub const PHASES: usize = 8;
 /// Names of the phases, in index order (`State::phase_ns`, `Stats::phases`).
@@ -80,9 +81,9 @@ pub struct State {
     /// Records the loop could not hand to the publisher (ring full) since start, when this one was published.
     pub ring_dropped: u64,
     /// Measured joint angles (rad).
-    pub q_rad: [f64; JOINTS],
+    pub q_rad: [f64; PAYLOAD_JOINTS],
     /// Joint velocities (rad/s).
-    pub qd_rad_per_s: [f64; JOINTS],
+    pub qd_rad_per_s: [f64; PAYLOAD_JOINTS],
     /// TCP position (m).
     pub tcp_position_m: [f64; 3],
     /// TCP orientation, roll, pitch, yaw (rad).
@@ -96,11 +97,11 @@ pub struct State {
     /// Reference TCP orientation, roll, pitch, yaw (rad).
     pub reference_rpy_rad: [f64; 3],
     /// Reference joint angles from inverse kinematics (rad).
-    pub q_reference_rad: [f64; JOINTS],
+    pub q_reference_rad: [f64; PAYLOAD_JOINTS],
     /// Torques the control law asked for (N·m).
-    pub torque_request_nm: [f64; JOINTS],
+    pub torque_request_nm: [f64; PAYLOAD_JOINTS],
     /// Torques written to the device after the safety clamp (N·m).
-    pub torque_nm: [f64; JOINTS],
+    pub torque_nm: [f64; PAYLOAD_JOINTS],
     /// Soft-start scale of the torque limits (0..=1).
     pub torque_scale: f64,
     /// Penetration into the wall (m, ≥ 0).

@@ -4,8 +4,8 @@
 
 use nalgebra::DMatrix;
 
-/// Number of actuated joints.
-pub const JOINTS: usize = 6;
+/// Number of actuated joints (the one definition is the kinematics').
+pub use tau_kinematics::JOINTS;
 /// Number of states of the joint-coordinate model, `x̃ = [q̇1 … q̇6, q1 … q6]`.
 pub const STATES: usize = 2 * JOINTS;
 

@@ -13,7 +13,7 @@ pub struct JointState {
     /// Joint angles `q` (rad), thesis order `[θc1, θa1, θc2, θa2, θc3, θa3]`.
     pub q_rad: Vector6<f64>,
     /// Joint velocities `q̇` (rad/s).
-    pub q_dot_rad_s: Vector6<f64>,
+    pub qd_rad_per_s: Vector6<f64>,
 }
 
 /// Joint reference while in contact: the contact point's inverse kinematics and the sliding velocity.
@@ -22,7 +22,7 @@ pub struct JointReference {
     /// Reference joint angles `q_ref` (rad).
     pub q_rad: Vector6<f64>,
     /// Reference joint velocities `q̇_ref` (rad/s).
-    pub q_dot_rad_s: Vector6<f64>,
+    pub qd_rad_per_s: Vector6<f64>,
 }
 
 /// Which input of [`ControlLaw`] was rejected.
@@ -173,7 +173,7 @@ impl ControlLaw {
         let integral_nm = if entering { Vector6::zeros() } else { self.integral_nm };
         let error_x: SVector<f64, STATES> = SVector::from_fn(|k, _| {
             if k < JOINTS {
-                measured.q_dot_rad_s[k] - r.q_dot_rad_s[k]
+                measured.qd_rad_per_s[k] - r.qd_rad_per_s[k]
             } else {
                 measured.q_rad[k - JOINTS] - r.q_rad[k - JOINTS]
             }
@@ -306,9 +306,9 @@ fn input_fault(
     limit_scale: f64,
 ) -> Option<LawFault> {
     let finite = |v: &Vector6<f64>| v.iter().all(|x| x.is_finite());
-    let signal = if !(finite(&measured.q_rad) && finite(&measured.q_dot_rad_s)) {
+    let signal = if !(finite(&measured.q_rad) && finite(&measured.qd_rad_per_s)) {
         Signal::Measured
-    } else if reference.is_some_and(|r| !(finite(&r.q_rad) && finite(&r.q_dot_rad_s))) {
+    } else if reference.is_some_and(|r| !(finite(&r.q_rad) && finite(&r.qd_rad_per_s))) {
         Signal::Reference
     } else if !finite(feedforward_nm) {
         Signal::Feedforward

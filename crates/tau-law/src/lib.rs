@@ -29,11 +29,11 @@
 //! }
 //! let mut law = ControlLaw::new(&gains)?;
 //! let gravity_nm = Vector6::repeat(0.1);
-//! let measured = JointState { q_rad: Vector6::zeros(), q_dot_rad_s: Vector6::zeros() };
+//! let measured = JointState { q_rad: Vector6::zeros(), qd_rad_per_s: Vector6::zeros() };
 //! // Free space: gravity compensation only.
 //! assert_eq!(law.update(&measured, None, &gravity_nm, 1.0).command_nm, gravity_nm);
 //! // Contact: the reference is 1 mrad above on every joint, so the torque rises (clamped at 1.5 N·m).
-//! let reference = JointReference { q_rad: Vector6::repeat(1e-3), q_dot_rad_s: Vector6::zeros() };
+//! let reference = JointReference { q_rad: Vector6::repeat(1e-3), qd_rad_per_s: Vector6::zeros() };
 //! let torques = law.update(&measured, Some(&reference), &gravity_nm, 1.0);
 //! assert!((torques.command_nm - Vector6::repeat(0.9)).amax() < 1e-12);
 //! // Soft start: half the limits.

@@ -33,7 +33,7 @@ pub const HEADER_BYTES: usize = 64;
 pub const FRAME_BYTES: usize = 472;
 /// Most commands recorded per cycle (the loop takes at most this many per cycle).
 pub const COMMANDS_PER_FRAME: usize = 4;
-const JOINTS: usize = 6;
+use tau_device::JOINTS;
 
 /// What the file is a recording of.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

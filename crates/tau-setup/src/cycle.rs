@@ -18,7 +18,7 @@
 
 use tau_cycle::{Cycle, CycleFault, Stage};
 use tau_device::{EncoderSample, JOINTS};
-use tau_haptics::{MAX_WALLS, Mode as ContactMode, Wall};
+use tau_haptics::{ContactMode, MAX_WALLS, Wall};
 use tau_kinematics::{Joints, Pose};
 use tau_loop::{CycleFn, CycleRecord, FkStatus, Lap, Phase};
 use tau_record::{RecordedCommand, command_kind};
@@ -209,7 +209,7 @@ impl CycleFn for HapticCycle {
         match out.fk {
             Some(fk) => {
                 self.pose = fk.tcp;
-                let twist = fk.jacobian * out.q_dot_rad_s;
+                let twist = fk.jacobian * out.qd_rad_per_s;
                 rec.fk_status = FkStatus::Converged;
                 rec.fk_iterations = fk.iterations;
                 rec.fk_residual_m = fk.residual_m;

@@ -20,6 +20,7 @@ use tau_loop::{Commands, CycleRecord, Phase, Timing};
 use tau_setup::CycleCommand;
 
 const _: () = assert!(PHASES == Phase::COUNT);
+const _: () = assert!(tau_ipc::state::PAYLOAD_JOINTS == tau_device::JOINTS, "the payload carries every joint");
 
 /// The published state of one cycle record (`ring_dropped` is set by the publisher).
 pub fn state_from_record(r: &CycleRecord) -> State {

@@ -67,7 +67,7 @@ pub fn orthogonal(n: usize, rng: &mut Rng) -> DMatrix<f64> {
 }
 
 /// Number of joints of the TAU.
-pub const JOINTS: usize = 6;
+pub use tau_kinematics::JOINTS;
 /// TAU control period, 1 kHz.
 pub const PERIOD_S: f64 = 1e-3;
 

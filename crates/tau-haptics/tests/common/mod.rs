@@ -88,6 +88,6 @@ pub fn scripted(k: usize) -> (Pose, Vector6<f64>) {
 pub fn measure(kin: &Kinematics, tcp: &Pose, twist: &Vector6<f64>) -> Option<Measurement> {
     let q_rad = kin.inverse(tcp, &kin.home_joints()).ok()?;
     let forward_jacobian = kin.forward_jacobian(tcp, &q_rad)?;
-    let q_dot_rad_s = kin.inverse_jacobian(tcp, &q_rad)? * twist;
-    Some(Measurement { tcp: *tcp, forward_jacobian, q_rad, q_dot_rad_s })
+    let qd_rad_per_s = kin.inverse_jacobian(tcp, &q_rad)? * twist;
+    Some(Measurement { tcp: *tcp, forward_jacobian, q_rad, qd_rad_per_s })
 }

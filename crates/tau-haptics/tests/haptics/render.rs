@@ -5,7 +5,7 @@
 
 use nalgebra::{Vector3, Vector6};
 use proptest::prelude::*;
-use tau_haptics::{ContactConfig, ContactState, Environment, Mode, RenderError, RenderOutput, Renderer, WallSet};
+use tau_haptics::{ContactConfig, ContactState, Environment, ContactMode, RenderError, RenderOutput, Renderer, WallSet};
 use tau_kinematics::{Kinematics, Pose};
 use tau_law::{JointReference, JointState};
 
@@ -35,14 +35,14 @@ fn entry_gives_the_surface_point_and_the_sliding_velocity() {
     for depth in [-0.002, 0.0, 0.5e-4] {
         let out =
             step_at(&mut r, &k, &pose(at([0.0, 0.002, -0.01 - depth]), rpy), &twist([0.05, 0.0, -0.01], w), [0.0; 3]);
-        assert_eq!((out.mode, out.reference, out.contact), (Mode::Free, None, WallSet::EMPTY), "depth {depth}");
+        assert_eq!((out.mode, out.reference, out.contact), (ContactMode::Free, None, WallSet::EMPTY), "depth {depth}");
     }
     // 0.15 mm in, sliding along x and y while sinking at 10 mm/s.
     let tcp = pose(at([0.0, 0.002, -0.01015]), rpy);
     let measured = twist([0.05, 0.02, -0.01], w);
     let m = measure(&k, &tcp, &measured);
     let out = r.step(&k, &m, &Vector6::zeros());
-    assert_eq!((out.mode, out.entered, out.contact), (Mode::Contact, WallSet::of(&[0]), WallSet::of(&[0])));
+    assert_eq!((out.mode, out.entered, out.contact), (ContactMode::Contact, WallSet::of(&[0]), WallSet::of(&[0])));
     assert!(out.error.is_none());
     let reference = out.reference.expect("a reference in contact");
     // The contact point: the penetration removed along the normal; the orientation at entry (the measured one).
@@ -54,7 +54,7 @@ fn entry_gives_the_surface_point_and_the_sliding_velocity() {
     assert!((fk.tcp.position_m - reference.tcp.position_m).amax() < 1e-9 && fk.tcp.angle_to(&reference.tcp) < 1e-9);
     // The reference velocity is the measured velocity without its normal component and without rotation (the
     // orientation is held), exactly, at the contact pose.
-    let sliding = k.forward_jacobian(&reference.tcp, &reference.q_rad).unwrap() * reference.q_dot_rad_s;
+    let sliding = k.forward_jacobian(&reference.tcp, &reference.q_rad).unwrap() * reference.qd_rad_per_s;
     assert!((sliding - twist([0.05, 0.02, 0.0], [0.0; 3])).amax() < 1e-12, "{sliding:?}");
     // The next cycle the tool has turned by 10 mrad: the reference keeps the entry orientation.
     let turned = pose(at([0.0, 0.0025, -0.01015]), [rpy[0] + 0.01, rpy[1], rpy[2]]);
@@ -66,7 +66,7 @@ fn entry_gives_the_surface_point_and_the_sliding_velocity() {
     let tangential = measure(&k, &tcp, &twist([0.05, 0.02, 0.0], [0.0; 3]));
     let mut again = renderer(corner_environment());
     let reference = again.step(&k, &tangential, &Vector6::zeros()).reference.unwrap();
-    let relative = (reference.q_dot_rad_s - tangential.q_dot_rad_s).amax() / tangential.q_dot_rad_s.amax();
+    let relative = (reference.qd_rad_per_s - tangential.qd_rad_per_s).amax() / tangential.qd_rad_per_s.amax();
     eprintln!("entry at 0.15 mm: |q̇_ref − q̇| / |q̇| = {relative:.2e} for a tangential velocity");
     assert!(relative < 1e-2, "relative velocity mismatch {relative:e}");
 }
@@ -85,11 +85,11 @@ fn entry_torque_step_is_the_penetration_term() {
     assert_eq!(out.entered, WallSet::of(&[0]));
     let reference = out.reference.unwrap();
     let ff = Vector6::new(0.0, 0.12, 0.0, 0.12, 0.0, 0.2);
-    let measured = JointState { q_rad: m.q_rad, q_dot_rad_s: m.q_dot_rad_s };
+    let measured = JointState { q_rad: m.q_rad, qd_rad_per_s: m.qd_rad_per_s };
     let mut law = crate::common::control_law_with_limit(100.0);
     let step = law.update(
         &measured,
-        Some(&JointReference { q_rad: reference.q_rad, q_dot_rad_s: reference.q_dot_rad_s }),
+        Some(&JointReference { q_rad: reference.q_rad, qd_rad_per_s: reference.qd_rad_per_s }),
         &ff,
         1.0,
     );
@@ -97,7 +97,7 @@ fn entry_torque_step_is_the_penetration_term() {
     // The same entry with the velocity error removed: the position part alone.
     let mut law = crate::common::control_law_with_limit(100.0);
     let position_only =
-        law.update(&measured, Some(&JointReference { q_rad: reference.q_rad, q_dot_rad_s: m.q_dot_rad_s }), &ff, 1.0);
+        law.update(&measured, Some(&JointReference { q_rad: reference.q_rad, qd_rad_per_s: m.qd_rad_per_s }), &ff, 1.0);
     let position_nm = position_only.interaction_nm.amax();
     let velocity_nm = (step.interaction_nm - position_only.interaction_nm).amax();
     eprintln!(
@@ -133,16 +133,16 @@ fn release_needs_a_sustained_pull_into_the_wall() {
     enter(&mut r);
     for cycle in 0..200_usize {
         let pull = if (cycle / 4).is_multiple_of(2) { -1.0 } else { 1.0 };
-        assert_eq!(step_at(&mut r, &k, &on_surface, &Vector6::zeros(), [0.0, 0.0, pull]).mode, Mode::Contact);
+        assert_eq!(step_at(&mut r, &k, &on_surface, &Vector6::zeros(), [0.0, 0.0, pull]).mode, ContactMode::Contact);
     }
     // A pull of 1 N along −n: released at the release_cycles-th cycle.
     for cycle in 1..=config.release_cycles {
         let out = step_at(&mut r, &k, &on_surface, &Vector6::zeros(), [0.0, 0.0, -1.0]);
         if cycle < config.release_cycles {
-            assert_eq!(out.mode, Mode::Contact, "cycle {cycle}");
+            assert_eq!(out.mode, ContactMode::Contact, "cycle {cycle}");
             assert_eq!(r.states()[0], ContactState::Contact { pulled_cycles: cycle });
         } else {
-            assert_eq!((out.mode, out.reference, out.released), (Mode::Free, None, WallSet::of(&[0])));
+            assert_eq!((out.mode, out.reference, out.released), (ContactMode::Free, None, WallSet::of(&[0])));
             assert_eq!(out.integral_projector, None, "nothing left to hold");
         }
     }
@@ -163,7 +163,7 @@ fn corner_of_two_walls_holds_the_edge_and_releases_one_wall() {
     assert_eq!(out.entered, WallSet::of(&[0, 1]));
     let reference = out.reference.unwrap();
     assert!((reference.tcp.position_m - at([0.015, 0.001, -0.01])).amax() < 1e-15, "{:?}", reference.tcp.position_m);
-    let sliding = k.forward_jacobian(&reference.tcp, &reference.q_rad).unwrap() * reference.q_dot_rad_s;
+    let sliding = k.forward_jacobian(&reference.tcp, &reference.q_rad).unwrap() * reference.qd_rad_per_s;
     assert!((sliding - twist([0.0, 0.03, 0.0], [0.0; 3])).amax() < 1e-12, "only the motion along the edge is kept");
 
     // On the edge, pushing down on the floor while pulling into the side wall (along −n_side = +x).
@@ -225,18 +225,18 @@ fn free_space_and_bad_measurements() {
     let mut r = renderer(corner_environment());
     let centre = pose(at([0.0; 3]), [0.0; 3]);
     let out = step_at(&mut r, &k, &centre, &twist([0.1, 0.0, 0.0], [0.0; 3]), [3.0, 0.0, -4.0]);
-    assert_eq!((out.mode, out.reference, out.force_n), (Mode::Free, None, Vector3::zeros()));
+    assert_eq!((out.mode, out.reference, out.force_n), (ContactMode::Free, None, Vector3::zeros()));
 
     let deep = pose(at([0.0, 0.0, -0.0103]), [0.0; 3]);
     let held = step_at(&mut r, &k, &deep, &twist([0.05, 0.0, 0.0], [0.0; 3]), [0.0; 3]).reference.unwrap();
     let mut m = measure(&k, &deep, &Vector6::zeros());
-    m.q_dot_rad_s[2] = f64::NAN;
+    m.qd_rad_per_s[2] = f64::NAN;
     let out = r.step(&k, &m, &Vector6::zeros());
     assert_eq!(out.error, Some(RenderError::NonFiniteMeasurement));
     assert!(out.error.is_some_and(|e| e.to_string().contains("not finite")));
     assert_eq!(out.contact, WallSet::of(&[0]), "contact states kept");
     let reference = out.reference.expect("the last reference is held");
-    assert_eq!((reference.q_rad, reference.q_dot_rad_s), (held.q_rad, Vector6::zeros()));
+    assert_eq!((reference.q_rad, reference.qd_rad_per_s), (held.q_rad, Vector6::zeros()));
     // A reset forgets everything.
     r.reset();
     assert_eq!(r.contact(), WallSet::EMPTY);
@@ -278,7 +278,7 @@ proptest! {
         let out = step_at(&mut r, &k, &pose(x, rpy), &twist([0.01, -0.02, 0.03], [0.0; 3]), [0.0; 3]);
         let beyond = offset.iter().map(|o| o.abs() - 0.025).fold(f64::MIN, f64::max);
         if beyond > ContactConfig::default().enter_threshold_m {
-            prop_assert_eq!(out.mode, Mode::Contact);
+            prop_assert_eq!(out.mode, ContactMode::Contact);
         }
         prop_assert!(out.error.is_none(), "{:?}", out.error);
         if let Some(reference) = out.reference {

@@ -46,8 +46,8 @@ pub fn corner_environment() -> Environment {
 pub fn measure(kin: &Kinematics, tcp: &Pose, twist: &Vector6<f64>) -> Measurement {
     let q_rad = kin.inverse(tcp, &kin.home_joints()).expect("reachable");
     let forward_jacobian = kin.forward_jacobian(tcp, &q_rad).expect("not singular");
-    let q_dot_rad_s = kin.inverse_jacobian(tcp, &q_rad).expect("not singular") * twist;
-    Measurement { tcp: *tcp, forward_jacobian, q_rad, q_dot_rad_s }
+    let qd_rad_per_s = kin.inverse_jacobian(tcp, &q_rad).expect("not singular") * twist;
+    Measurement { tcp: *tcp, forward_jacobian, q_rad, qd_rad_per_s }
 }
 
 /// A level pose at `position_m`, or tilted by `rpy_rad`.

@@ -13,8 +13,8 @@ fn integrator_stays_bounded_and_stops_while_the_joints_are_blocked() {
     let (_, design) = designed();
     let limit_nm = 0.5;
     let ff = Vector6::from_fn(|j, _| 0.05 * (j as f64 - 2.5));
-    let held = JointState { q_rad: Vector6::zeros(), q_dot_rad_s: Vector6::zeros() };
-    let r = JointReference { q_rad: Vector6::repeat(0.1), q_dot_rad_s: Vector6::zeros() };
+    let held = JointState { q_rad: Vector6::zeros(), qd_rad_per_s: Vector6::zeros() };
+    let r = JointReference { q_rad: Vector6::repeat(0.1), qd_rad_per_s: Vector6::zeros() };
     let mut ctl = law(&design, limit_nm);
     let mut at_4000 = Vector6::zeros();
     for cycle in 0..5000 {
@@ -48,7 +48,7 @@ fn naive_cycle(
     let l = nalgebra::SMatrix::<f64, JOINTS, STATES>::from_fn(|a, b| design.l[(a, b)]);
     let l_i = nalgebra::Matrix6::from_fn(|a, b| design.l_i[(a, b)]);
     let e: SVector<f64, STATES> = SVector::from_fn(|k, _| {
-        if k < JOINTS { m.q_dot_rad_s[k] - r.q_dot_rad_s[k] } else { m.q_rad[k - JOINTS] - r.q_rad[k - JOINTS] }
+        if k < JOINTS { m.qd_rad_per_s[k] - r.qd_rad_per_s[k] } else { m.q_rad[k - JOINTS] - r.q_rad[k - JOINTS] }
     });
     let u = (-(l * e) + *z).map(|v| v.clamp(-limit_nm, limit_nm));
     *z -= l_i * (r.q_rad - m.q_rad) * design.period_s;
@@ -58,7 +58,7 @@ fn naive_cycle(
 /// Peak overshoot (fraction of the step) and final error of a 0.05 rad step on every joint at a 1 N·m limit,
 /// for one cycle function `law(measured, reference) -> torque`.
 fn saturated_step(mut cycle: impl FnMut(&JointState, &JointReference) -> Vector6<f64>) -> (f64, f64) {
-    let r = JointReference { q_rad: Vector6::repeat(0.05), q_dot_rad_s: Vector6::zeros() };
+    let r = JointReference { q_rad: Vector6::repeat(0.05), qd_rad_per_s: Vector6::zeros() };
     let (mut plant, _) = designed();
     let mut overshoot = 0.0_f64;
     for _ in 0..3000 {

@@ -33,7 +33,7 @@ fn random_gains() -> impl Strategy<Value = Gains> {
 #[derive(Clone, Debug)]
 struct Cycle {
     q: Vector6<f64>,
-    q_dot: Vector6<f64>,
+    qd: Vector6<f64>,
     reference: Option<(Vector6<f64>, Vector6<f64>)>,
     ff: Vector6<f64>,
     limit_scale: f64,
@@ -41,7 +41,7 @@ struct Cycle {
 
 fn cycle() -> impl Strategy<Value = Cycle> {
     (vector(1.0), vector(20.0), prop::option::weighted(0.8, (vector(1.0), vector(20.0))), vector(10.0), -0.5..=1.5_f64)
-        .prop_map(|(q, q_dot, reference, ff, limit_scale)| Cycle { q, q_dot, reference, ff, limit_scale })
+        .prop_map(|(q, qd, reference, ff, limit_scale)| Cycle { q, qd, reference, ff, limit_scale })
 }
 
 proptest! {
@@ -52,8 +52,8 @@ proptest! {
         let mut law = ControlLaw::new(&gains).expect("valid");
         let limits = Vector6::from(gains.torque_nm_max);
         for c in &cycles {
-            let reference = c.reference.map(|(q_rad, q_dot_rad_s)| JointReference { q_rad, q_dot_rad_s });
-            let out = law.update(&JointState { q_rad: c.q, q_dot_rad_s: c.q_dot }, reference.as_ref(), &c.ff, c.limit_scale);
+            let reference = c.reference.map(|(q_rad, qd_rad_per_s)| JointReference { q_rad, qd_rad_per_s });
+            let out = law.update(&JointState { q_rad: c.q, qd_rad_per_s: c.qd }, reference.as_ref(), &c.ff, c.limit_scale);
             prop_assert!(out.fault.is_none());
             let scale = c.limit_scale.clamp(0.0, 1.0);
             for j in 0..JOINTS {
@@ -77,7 +77,7 @@ proptest! {
 #[test]
 fn limit_scale_scales_the_clamp() {
     let mut law = ControlLaw::new(&simple_gains(2.0)).expect("valid");
-    let m = JointState { q_rad: Vector6::zeros(), q_dot_rad_s: Vector6::zeros() };
+    let m = JointState { q_rad: Vector6::zeros(), qd_rad_per_s: Vector6::zeros() };
     let ff = Vector6::repeat(5.0);
     for (scale, expected) in [(0.0, 0.0), (0.25, 0.5), (1.0, 2.0), (3.0, 2.0), (-1.0, 0.0)] {
         let out = law.update(&m, None, &ff, scale);

@@ -20,7 +20,7 @@ fn law_reproduces_the_design_convention_cycle_by_cycle() {
     plant.x = SVector::from_fn(|k, _| if k < JOINTS { 0.02 * (k as f64 - 2.0) } else { 0.01 * (1.0 + k as f64) });
     let mut x = DVector::from_column_slice(plant.x.as_slice());
     let mut i = DVector::zeros(JOINTS);
-    let zero = JointReference { q_rad: Vector6::zeros(), q_dot_rad_s: Vector6::zeros() };
+    let zero = JointReference { q_rad: Vector6::zeros(), qd_rad_per_s: Vector6::zeros() };
     let mut worst = 0.0_f64;
     for _ in 0..500 {
         let u_design = -(&design.l * &x) - &design.l_i * &i;
@@ -48,13 +48,13 @@ fn run_step(
     cycles: usize,
 ) -> (Vector6<f64>, Vector6<f64>) {
     let (mut plant, _) = designed();
-    let r = JointReference { q_rad: *reference, q_dot_rad_s: Vector6::zeros() };
+    let r = JointReference { q_rad: *reference, qd_rad_per_s: Vector6::zeros() };
     for _ in 0..cycles {
         let out = ctl.update(&plant.measured(), Some(&r), ff, 1.0);
         assert!(out.fault.is_none());
         plant.step(&(out.command_nm - load_nm));
     }
-    (plant.q(), plant.q_dot())
+    (plant.q(), plant.qd())
 }
 
 #[test]
@@ -65,11 +65,11 @@ fn step_reference_is_tracked_with_zero_steady_state_error() {
     let load_nm = Vector6::from_fn(|j, _| 0.3 * (1.0 + j as f64 * 0.1));
     let ff = load_nm * 0.8;
     let mut ctl = law(&design, NO_LIMIT_NM);
-    let (q, q_dot) = run_step(&mut ctl, &reference, &load_nm, &ff, 3000);
+    let (q, qd) = run_step(&mut ctl, &reference, &load_nm, &ff, 3000);
     let error = (q - reference).amax();
     eprintln!("step of up to 0.025 rad with a 20 % feed-forward error: max |q − q_ref| after 3 s = {error:.3e} rad");
     assert!(error < 1e-9, "steady-state error {error:e} rad");
-    assert!(q_dot.amax() < 1e-9, "still moving: {:e} rad/s", q_dot.amax());
+    assert!(qd.amax() < 1e-9, "still moving: {:e} rad/s", qd.amax());
     // At rest the integral torque supplies exactly the uncompensated load.
     let integral_error = (ctl.integral_nm() - (load_nm - ff)).amax();
     assert!(integral_error < 1e-7, "integral torque off by {integral_error:e} N·m");

@@ -10,8 +10,8 @@ use crate::support::simple_gains;
 
 fn in_contact_law() -> ControlLaw {
     let mut law = ControlLaw::new(&simple_gains(3.0)).expect("valid");
-    let m = JointState { q_rad: Vector6::zeros(), q_dot_rad_s: Vector6::zeros() };
-    let r = JointReference { q_rad: Vector6::repeat(1e-3), q_dot_rad_s: Vector6::zeros() };
+    let m = JointState { q_rad: Vector6::zeros(), qd_rad_per_s: Vector6::zeros() };
+    let r = JointReference { q_rad: Vector6::repeat(1e-3), qd_rad_per_s: Vector6::zeros() };
     for _ in 0..10 {
         law.update(&m, Some(&r), &Vector6::zeros(), 1.0);
     }
@@ -29,28 +29,28 @@ fn non_finite_inputs_give_zero_torque_and_a_flag() {
     for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
         let mut v = ok;
         v[3] = bad;
-        let r = JointReference { q_rad: ok, q_dot_rad_s: ok };
-        cases.push(("q", JointState { q_rad: v, q_dot_rad_s: ok }, Some(r), ok, 1.0, Signal::Measured));
-        cases.push(("q̇", JointState { q_rad: ok, q_dot_rad_s: v }, None, ok, 1.0, Signal::Measured));
+        let r = JointReference { q_rad: ok, qd_rad_per_s: ok };
+        cases.push(("q", JointState { q_rad: v, qd_rad_per_s: ok }, Some(r), ok, 1.0, Signal::Measured));
+        cases.push(("q̇", JointState { q_rad: ok, qd_rad_per_s: v }, None, ok, 1.0, Signal::Measured));
         cases.push((
             "q_ref",
-            JointState { q_rad: ok, q_dot_rad_s: ok },
-            Some(JointReference { q_rad: v, q_dot_rad_s: ok }),
+            JointState { q_rad: ok, qd_rad_per_s: ok },
+            Some(JointReference { q_rad: v, qd_rad_per_s: ok }),
             ok,
             1.0,
             Signal::Reference,
         ));
         cases.push((
             "q̇_ref",
-            JointState { q_rad: ok, q_dot_rad_s: ok },
-            Some(JointReference { q_rad: ok, q_dot_rad_s: v }),
+            JointState { q_rad: ok, qd_rad_per_s: ok },
+            Some(JointReference { q_rad: ok, qd_rad_per_s: v }),
             ok,
             1.0,
             Signal::Reference,
         ));
-        cases.push(("u_ff", JointState { q_rad: ok, q_dot_rad_s: ok }, None, v, 1.0, Signal::Feedforward));
+        cases.push(("u_ff", JointState { q_rad: ok, qd_rad_per_s: ok }, None, v, 1.0, Signal::Feedforward));
     }
-    cases.push(("limit_scale", JointState { q_rad: ok, q_dot_rad_s: ok }, None, ok, f64::NAN, Signal::LimitScale));
+    cases.push(("limit_scale", JointState { q_rad: ok, qd_rad_per_s: ok }, None, ok, f64::NAN, Signal::LimitScale));
     for (what, m, r, ff, scale, signal) in cases {
         let mut law = in_contact_law();
         let before = law.integral_nm();
@@ -67,8 +67,8 @@ fn non_finite_inputs_give_zero_torque_and_a_flag() {
 #[test]
 fn overflowing_torque_is_refused() {
     let mut law = ControlLaw::new(&simple_gains(3.0)).expect("valid");
-    let m = JointState { q_rad: Vector6::repeat(1e306), q_dot_rad_s: Vector6::repeat(-1e306) };
-    let r = JointReference { q_rad: Vector6::repeat(-1e306), q_dot_rad_s: Vector6::zeros() };
+    let m = JointState { q_rad: Vector6::repeat(1e306), qd_rad_per_s: Vector6::repeat(-1e306) };
+    let r = JointReference { q_rad: Vector6::repeat(-1e306), qd_rad_per_s: Vector6::zeros() };
     let out = law.update(&m, Some(&r), &Vector6::zeros(), 1.0);
     assert_eq!(out.fault, Some(LawFault::NonFiniteTorque));
     assert_eq!(out.command_nm, Vector6::zeros());
@@ -108,8 +108,8 @@ fn invalid_gains_are_rejected_with_the_offending_value() {
 /// The stiffness scale multiplies the angle feedback only, and out-of-range scales change nothing.
 #[test]
 fn stiffness_scale_scales_the_angle_feedback_and_refuses_out_of_range() {
-    let m = JointState { q_rad: Vector6::zeros(), q_dot_rad_s: Vector6::zeros() };
-    let r = JointReference { q_rad: Vector6::repeat(1e-4), q_dot_rad_s: Vector6::zeros() };
+    let m = JointState { q_rad: Vector6::zeros(), qd_rad_per_s: Vector6::zeros() };
+    let r = JointReference { q_rad: Vector6::repeat(1e-4), qd_rad_per_s: Vector6::zeros() };
     let first = |scale: f64| {
         let mut law = ControlLaw::new(&simple_gains(3.0)).expect("valid");
         law.set_stiffness_scale(scale).expect("in range");

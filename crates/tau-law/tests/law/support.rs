@@ -67,13 +67,13 @@ impl Plant {
     }
 
     /// Joint velocities.
-    pub fn q_dot(&self) -> Vector6<f64> {
+    pub fn qd(&self) -> Vector6<f64> {
         self.x.fixed_rows::<JOINTS>(0).into_owned()
     }
 
     /// The state as the law's measurement.
     pub fn measured(&self) -> JointState {
-        JointState { q_rad: self.q(), q_dot_rad_s: self.q_dot() }
+        JointState { q_rad: self.q(), qd_rad_per_s: self.qd() }
     }
 }
 

@@ -8,10 +8,10 @@ use tau_law::{ControlLaw, JOINTS, JointReference, JointState, LawFault, STATES, 
 
 use crate::support::{designed, law, simple_gains};
 
-fn state(q: f64, q_dot: f64) -> JointState {
+fn state(q: f64, qd: f64) -> JointState {
     JointState {
         q_rad: Vector6::from_fn(|j, _| q * (1.0 + 0.1 * j as f64)),
-        q_dot_rad_s: Vector6::from_fn(|j, _| q_dot * (1.0 - 0.1 * j as f64)),
+        qd_rad_per_s: Vector6::from_fn(|j, _| qd * (1.0 - 0.1 * j as f64)),
     }
 }
 
@@ -39,7 +39,7 @@ fn entry_adds_only_the_state_feedback_of_the_penetration() {
     let (_, design) = designed();
     let mut ctl = law(&design, 1e9);
     let ff = Vector6::from_fn(|j, _| 0.2 - 0.05 * j as f64);
-    let first = JointReference { q_rad: Vector6::repeat(2e-3), q_dot_rad_s: Vector6::zeros() };
+    let first = JointReference { q_rad: Vector6::repeat(2e-3), qd_rad_per_s: Vector6::zeros() };
     for _ in 0..200 {
         ctl.update(&state(0.0, 0.0), Some(&first), &ff, 1.0);
     }
@@ -53,7 +53,7 @@ fn entry_adds_only_the_state_feedback_of_the_penetration() {
     // Entry: the reference velocity equals the measured (tangential) velocity, the reference angles differ by
     // the penetration's inverse kinematics.
     let penetration = Vector6::new(2e-4, -1e-4, 5e-5, 0.0, 1e-4, -3e-4);
-    let entry = JointReference { q_rad: measured.q_rad - penetration, q_dot_rad_s: measured.q_dot_rad_s };
+    let entry = JointReference { q_rad: measured.q_rad - penetration, qd_rad_per_s: measured.qd_rad_per_s };
     let out = ctl.update(&measured, Some(&entry), &ff, 1.0);
     let e: SVector<f64, STATES> = SVector::from_fn(|k, _| if k < JOINTS { 0.0 } else { penetration[k - JOINTS] });
     let expected = ff - l * e;
@@ -63,7 +63,7 @@ fn entry_adds_only_the_state_feedback_of_the_penetration() {
 
     // With nothing to correct the entry torque is the feed-forward itself.
     let mut ctl = law(&design, 1e9);
-    let at_surface = JointReference { q_rad: measured.q_rad, q_dot_rad_s: measured.q_dot_rad_s };
+    let at_surface = JointReference { q_rad: measured.q_rad, qd_rad_per_s: measured.qd_rad_per_s };
     let out = ctl.update(&measured, Some(&at_surface), &ff, 1.0);
     assert_eq!(out.command_nm, ff);
     assert_eq!(out.interaction_nm, Vector6::zeros());
@@ -72,7 +72,7 @@ fn entry_adds_only_the_state_feedback_of_the_penetration() {
 #[test]
 fn remapping_the_integral() {
     let mut ctl = ControlLaw::new(&simple_gains(3.0)).expect("valid");
-    let r = JointReference { q_rad: Vector6::repeat(1e-3), q_dot_rad_s: Vector6::zeros() };
+    let r = JointReference { q_rad: Vector6::repeat(1e-3), qd_rad_per_s: Vector6::zeros() };
     for _ in 0..20 {
         ctl.update(&state(0.0, 0.0), Some(&r), &Vector6::zeros(), 1.0);
     }
@@ -97,7 +97,7 @@ fn the_previous_command_is_fed_back_through_l_u_and_forgotten_in_free_space() {
     gains.l_u[0][0] = 0.5;
     let mut ctl = ControlLaw::new(&gains).expect("valid");
     let ff = Vector6::repeat(0.2);
-    let reference = JointReference { q_rad: Vector6::repeat(0.01), q_dot_rad_s: Vector6::zeros() };
+    let reference = JointReference { q_rad: Vector6::repeat(0.01), qd_rad_per_s: Vector6::zeros() };
     let rest = state(0.0, 0.0);
     let first = ctl.update(&rest, Some(&reference), &ff, 1.0);
     assert!((first.interaction_nm[0] - 1.0).abs() < 1e-12, "{:?}", first.interaction_nm);
