@@ -2,102 +2,59 @@
 //! [`crate::CycleRecord`] per cycle, the non-real-time side pops them. [`Producer::push`] never blocks and never
 //! allocates: when the ring is full the value is dropped and counted. Capacity is fixed at construction.
 //!
-//! Classic Lamport queue: the producer owns `head`, the consumer owns `tail`; each publishes its index with a
-//! `Release` store after touching a slot and reads the other's with an `Acquire` load, so a slot's contents
-//! are visible before its index is. Each side caches the other's index and re-reads it only when it seems
-//! full (empty), keeping the shared cache lines quiet.
-//!
-//! This is the crate's only `unsafe` code (slot access through `UnsafeCell`); each block states why it is sound.
+//! The queue itself is [`rtrb`] (a wait-free Lamport queue with cached indices on padded cache lines, no
+//! dependencies, all memory allocated by [`ring`]); this module adds only what the loop needs on top of it: the
+//! drop counter both ends can read, and `push`/`pop` shaped as `bool`/`Option`. No `unsafe` here. That a push
+//! or pop after construction allocates nothing is proven by `taud`'s counting-allocator test (`cargo test
+//! --release -p taud --test daemon -- alloc`), which runs the loop with these rings.
 //!
 //! Not here: multi-producer or multi-consumer use (the handles are not `Clone`; `push`/`pop` take `&mut self`).
-#![allow(unsafe_code)]
 
-use std::cell::UnsafeCell;
-use std::mem::MaybeUninit;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 
-/// Keeps each index on its own cache line.
+/// Keeps the drop counter on its own cache line.
 #[repr(align(64))]
 struct Padded<T>(T);
 
-struct Shared<T> {
-    slots: Box<[UnsafeCell<MaybeUninit<T>>]>,
-    mask: usize,
-    /// Next slot the producer writes (monotonic, wrapping).
-    head: Padded<AtomicUsize>,
-    /// Next slot the consumer reads (monotonic, wrapping).
-    tail: Padded<AtomicUsize>,
-    dropped: Padded<AtomicU64>,
-}
-
-// SAFETY: `Shared` is only reachable through one `Producer` and one `Consumer`. A slot is written only by the
-// producer while it is outside [tail, head) and read only by the consumer while it is inside, with the
-// Release/Acquire pairs on `head` and `tail` ordering those accesses; `T: Copy + Send` has no drop glue and may
-// move between threads.
-unsafe impl<T: Copy + Send> Sync for Shared<T> {}
-// SAFETY: as above; the slots own plain `T: Send` values.
-unsafe impl<T: Copy + Send> Send for Shared<T> {}
-
 /// The writing end. Owned by exactly one thread at a time.
 pub struct Producer<T> {
-    shared: Arc<Shared<T>>,
-    head: usize,
-    tail_cache: usize,
+    inner: rtrb::Producer<T>,
+    dropped: Arc<Padded<AtomicU64>>,
 }
 
 /// The reading end. Owned by exactly one thread at a time.
 pub struct Consumer<T> {
-    shared: Arc<Shared<T>>,
-    tail: usize,
-    head_cache: usize,
+    inner: rtrb::Consumer<T>,
+    dropped: Arc<Padded<AtomicU64>>,
 }
 
-/// Makes a ring holding at least `capacity` values (rounded up to a power of two, at least 2) and returns its
-/// two ends. All memory is allocated here.
+/// Makes a ring holding `capacity` values (at least 1) and returns its two ends. All memory is allocated here.
 pub fn ring<T: Copy + Send>(capacity: usize) -> (Producer<T>, Consumer<T>) {
-    let capacity = capacity.max(2).next_power_of_two();
-    let slots = (0..capacity).map(|_| UnsafeCell::new(MaybeUninit::uninit())).collect();
-    let shared = Arc::new(Shared {
-        slots,
-        mask: capacity - 1,
-        head: Padded(AtomicUsize::new(0)),
-        tail: Padded(AtomicUsize::new(0)),
-        dropped: Padded(AtomicU64::new(0)),
-    });
-    (Producer { shared: Arc::clone(&shared), head: 0, tail_cache: 0 }, Consumer { shared, tail: 0, head_cache: 0 })
+    let (tx, rx) = rtrb::RingBuffer::new(capacity.max(1));
+    let dropped = Arc::new(Padded(AtomicU64::new(0)));
+    (Producer { inner: tx, dropped: Arc::clone(&dropped) }, Consumer { inner: rx, dropped })
 }
 
 impl<T: Copy + Send> Producer<T> {
     /// Appends `value`; returns `false` (and counts a drop) if the ring is full. Never blocks or allocates.
     #[inline]
     pub fn push(&mut self, value: T) -> bool {
-        let capacity = self.shared.mask + 1;
-        if self.head.wrapping_sub(self.tail_cache) == capacity {
-            self.tail_cache = self.shared.tail.0.load(Ordering::Acquire);
-            if self.head.wrapping_sub(self.tail_cache) == capacity {
-                self.shared.dropped.0.fetch_add(1, Ordering::Relaxed);
-                return false;
-            }
+        let pushed = self.inner.push(value).is_ok();
+        if !pushed {
+            self.dropped.0.fetch_add(1, Ordering::Relaxed);
         }
-        let slot = &self.shared.slots[self.head & self.shared.mask];
-        // SAFETY: `head − tail < capacity`, so this slot is not in [tail, head): the consumer does not read it
-        // until the Release store below publishes it, and it finished reading it before its Release store of
-        // `tail` that we Acquire-loaded. We are the only producer.
-        unsafe { (*slot.get()).write(value) };
-        self.head = self.head.wrapping_add(1);
-        self.shared.head.0.store(self.head, Ordering::Release);
-        true
+        pushed
     }
 
     /// Values dropped because the ring was full, since creation.
     pub fn dropped(&self) -> u64 {
-        self.shared.dropped.0.load(Ordering::Relaxed)
+        self.dropped.0.load(Ordering::Relaxed)
     }
 
     /// Capacity in values.
     pub fn capacity(&self) -> usize {
-        self.shared.mask + 1
+        self.inner.buffer().capacity()
     }
 }
 
@@ -105,35 +62,22 @@ impl<T: Copy + Send> Consumer<T> {
     /// Takes the oldest value, if any. Never blocks.
     #[inline]
     pub fn pop(&mut self) -> Option<T> {
-        if self.tail == self.head_cache {
-            self.head_cache = self.shared.head.0.load(Ordering::Acquire);
-            if self.tail == self.head_cache {
-                return None;
-            }
-        }
-        let slot = &self.shared.slots[self.tail & self.shared.mask];
-        // SAFETY: `tail < head` (Acquire-loaded after the producer's Release store), so the slot was fully
-        // written and initialised; the producer will not write it again until our Release store of `tail`
-        // below. We are the only consumer. `T: Copy`, so reading leaves no obligation behind.
-        let value = unsafe { (*slot.get()).assume_init_read() };
-        self.tail = self.tail.wrapping_add(1);
-        self.shared.tail.0.store(self.tail, Ordering::Release);
-        Some(value)
+        self.inner.pop().ok()
     }
 
     /// Values dropped by the producer because the ring was full, since creation.
     pub fn dropped(&self) -> u64 {
-        self.shared.dropped.0.load(Ordering::Relaxed)
+        self.dropped.0.load(Ordering::Relaxed)
     }
 
     /// Values waiting (a snapshot).
     pub fn len(&self) -> usize {
-        self.shared.head.0.load(Ordering::Acquire).wrapping_sub(self.tail)
+        self.inner.slots()
     }
 
     /// Whether nothing is waiting (a snapshot).
     pub fn is_empty(&self) -> bool {
-        self.len() == 0
+        self.inner.is_empty()
     }
 }
 
@@ -143,8 +87,9 @@ mod tests {
 
     #[test]
     fn fifo_order_capacity_and_drops() {
-        let (mut tx, mut rx) = ring::<u32>(3);
+        let (mut tx, mut rx) = ring::<u32>(4);
         assert_eq!(tx.capacity(), 4);
+        assert_eq!(ring::<u32>(0).0.capacity(), 1, "never zero");
         assert_eq!(rx.pop(), None);
         for i in 0..4 {
             assert!(tx.push(i));
@@ -161,7 +106,7 @@ mod tests {
 
     #[test]
     fn indices_wrap_around() {
-        let (mut tx, mut rx) = ring::<u64>(2);
+        let (mut tx, mut rx) = ring::<u64>(3);
         for i in 0..10_000u64 {
             assert!(tx.push(i));
             assert_eq!(rx.pop(), Some(i));

@@ -1,6 +1,7 @@
 //! Invariants of the real-time code kept by reading its source: `tau-loop` takes no lock, does not log or
 //! print, does not sleep, and spawns no thread. (That it cannot log at all is kept by its dependencies:
-//! `tau-device` only; that its cycle does not allocate is proven by `taud`'s counting-allocator test.)
+//! `tau-device` and `rtrb`, the ring, which has no dependencies and neither logs nor locks; that its cycle does
+//! not allocate is proven by `taud`'s counting-allocator test.)
 //!
 //! Not here: style checks of other crates.
 
@@ -45,5 +46,5 @@ fn the_loop_depends_on_nothing_that_could_log_or_lock() {
     let deps = manifest.split("[dependencies]").nth(1).unwrap().split("\n[").next().unwrap();
     let names: Vec<&str> =
         deps.lines().filter_map(|l| l.split('=').next()).map(str::trim).filter(|n| !n.is_empty()).collect();
-    assert_eq!(names, vec!["tau-device"]);
+    assert_eq!(names, vec!["tau-device", "rtrb"]);
 }
