@@ -1,36 +1,40 @@
-//! The daemon's only `unsafe` code: thin wrappers over the libc calls the real-time setup and the clock need
-//! (`mlockall`, `clock_gettime`, `clock_nanosleep`, `pthread_sigmask`, `sched_setaffinity`, `sched_getcpu`,
-//! `getrlimit`). Each returns a plain `Result` with the errno; each `unsafe` block states why it is sound.
+//! Thin wrappers over the system calls the real-time setup and the clock need (`mlockall`, `clock_gettime`,
+//! `clock_nanosleep`, `pthread_sigmask`, `sched_setaffinity`, `sched_getcpu`, `getrlimit`), each returning a
+//! plain `Result` with the errno. They call [`nix`]'s safe API, so there is no `unsafe` here.
+//!
+//! `nix`, not `rustix`: rustix has no safe `pthread_sigmask` (only the unsafe kernel-sigset call of
+//! `rustix::runtime`, meant for writing a libc), and nix 0.32 is in the build already (`ctrlc` uses it), so it
+//! adds no crate. One quirk of nix 0.32 kept in mind: its `pthread_sigmask` takes a failure for success (the
+//! call returns the error number, nix looks for −1); the only failure, `EINVAL` for a bad `how`, cannot happen
+//! with `SIG_BLOCK`.
 //!
 //! Not here: policy (what to do when a call fails: `rt.rs`), time arithmetic (`clock.rs`).
-#![allow(unsafe_code)]
 
-use std::mem::MaybeUninit;
+use nix::sched::{CpuSet, sched_getcpu, sched_setaffinity};
+use nix::sys::mman::{MlockAllFlags, mlockall as nix_mlockall};
+use nix::sys::resource::{RLIM_INFINITY, Resource, getrlimit, rlim_t};
+use nix::sys::signal::{SigSet, Signal};
+use nix::sys::time::TimeSpec;
+use nix::time::{ClockId, ClockNanosleepFlags, clock_gettime, clock_nanosleep};
+use nix::unistd::Pid;
 
 /// An errno value.
 pub type Errno = i32;
 
-fn last_errno() -> Errno {
-    std::io::Error::last_os_error().raw_os_error().unwrap_or(0)
+fn raw(e: nix::errno::Errno) -> Errno {
+    e as Errno
 }
 
 /// `mlockall(MCL_CURRENT | MCL_FUTURE)`: lock every present and future page of the process in RAM.
 pub fn mlockall() -> Result<(), Errno> {
-    // SAFETY: mlockall takes flags only and touches no memory of ours.
-    let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
-    if rc == 0 { Ok(()) } else { Err(last_errno()) }
+    nix_mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE).map_err(raw)
 }
 
 /// `CLOCK_MONOTONIC` now, in ns since an arbitrary start.
 pub fn monotonic_ns() -> u64 {
-    let mut ts = MaybeUninit::<libc::timespec>::uninit();
-    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux, so the call cannot
-    // fail and fully initialises `ts`.
-    let ts = unsafe {
-        libc::clock_gettime(libc::CLOCK_MONOTONIC, ts.as_mut_ptr());
-        ts.assume_init()
-    };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+    // CLOCK_MONOTONIC exists on every Linux and the timespec is nix's own: the call cannot fail.
+    let ts = clock_gettime(ClockId::CLOCK_MONOTONIC).expect("CLOCK_MONOTONIC is readable");
+    ts.tv_sec() as u64 * 1_000_000_000 + ts.tv_nsec() as u64
 }
 
 /// Most `EINTR` retries of one sleep (signals are blocked on the real-time thread, so one is already rare).
@@ -39,86 +43,55 @@ const EINTR_RETRIES_MAX: u32 = 1000;
 /// Sleeps until `deadline_ns` on `CLOCK_MONOTONIC` (`clock_nanosleep` with `TIMER_ABSTIME`), retrying `EINTR`.
 /// Absolute, so a retry does not stretch the sleep.
 pub fn sleep_until_ns(deadline_ns: u64) -> Result<(), Errno> {
-    let ts = libc::timespec {
-        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
-    };
+    let ts = TimeSpec::new((deadline_ns / 1_000_000_000) as _, (deadline_ns % 1_000_000_000) as _);
     for _ in 0..EINTR_RETRIES_MAX {
-        // SAFETY: `ts` is a valid timespec that outlives the call; the remainder pointer may be null with
-        // TIMER_ABSTIME. clock_nanosleep returns the error number instead of setting errno.
-        let rc =
-            unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
-        match rc {
-            0 => return Ok(()),
-            libc::EINTR => continue,
-            e => return Err(e),
+        match clock_nanosleep(ClockId::CLOCK_MONOTONIC, ClockNanosleepFlags::TIMER_ABSTIME, &ts) {
+            Ok(_) => return Ok(()),
+            Err(nix::errno::Errno::EINTR) => continue,
+            Err(e) => return Err(raw(e)),
         }
     }
-    Err(libc::EINTR)
+    Err(raw(nix::errno::Errno::EINTR))
 }
 
 /// Blocks SIGINT, SIGTERM and SIGHUP for the calling thread, so they are delivered to other threads.
 pub fn block_termination_signals() -> Result<(), Errno> {
-    let mut set = MaybeUninit::<libc::sigset_t>::uninit();
-    // SAFETY: sigemptyset initialises the set; sigaddset with valid signal numbers only modifies it;
-    // pthread_sigmask reads it and may leave the old mask pointer null.
-    let rc = unsafe {
-        libc::sigemptyset(set.as_mut_ptr());
-        let mut set = set.assume_init();
-        for sig in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
-            libc::sigaddset(&mut set, sig);
-        }
-        libc::pthread_sigmask(libc::SIG_BLOCK, &set, std::ptr::null_mut())
-    };
-    if rc == 0 { Ok(()) } else { Err(rc) }
+    let mut set = SigSet::empty();
+    for sig in [Signal::SIGINT, Signal::SIGTERM, Signal::SIGHUP] {
+        set.add(sig);
+    }
+    set.thread_block().map_err(raw)
 }
 
 /// Pins the calling thread to one CPU.
 pub fn pin_current_thread(cpu: usize) -> Result<(), Errno> {
-    if cpu >= libc::CPU_SETSIZE as usize {
-        return Err(libc::EINVAL);
-    }
-    // SAFETY: an all-zero cpu_set_t is a valid empty set; CPU_SET is given an index below CPU_SETSIZE (checked
-    // above); sched_setaffinity(0, …) acts on the calling thread and only reads the set.
-    let rc = unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(cpu, &mut set);
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
-    };
-    if rc == 0 { Ok(()) } else { Err(last_errno()) }
+    let mut set = CpuSet::new();
+    set.set(cpu).map_err(raw)?; // EINVAL at or above CPU_SETSIZE
+    sched_setaffinity(Pid::from_raw(0), &set).map_err(raw)
 }
 
 /// The CPU the calling thread runs on now.
 pub fn current_cpu() -> Option<usize> {
-    // SAFETY: sched_getcpu takes no arguments.
-    let cpu = unsafe { libc::sched_getcpu() };
-    usize::try_from(cpu).ok()
+    sched_getcpu().ok()
 }
 
 /// A resource limit (soft, hard); `None` means unlimited.
 pub type Rlimit = (Option<u64>, Option<u64>);
 
-fn rlimit(resource: libc::__rlimit_resource_t) -> Option<Rlimit> {
-    let mut r = MaybeUninit::<libc::rlimit>::uninit();
-    // SAFETY: `r` is a valid, writable rlimit; on success getrlimit initialises it.
-    let r = unsafe {
-        if libc::getrlimit(resource, r.as_mut_ptr()) != 0 {
-            return None;
-        }
-        r.assume_init()
-    };
-    let v = |x: libc::rlim_t| (x != libc::RLIM_INFINITY).then_some(x);
-    Some((v(r.rlim_cur), v(r.rlim_max)))
+fn rlimit(resource: Resource) -> Option<Rlimit> {
+    let (soft, hard) = getrlimit(resource).ok()?;
+    let v = |x: rlim_t| (x != RLIM_INFINITY).then_some(x);
+    Some((v(soft), v(hard)))
 }
 
 /// `RLIMIT_MEMLOCK` in bytes.
 pub fn memlock_limit() -> Option<Rlimit> {
-    rlimit(libc::RLIMIT_MEMLOCK)
+    rlimit(Resource::RLIMIT_MEMLOCK)
 }
 
 /// `RLIMIT_RTPRIO`.
 pub fn rtprio_limit() -> Option<Rlimit> {
-    rlimit(libc::RLIMIT_RTPRIO)
+    rlimit(Resource::RLIMIT_RTPRIO)
 }
 
 /// A human name for an errno.
@@ -143,14 +116,18 @@ mod tests {
     fn signal_mask_affinity_and_limits() {
         std::thread::spawn(|| {
             block_termination_signals().unwrap();
+            let mask = SigSet::thread_get_mask().unwrap();
+            assert!([Signal::SIGINT, Signal::SIGTERM, Signal::SIGHUP].iter().all(|&s| mask.contains(s)));
             pin_current_thread(0).unwrap();
             assert_eq!(current_cpu(), Some(0));
-            assert_eq!(pin_current_thread(100_000), Err(libc::EINVAL));
+            assert_eq!(pin_current_thread(100_000), Err(nix::errno::Errno::EINVAL as Errno));
+            assert_eq!(pin_current_thread(1024), Err(nix::errno::Errno::EINVAL as Errno), "CPU_SETSIZE");
         })
         .join()
         .unwrap();
         assert!(memlock_limit().is_some());
         assert!(rtprio_limit().is_some());
-        assert!(!errno_name(libc::EPERM).is_empty());
+        assert_eq!(errno_name(nix::errno::Errno::EPERM as Errno), errno_name(1));
+        assert!(!errno_name(1).is_empty());
     }
 }
