@@ -3,6 +3,19 @@
 //! up to 2²⁷ ns ≈ 134 ms, an overflow count above), and [`Timing`], one histogram per [`Phase`] of the cycle.
 //! Recording is a few integer operations and one increment: no allocation, no branch on data size, no loop.
 //!
+//! Ours rather than the `hdrhistogram` crate (7.6, weighed for issue #12), measured by `cargo bench -p
+//! tau-loop --bench hist` (`benches/hist.rs`; 2-core VM under load, two runs): one `record` costs 3.9–4.0 ns
+//! here, 7.5 ns with hdrhistogram (`new_with_bounds`, no auto-resize, so it does not allocate either) and
+//! 9.2–9.8 ns for it wrapped in what a replacement would still have to keep itself, on the real-time thread 8
+//! times a cycle. A histogram here is 11.3 kB (1408 buckets, relative width ≤ 1/64); hdrhistogram's nearest
+//! precision that meets that (2 significant digits, 1/128) is 21.6 kB (2688 buckets), and 1 digit is 1/16.
+//! Nor does it keep by itself what the callers read: a value above its range is refused and counted nowhere
+//! (recording 100, 200, 300 and 2³⁰ ns gives count 3 and max 301 there, count 4 and max 2³⁰ here), its
+//! maximum is the top of a bucket (301 for 300) and its mean is taken from bucket midpoints (200.33 for 100,
+//! 200, 300, here 200). A replacement would so keep the count, sum, min, max, overflow and the rank walk of
+//! `quantile_ns` and drop only the index arithmetic of `index` and `bucket_range`, for twice the memory and
+//! 2.3–2.5× the recording time.
+//!
 //! Not here: clocks (the caller measures), logging (the non-real-time side reads these).
 
 use std::fmt;
