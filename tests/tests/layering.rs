@@ -13,22 +13,13 @@ use tau_tests::layering::{DirectOnly, Graph, ProjectDepsOnly, Rules, Unreachable
 const RULES: Rules = Rules {
     layers: &[
         // 0: pure building blocks, no project dependency.
-        &[
-            "tau-kinematics",
-            "tau-plot",
-            "tau-device",
-            "tau-protocol",
-            "tau-testkit",
-            "tau-control",
-            "tau-law",
-            "tau-ipc",
-        ],
-        // 1
-        &["tau-dynamics", "tau-haptics", "tau-loop", "tau-can"],
-        // 2
-        &["tau-config", "tau-sim", "tau-record"],
-        // 3
-        &["tau-design", "tau-cycle"],
+        &["tau-kinematics", "tau-plot", "tau-protocol", "tau-testkit", "tau-control", "tau-ipc"],
+        // 1: the device boundary, the model, rendering, the law (on the kinematics).
+        &["tau-device", "tau-dynamics", "tau-haptics", "tau-law"],
+        // 2: the loop, the CAN device, the configuration, the simulated device.
+        &["tau-loop", "tau-can", "tau-config", "tau-sim"],
+        // 3: the recording, the control cycle, the design chain.
+        &["tau-record", "tau-cycle", "tau-design"],
         // 4: start-up, a configuration into the running cycle and device.
         &["tau-setup"],
         // 5: the co-simulator.
