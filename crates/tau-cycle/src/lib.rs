@@ -19,7 +19,8 @@ pub use tuning::{DesignMatrices, GainRows, Tuning};
 use nalgebra::Vector6;
 use tau_dynamics::Dynamics;
 use tau_haptics::{
-    ContactConfig, ContactConfigError, Environment, EnvironmentError, Measurement, ContactMode, RenderOutput, Renderer, Wall,
+    ContactConfig, ContactConfigError, ContactMode, Environment, EnvironmentError, Measurement, RenderOutput, Renderer,
+    Wall,
 };
 use tau_kinematics::{FkError, FkSolution, Joints, Kinematics, Pose};
 use tau_law::{ControlLaw, GainsError, JointReference, JointState, Observer, Torques};

@@ -6,7 +6,7 @@
 use nalgebra::Vector3;
 use tau_cycle::{Cycle, EstimatorKind, VelocityEstimator};
 use tau_dynamics::{Dynamics, DynamicsParams};
-use tau_haptics::{ContactConfig, Environment, ContactMode, Renderer, Wall};
+use tau_haptics::{ContactConfig, ContactMode, Environment, Renderer, Wall};
 use tau_kinematics::{Geometry, Kinematics, Pose};
 use tau_law::{ControlLaw, Gains};
 

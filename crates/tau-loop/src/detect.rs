@@ -18,11 +18,11 @@
 //! "The cycle of the sample" is the cycle whose `read` delivers the offending sample; torque is zero from
 //! the write of that same cycle on.
 //!
-//! Not here: what a fault does (the state machine in `mode.rs`, zero torque in `cycle.rs`).
+//! Not here: what a fault does (the state machine in `mode.rs`, zero torque in `loop_core.rs`).
 
 use tau_device::{DeviceError, EncoderSample, JOINTS, ReadStatus};
 
-use crate::{CycleRecord, FaultCause, FkStatus};
+use crate::{FaultCause, FkStatus, Telemetry};
 
 /// Longest overrun history: `overruns_max` may not exceed this.
 pub const OVERRUNS_MAX_LIMIT: u32 = 64;
@@ -155,11 +155,7 @@ impl EncoderMonitor {
 }
 
 /// Checks of what the cycle function produced: FK status, workspace, TCP speed, finite torques.
-pub fn check_outputs(
-    rec: &CycleRecord,
-    torque_request_nm: &[f64; JOINTS],
-    limits: &SafetyLimits,
-) -> Option<FaultCause> {
+pub fn check_outputs(rec: &Telemetry, torque_request_nm: &[f64; JOINTS], limits: &SafetyLimits) -> Option<FaultCause> {
     if rec.cycle_fn_fault != 0 {
         return Some(FaultCause::CycleFn { code: rec.cycle_fn_fault });
     }
@@ -325,7 +321,7 @@ pub(crate) mod tests {
     }
 
     fn outputs(status: FkStatus, tcp: [f64; 3], v: [f64; 3], torque: f64) -> Option<FaultCause> {
-        let rec = CycleRecord { fk_status: status, tcp_position_m: tcp, tcp_velocity_m_per_s: v, ..Default::default() };
+        let rec = Telemetry { fk_status: status, tcp_position_m: tcp, tcp_velocity_m_per_s: v, ..Default::default() };
         check_outputs(&rec, &[torque; JOINTS], &limits())
     }
 
@@ -344,7 +340,7 @@ pub(crate) mod tests {
         assert_eq!(outputs(FkStatus::Converged, inside, [0.3, 0.4, 0.01], 0.0), Some(FaultCause::TcpVelocity));
         assert_eq!(outputs(FkStatus::Converged, inside, [0.3, 0.39, 0.0], 0.0), None);
         assert_eq!(outputs(FkStatus::NotRun, inside, [0.0; 3], f64::INFINITY), Some(FaultCause::NonFinite));
-        let rec = CycleRecord { cycle_fn_fault: 7, ..Default::default() };
+        let rec = Telemetry { cycle_fn_fault: 7, ..Default::default() };
         assert_eq!(check_outputs(&rec, &[0.0; JOINTS], &limits()), Some(FaultCause::CycleFn { code: 7 }));
     }
 

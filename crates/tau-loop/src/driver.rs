@@ -8,7 +8,7 @@
 use tau_device::Device;
 
 use crate::ring::Producer;
-use crate::{Clock, Commands, CycleFn, CycleInput, CycleRecord, Link, LoopCore, Mode, Scheduler};
+use crate::{Clock, Commands, CycleFn, CycleInput, Link, LoopCore, Mode, Scheduler, Telemetry};
 
 /// What the owner of the loop does at each cycle boundary, on the real-time thread (so: no allocation, no lock,
 /// no logging, bounded): [`CycleHooks::before`] may add requests and change the cycle function (e.g. commands
@@ -18,7 +18,7 @@ pub trait CycleHooks<F, D> {
     /// Before the cycle: the requests taken from the [`Link`] may be extended; `f` may be changed.
     fn before(&mut self, commands: &mut Commands, f: &mut F);
     /// After the cycle: its record, the requests it ran with, the cycle function and the device.
-    fn after(&mut self, _rec: &CycleRecord, _input: &CycleInput, _f: &F, _dev: &D) {}
+    fn after(&mut self, _rec: &Telemetry, _input: &CycleInput, _f: &F, _dev: &D) {}
 }
 
 impl<F, D, T: FnMut(&mut Commands, &mut F)> CycleHooks<F, D> for T {
@@ -63,7 +63,7 @@ impl Driver {
         f: &mut F,
         clock: &C,
         link: &Link,
-        tx: &mut Producer<CycleRecord>,
+        tx: &mut Producer<Telemetry>,
     ) -> StepEnd {
         self.step_with(core, dev, f, clock, link, tx, &mut |_: &mut Commands, _: &mut F| {})
     }
@@ -80,7 +80,7 @@ impl Driver {
         f: &mut F,
         clock: &C,
         link: &Link,
-        tx: &mut Producer<CycleRecord>,
+        tx: &mut Producer<Telemetry>,
         boundary: &mut B,
     ) -> StepEnd {
         let deadline_ns = self.sched.deadline_ns();
@@ -117,7 +117,7 @@ impl Driver {
         f: &mut F,
         clock: &C,
         link: &Link,
-        tx: &mut Producer<CycleRecord>,
+        tx: &mut Producer<Telemetry>,
         max_cycles: Option<u64>,
     ) -> StepEnd {
         self.run_with(core, dev, f, clock, link, tx, max_cycles, &mut |_: &mut Commands, _: &mut F| {})
@@ -132,7 +132,7 @@ impl Driver {
         f: &mut F,
         clock: &C,
         link: &Link,
-        tx: &mut Producer<CycleRecord>,
+        tx: &mut Producer<Telemetry>,
         max_cycles: Option<u64>,
         boundary: &mut B,
     ) -> StepEnd {

@@ -258,7 +258,7 @@ impl Timing {
         Timing::default()
     }
 
-    /// Records one cycle's phase times (ns), as in [`crate::CycleRecord::phase_ns`]. The cycle function's
+    /// Records one cycle's phase times (ns), as in [`crate::Telemetry::phase_ns`]. The cycle function's
     /// phases (`fk`, `collide`, `ik`, `control`) only if it ran, so cycles without it do not count as 0 ns.
     #[inline]
     pub fn record_cycle(&mut self, phase_ns: &[u32; Phase::COUNT], cycle_fn_ran: bool) {

@@ -3,11 +3,11 @@
 //! shutdown, force); the supervisor, the signal handler and (later) the IPC command server read and write them.
 //! Lock-free, allocation-free, wait-free on the loop's side.
 //!
-//! Not here: bulk telemetry (the SPSC ring of `CycleRecord`s), who sends requests (`taud`, `tau-ipc`).
+//! Not here: bulk telemetry (the SPSC ring of `Telemetry`s), who sends requests (`taud`, `tau-ipc`).
 
 use std::sync::atomic::{AtomicBool, AtomicU16, AtomicU64, Ordering};
 
-use crate::{Commands, CycleRecord, Mode};
+use crate::{Commands, Mode, Telemetry};
 
 /// Shared between the loop and everything else; put it in an `Arc`.
 #[derive(Debug, Default)]
@@ -36,7 +36,7 @@ pub struct LinkSnapshot {
     pub zeroed: bool,
 }
 
-fn pack(rec: &CycleRecord) -> u16 {
+fn pack(rec: &Telemetry) -> u16 {
     // mode 0..=5 (3 bits), cause 0..=11 (4 bits), detail (8 bits); bit 15 marks "published".
     0x8000 | u16::from(rec.mode & 0x7) | (u16::from(rec.fault & 0xf) << 3) | (u16::from(rec.fault_detail) << 7)
 }
@@ -55,7 +55,7 @@ impl Link {
     }
 
     /// Loop side: publishes the end of a cycle.
-    pub fn publish(&self, rec: &CycleRecord, overruns: u64) {
+    pub fn publish(&self, rec: &Telemetry, overruns: u64) {
         self.mode.store(pack(rec), Ordering::Relaxed);
         self.overruns.store(overruns, Ordering::Relaxed);
         self.cycle.store(rec.cycle, Ordering::Release);
@@ -132,7 +132,7 @@ mod tests {
                 Mode::Fault(c) => c.code(),
                 _ => (0, 0),
             };
-            let rec = CycleRecord { cycle: i as u64 + 1, mode: mode.code(), fault, fault_detail, ..Default::default() };
+            let rec = Telemetry { cycle: i as u64 + 1, mode: mode.code(), fault, fault_detail, ..Default::default() };
             link.publish(&rec, 3);
             let s = link.snapshot();
             assert_eq!((s.cycle, s.mode, s.overruns), (i as u64 + 1, Some(mode), 3));

@@ -9,8 +9,8 @@
 //!  every mode ──ShutdownRequested──► SafeStop (terminal)
 //! ```
 //!
-//! Not here: when events happen (the detectors in `detect.rs`, the cycle in `cycle.rs`); what each mode does
-//! with the torque (`cycle.rs`: zero except in `Free` and `Contact`).
+//! Not here: when events happen (the detectors in `detect.rs`, the cycle in `loop_core.rs`); what each mode does
+//! with the torque (`loop_core.rs`: zero except in `Free` and `Contact`).
 
 use std::fmt;
 
@@ -49,7 +49,7 @@ pub enum FaultCause {
     /// A joint angle from the device or a torque from the cycle function was NaN or infinite.
     NonFinite,
     /// The cycle function could not compute torques (e.g. gravity compensation or the control law refused);
-    /// `code` is its own, from [`crate::CycleRecord::cycle_fn_fault`].
+    /// `code` is its own, from [`crate::Telemetry::cycle_fn_fault`].
     CycleFn {
         /// The cycle function's fault code (non-zero).
         code: u8,

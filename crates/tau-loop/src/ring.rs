@@ -1,5 +1,5 @@
 //! A bounded, lock-free, single-producer single-consumer ring of `Copy` values: the real-time loop pushes one
-//! [`crate::CycleRecord`] per cycle, the non-real-time side pops them. [`Producer::push`] never blocks and never
+//! [`crate::Telemetry`] per cycle, the non-real-time side pops them. [`Producer::push`] never blocks and never
 //! allocates: when the ring is full the value is dropped and counted. Capacity is fixed at construction.
 //!
 //! The queue itself is [`rtrb`] (a wait-free Lamport queue with cached indices on padded cache lines, no

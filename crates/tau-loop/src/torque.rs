@@ -2,7 +2,7 @@
 //! ([`clamp`]). Whatever the cycle function asks for, the device gets at most `scale × torque_nm_max` per joint.
 //!
 //! Not here: the control law's own saturation and anti-windup (`tau-law`); when torque is zero regardless
-//! (the modes, `cycle.rs`).
+//! (the modes, `loop_core.rs`).
 
 use tau_device::JOINTS;
 

@@ -7,8 +7,8 @@
 use tau_device::{Device, DeviceError, EncoderSample, JOINTS, LoopbackDevice, LoopbackParams};
 use tau_loop::ring::{Consumer, Producer, ring};
 use tau_loop::{
-    Clock, Commands, CycleFn, CycleRecord, Driver, FaultCause, FkStatus, Lap, Link, LoopCore, LoopSettings,
-    ManualClock, Mode, Phase, SafetyLimits, StepEnd, WorkspaceBox,
+    Clock, Commands, CycleFn, Driver, FaultCause, FkStatus, Lap, Link, LoopCore, LoopSettings, ManualClock, Mode,
+    Phase, SafetyLimits, StepEnd, Telemetry, WorkspaceBox,
 };
 
 const PERIOD_NS: u64 = 1_000_000;
@@ -75,7 +75,7 @@ impl<'c> TestLaw<'c> {
 }
 
 impl CycleFn for TestLaw<'_> {
-    fn run(&mut self, s: &EncoderSample, rec: &mut CycleRecord, lap: &mut Lap<'_>) -> [f64; JOINTS] {
+    fn run(&mut self, s: &EncoderSample, rec: &mut Telemetry, lap: &mut Lap<'_>) -> [f64; JOINTS] {
         if rec.rearm {
             self.q_ref = s.q_rad;
             self.rearms += 1;
@@ -109,9 +109,9 @@ struct Rig {
     dev: LoopbackDevice,
     driver: Driver,
     link: Link,
-    tx: Producer<CycleRecord>,
-    rx: Consumer<CycleRecord>,
-    log: Vec<CycleRecord>,
+    tx: Producer<Telemetry>,
+    rx: Consumer<Telemetry>,
+    log: Vec<Telemetry>,
 }
 
 impl Rig {
@@ -142,7 +142,7 @@ impl Rig {
         }
     }
 
-    fn last(&self) -> &CycleRecord {
+    fn last(&self) -> &Telemetry {
         self.log.last().expect("a cycle ran")
     }
 
@@ -478,14 +478,14 @@ fn a_plain_closure_is_a_cycle_function() {
     let (mut tx, mut rx) = ring(8);
     let link = Link::new();
     let mut driver = Driver::new(PERIOD_NS, 0);
-    let mut law = |_s: &EncoderSample, rec: &mut CycleRecord| {
+    let mut law = |_s: &EncoderSample, rec: &mut Telemetry| {
         rec.penetration_m = 0.001;
         [0.1; JOINTS]
     };
     for _ in 0..5 {
         driver.step(&mut core, &mut dev, &mut law, &clock, &link, &mut tx);
     }
-    let records: Vec<CycleRecord> = std::iter::from_fn(|| rx.pop()).collect();
+    let records: Vec<Telemetry> = std::iter::from_fn(|| rx.pop()).collect();
     assert_eq!(records.len(), 5);
     assert_eq!(records[4].penetration_m, 0.001);
     assert!(records[4].torque_nm[0] > 0.0 && records[4].torque_nm[0] < 0.1, "soft start");

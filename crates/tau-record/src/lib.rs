@@ -18,7 +18,7 @@
 
 use std::io::{Read, Write};
 
-use tau_loop::{Commands, CycleRecord};
+use tau_loop::{Commands, Telemetry};
 
 mod device;
 pub use device::{DeviceCalls, RecordingDevice, ReplayDevice};
@@ -266,10 +266,10 @@ impl Get<'_> {
 }
 
 impl Frame {
-    /// The inputs and outputs a [`CycleRecord`] carries. Not in the record (the daemon fills them when it
+    /// The inputs and outputs a [`Telemetry`] carries. Not in the record (the daemon fills them when it
     /// records, [`Frame::with_device`]): `sample_t_ns`, a read *error*'s code, `calls`, `loop_commands`, and
     /// `commands`.
-    pub fn from_record(r: &CycleRecord) -> Frame {
+    pub fn from_telemetry(r: &Telemetry) -> Frame {
         Frame {
             cycle: r.cycle,
             deadline_ns: r.t_ns,

@@ -3,7 +3,7 @@
 //! bit-identical torques — while a changed law is caught at its first differing cycle and joint.
 
 use tau_device::{EncoderSample, JOINTS, LoopbackDevice, LoopbackParams};
-use tau_loop::{CycleInput, CycleRecord, LoopCore, LoopSettings, ManualClock, SafetyLimits, WorkspaceBox};
+use tau_loop::{CycleInput, LoopCore, LoopSettings, ManualClock, SafetyLimits, Telemetry, WorkspaceBox};
 use tau_record::{
     FRAME_BYTES, Frame, HEADER_BYTES, Header, ReadOutcome, RecordError, RecordReader, RecordWriter, RecordedCommand,
     RecordingDevice, ReplayDevice, commands_bits, commands_of, first_difference,
@@ -148,7 +148,7 @@ fn settings() -> LoopSettings {
 }
 
 /// A PD law toward a moving target with a bias, so the torques are non-trivial and depend on the samples.
-fn law(gain: f64) -> impl FnMut(&EncoderSample, &mut CycleRecord) -> [f64; JOINTS] {
+fn law(gain: f64) -> impl FnMut(&EncoderSample, &mut Telemetry) -> [f64; JOINTS] {
     move |s, r| {
         let t = r.cycle as f64 * 1e-3;
         std::array::from_fn(|j| {
@@ -179,7 +179,7 @@ fn record_run(cycles: u64) -> Vec<u8> {
         clock.advance_ns(k * PERIOD_NS + (k * 7919) % 23_000 - tau_loop::Clock::now_ns(&clock));
         let inp = CycleInput { deadline_ns: k * PERIOD_NS, ..CycleInput::default() };
         let rec = *core.cycle(&mut dev, &mut f, &clock, &inp);
-        let mut frame = Frame::from_record(&rec);
+        let mut frame = Frame::from_telemetry(&rec);
         dev.fill(&mut frame);
         w.write(&frame).unwrap();
     }

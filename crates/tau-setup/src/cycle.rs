@@ -20,7 +20,7 @@ use tau_cycle::{Cycle, CycleFault, Stage};
 use tau_device::{EncoderSample, JOINTS};
 use tau_haptics::{ContactMode, MAX_WALLS, Wall};
 use tau_kinematics::{Joints, Pose};
-use tau_loop::{CycleFn, CycleRecord, FkStatus, Lap, Phase};
+use tau_loop::{CycleFn, FkStatus, Lap, Phase, Telemetry};
 use tau_record::{RecordedCommand, command_kind};
 
 /// `cycle_fn_fault` code: gravity compensation failed at the measured pose.
@@ -190,7 +190,7 @@ impl HapticCycle {
 }
 
 impl CycleFn for HapticCycle {
-    fn run(&mut self, sample: &EncoderSample, rec: &mut CycleRecord, lap: &mut Lap<'_>) -> [f64; JOINTS] {
+    fn run(&mut self, sample: &EncoderSample, rec: &mut Telemetry, lap: &mut Lap<'_>) -> [f64; JOINTS] {
         let q = Joints::from_column_slice(&sample.q_rad);
         if rec.rearm {
             // Bumpless: integrator, reference, estimator and contact states start from the present pose.

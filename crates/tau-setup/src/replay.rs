@@ -128,7 +128,7 @@ fn bits(x: f64) -> String {
 }
 
 /// The first output of `replayed` that differs from the recorded `frame`.
-fn compare(frame: &Frame, replayed: &tau_loop::CycleRecord) -> Option<Difference> {
+fn compare(frame: &Frame, replayed: &tau_loop::Telemetry) -> Option<Difference> {
     let at = |field: String, recorded: String, replayed: String| {
         Some(Difference { cycle: frame.cycle, field, recorded, replayed })
     };

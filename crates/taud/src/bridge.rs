@@ -1,6 +1,6 @@
 //! The daemon's side of the inter-process interface, between `tau-loop` and `tau-ipc`:
 //!
-//! - [`state_from_record`]: the loop's [`CycleRecord`] as the published [`State`].
+//! - [`state_from_telemetry`]: the loop's [`Telemetry`] as the published [`State`].
 //! - [`RingSource`]: the loop's SPSC ring of records as a [`StateSource`] for [`tau_ipc::publisher::spawn`],
 //!   with the per-phase histograms of the statistics service.
 //! - [`command_queue`]: the lock-free SPSC queue from the command server ([`CommandSender`], a
@@ -16,14 +16,14 @@
 use tau_ipc::state::{PHASES, flags};
 use tau_ipc::{Command, CommandSink, PhaseSummary, State, StateSource};
 use tau_loop::ring::{Consumer, Producer};
-use tau_loop::{Commands, CycleRecord, Phase, Timing};
+use tau_loop::{Commands, Phase, Telemetry, Timing};
 use tau_setup::CycleCommand;
 
 const _: () = assert!(PHASES == Phase::COUNT);
 const _: () = assert!(tau_ipc::state::PAYLOAD_JOINTS == tau_device::JOINTS, "the payload carries every joint");
 
 /// The published state of one cycle record (`ring_dropped` is set by the publisher).
-pub fn state_from_record(r: &CycleRecord) -> State {
+pub fn state_from_telemetry(r: &Telemetry) -> State {
     let bit = |on: bool, b: u32| if on { b } else { 0 };
     State {
         version: tau_ipc::state::STATE_VERSION,
@@ -68,19 +68,19 @@ pub fn state_from_record(r: &CycleRecord) -> State {
 
 /// The loop's ring as the publisher's source; keeps the statistics window's per-phase histograms.
 pub struct RingSource {
-    rx: Consumer<CycleRecord>,
+    rx: Consumer<Telemetry>,
     window: Timing,
-    tap: Option<Producer<CycleRecord>>,
+    tap: Option<Producer<Telemetry>>,
 }
 
 impl RingSource {
     /// Reads `rx` (the consumer end of the ring the loop pushes into).
-    pub fn new(rx: Consumer<CycleRecord>) -> RingSource {
+    pub fn new(rx: Consumer<Telemetry>) -> RingSource {
         RingSource { rx, window: Timing::new(), tap: None }
     }
 
     /// Also copies every record into `tap` (e.g. a recorder's ring; full ⇒ dropped and counted there).
-    pub fn with_tap(mut self, tap: Producer<CycleRecord>) -> RingSource {
+    pub fn with_tap(mut self, tap: Producer<Telemetry>) -> RingSource {
         self.tap = Some(tap);
         self
     }
@@ -93,7 +93,7 @@ impl StateSource for RingSource {
         if let Some(tap) = &mut self.tap {
             tap.push(r);
         }
-        Some(state_from_record(&r))
+        Some(state_from_telemetry(&r))
     }
 
     fn dropped(&self) -> u64 {
@@ -204,7 +204,7 @@ mod tests {
 
     #[test]
     fn a_record_becomes_the_same_numbers() {
-        let mut r = CycleRecord {
+        let mut r = Telemetry {
             cycle: 42,
             t_ns: 7,
             mode: 3,
@@ -220,7 +220,7 @@ mod tests {
         r.torque_nm[0] = -1.25;
         r.force_n = [1.0, 2.0, 3.0];
         r.phase_ns[6] = 12_345;
-        let s = state_from_record(&r);
+        let s = state_from_telemetry(&r);
         assert_eq!((s.cycle, s.t_ns, s.mode, s.fk_iterations, s.overruns), (42, 7, 3, 3, 2));
         assert_eq!(s.flags, flags::CONTACT | flags::FRESH);
         assert_eq!((s.q_rad[5], s.torque_nm[0], s.force_n, s.penetration_m), (0.5, -1.25, [1.0, 2.0, 3.0], 0.001));

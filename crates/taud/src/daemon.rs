@@ -114,7 +114,7 @@ struct LoopResult<D> {
     end: StepEnd,
     core: LoopCore,
     dev: RecordingDevice<D>,
-    law: HapticCycle,
+    cycle: HapticCycle,
     overruns: u64,
     skipped: u64,
 }
@@ -171,7 +171,7 @@ fn run_device<D: Device + Send + 'static>(
     opts: &RunOptions,
     link: Arc<Link>,
     dev: D,
-    mut law: HapticCycle,
+    mut cycle: HapticCycle,
     after: impl FnOnce(&D) -> Option<f64>,
 ) -> Result<RunOutcome, RunError> {
     let s = &cfg.tau.daemon;
@@ -204,7 +204,7 @@ fn run_device<D: Device + Send + 'static>(
     let (mut tx, rx) = tau_loop::ring::ring(s.rt.ring_capacity);
     // The publisher (and its shared memory) before the loop's mlockall(MCL_CURRENT | MCL_FUTURE): locked too.
     let (ipc, records, cmd_rx) = if s.ipc.enabled {
-        let started = ipc::start(cfg, rx, s.rt.ring_capacity, law.walls().len())?;
+        let started = ipc::start(cfg, rx, s.rt.ring_capacity, cycle.walls().len())?;
         tracing::info!(
             "ipc: services {0}/state, {0}/stats, {0}/faults, {0}/commands (iceoryx2 0.10.0)",
             s.ipc.instance
@@ -247,10 +247,10 @@ fn run_device<D: Device + Send + 'static>(
         // allocation, no lock.
         let mut hooks = LoopHooks::new(cmd_rx, record_tx);
         let end =
-            driver.run_with(&mut core, &mut *guarded, &mut law, &clock, &rt_link, &mut tx, max_cycles, &mut hooks);
+            driver.run_with(&mut core, &mut *guarded, &mut cycle, &clock, &rt_link, &mut tx, max_cycles, &mut hooks);
         drop(guarded);
         let (overruns, skipped) = (driver.scheduler().overruns(), driver.scheduler().skipped());
-        LoopResult { end, core, dev, law, overruns, skipped }
+        LoopResult { end, core, dev, cycle, overruns, skipped }
     });
     let thread = match started {
         Ok(t) => t,
@@ -292,8 +292,8 @@ fn run_device<D: Device + Send + 'static>(
         true_penetration_m: after(r.dev.inner()),
         supervisor,
         ipc,
-        commands_applied: r.law.command_counts(),
-        walls_at_end: r.law.walls().len(),
+        commands_applied: r.cycle.command_counts(),
+        walls_at_end: r.cycle.walls().len(),
         record,
     };
     log_summary(&outcome);

@@ -15,7 +15,7 @@ use tau_ipc::{
     CommandLimits, IpcError, PublisherHandle, PublisherReport, PublisherSettings, ServerHandle, ServerReport,
     ServerSettings, ServiceNames,
 };
-use tau_loop::CycleRecord;
+use tau_loop::Telemetry;
 use tau_loop::ring::Consumer;
 
 use tau_setup::DaemonConfig;
@@ -43,7 +43,7 @@ pub struct Started {
     /// The handles, to stop after the loop thread returned.
     pub ipc: Ipc,
     /// The tap: the supervisor's copy of every record.
-    pub records: Consumer<CycleRecord>,
+    pub records: Consumer<Telemetry>,
     /// The loop's end of the command queue.
     pub commands: CommandReceiver,
 }
@@ -68,7 +68,7 @@ pub fn limits(cfg: &DaemonConfig) -> CommandLimits {
 /// [`IpcError`] if a service cannot be created (e.g. one of the same name with other QoS).
 pub fn start(
     cfg: &DaemonConfig,
-    rx: Consumer<CycleRecord>,
+    rx: Consumer<Telemetry>,
     tap_capacity: usize,
     initial_walls: usize,
 ) -> Result<Started, IpcError> {

@@ -21,7 +21,7 @@ use std::time::Duration;
 
 use tau_device::Device;
 use tau_loop::ring::{Consumer, Producer};
-use tau_loop::{Commands, CycleHooks, CycleInput, CycleRecord};
+use tau_loop::{Commands, CycleHooks, CycleInput, Telemetry};
 use tau_record::{COMMANDS_PER_FRAME, Frame, Header, RecordWriter, RecordedCommand, RecordingDevice, commands_bits};
 
 use tau_setup::{DaemonConfig, HapticCycle};
@@ -76,9 +76,9 @@ impl<D: Device> CycleHooks<HapticCycle, RecordingDevice<D>> for LoopHooks {
         }) as u64;
     }
 
-    fn after(&mut self, rec: &CycleRecord, input: &CycleInput, _: &HapticCycle, dev: &RecordingDevice<D>) {
+    fn after(&mut self, rec: &Telemetry, input: &CycleInput, _: &HapticCycle, dev: &RecordingDevice<D>) {
         let Some(tx) = self.record.as_mut() else { return };
-        let mut frame = Frame::from_record(rec);
+        let mut frame = Frame::from_telemetry(rec);
         dev.fill(&mut frame);
         frame.loop_commands = commands_bits(&input.commands);
         frame.commands = self.applied;

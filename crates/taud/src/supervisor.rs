@@ -1,4 +1,4 @@
-//! The supervisor thread (non-real-time): drains the loop's [`CycleRecord`]s from the SPSC ring, logs mode
+//! The supervisor thread (non-real-time): drains the loop's [`Telemetry`]s from the SPSC ring, logs mode
 //! changes as they happen, once per second the main job's line (info: mode, penetration, force, loop rate —
 //! until a monitor attaches, this is how the user sees the haptic loop) and the loop's statistics (debug), tells systemd `READY=1` once the
 //! loop runs, keeps `STATUS=` current and feeds the watchdog through the [`WatchdogGate`]. It stops when the
@@ -11,7 +11,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use tau_loop::ring::Consumer;
-use tau_loop::{CycleRecord, Histogram, Link, Mode, Phase, Timing};
+use tau_loop::{Histogram, Link, Mode, Phase, Telemetry, Timing};
 
 use crate::notify::{self, WatchdogGate};
 
@@ -53,7 +53,7 @@ pub struct SupervisorReport {
     /// the simulated device, integrates the plant).
     pub compute: Histogram,
     /// The last record in which torque was applied (`Free`/`Contact`).
-    pub last_applying: Option<CycleRecord>,
+    pub last_applying: Option<Telemetry>,
     /// Mean penetration (m) and mean force magnitude (N) of the contact cycles of the last full second that
     /// had any; `None` if no second had contact.
     pub contact_window: Option<ContactWindow>,
@@ -71,7 +71,7 @@ pub struct ContactWindow {
 }
 
 impl ContactWindow {
-    fn add(&mut self, r: &CycleRecord) {
+    fn add(&mut self, r: &Telemetry) {
         let f = r.force_n;
         self.cycles += 1;
         self.penetration_m += r.penetration_m;
@@ -105,7 +105,7 @@ fn log_transition(cycle: u64, from: Option<Mode>, to: Mode) {
 
 /// Starts the supervisor thread.
 pub fn spawn(
-    mut rx: Consumer<CycleRecord>,
+    mut rx: Consumer<Telemetry>,
     link: Arc<Link>,
     cfg: SupervisorConfig,
 ) -> std::io::Result<JoinHandle<SupervisorReport>> {

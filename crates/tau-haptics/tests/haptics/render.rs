@@ -5,7 +5,9 @@
 
 use nalgebra::{Vector3, Vector6};
 use proptest::prelude::*;
-use tau_haptics::{ContactConfig, ContactState, Environment, ContactMode, RenderError, RenderOutput, Renderer, WallSet};
+use tau_haptics::{
+    ContactConfig, ContactMode, ContactState, Environment, RenderError, RenderOutput, Renderer, WallSet,
+};
 use tau_kinematics::{Kinematics, Pose};
 use tau_law::{JointReference, JointState};
 

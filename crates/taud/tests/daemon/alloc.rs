@@ -58,7 +58,7 @@ fn the_real_time_cycle_does_not_allocate() {
     let cfg = DaemonConfig::load(&path).expect("config");
     assert_eq!(cfg.period_ns, PERIOD_NS);
     let settings = cfg.loop_settings();
-    let (sim, mut law, walls) = crate::rig::sim_rig(&cfg);
+    let (sim, mut cycle, walls) = crate::rig::sim_rig(&cfg);
     let link = Arc::new(Link::new());
     let (mut tx, mut rx) = tau_loop::ring::ring(cfg.tau.daemon.rt.ring_capacity);
     let rt_link = Arc::clone(&link);
@@ -127,14 +127,14 @@ fn the_real_time_cycle_does_not_allocate() {
         let mut driver = Driver::new(PERIOD_NS, clock.now_ns());
         let mut boundary = taud::record::LoopHooks::new(Some(cmd_rx), Some(record_tx));
         for _ in 0..WARMUP_CYCLES {
-            driver.step_with(&mut core, &mut dev, &mut law, &clock, &rt_link, &mut tx, &mut boundary);
+            driver.step_with(&mut core, &mut dev, &mut cycle, &clock, &rt_link, &mut tx, &mut boundary);
         }
         let mut modes = 0u32;
         let mut fault = None;
         let mut cycle_fn_cycles = 0u64;
         let mut first_fault_at = None;
         let mut output_off_cycles = 0u64;
-        let (applied0, _) = law.command_counts();
+        let (applied0, _) = cycle.command_counts();
         tau_testkit::arm();
         for i in 0..COUNTED_CYCLES {
             match i {
@@ -143,7 +143,7 @@ fn the_real_time_cycle_does_not_allocate() {
                 10_300 => rt_link.request_clear(),
                 _ => {}
             }
-            driver.step_with(&mut core, &mut dev, &mut law, &clock, &rt_link, &mut tx, &mut boundary);
+            driver.step_with(&mut core, &mut dev, &mut cycle, &clock, &rt_link, &mut tx, &mut boundary);
             cycle_fn_cycles += u64::from(core.record().cycle_fn_ran);
             output_off_cycles += u64::from(core.output_off());
             modes |= 1 << core.mode().code();
@@ -153,11 +153,11 @@ fn the_real_time_cycle_does_not_allocate() {
             }
         }
         rt_link.request_shutdown();
-        let end = driver.step_with(&mut core, &mut dev, &mut law, &clock, &rt_link, &mut tx, &mut boundary);
+        let end = driver.step_with(&mut core, &mut dev, &mut cycle, &clock, &rt_link, &mut tx, &mut boundary);
         modes |= 1 << core.mode().code();
         tau_testkit::disarm();
         let dropped = tx.dropped();
-        let applied = law.command_counts().0 - applied0;
+        let applied = cycle.command_counts().0 - applied0;
         Seen {
             events: tau_testkit::events(),
             modes,

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use tau_ipc::services::FAULT_CLEARED_EVENT;
 use tau_ipc::{FaultListener, PublisherSettings, Reader, ServiceNames, State, Stats, publisher};
-use tau_loop::CycleRecord;
+use tau_loop::Telemetry;
 use tau_loop::ring::{Producer, ring};
 use taud::bridge::RingSource;
 
@@ -19,15 +19,15 @@ fn names(test: &str) -> ServiceNames {
     ServiceNames::new(&format!("tau-test-{}-{test}", std::process::id())).unwrap()
 }
 
-fn record(cycle: u64) -> CycleRecord {
-    let mut r = CycleRecord { cycle, t_ns: cycle * 1_000_000, mode: 2, ..Default::default() };
+fn record(cycle: u64) -> Telemetry {
+    let mut r = Telemetry { cycle, t_ns: cycle * 1_000_000, mode: 2, ..Default::default() };
     r.q_rad[0] = cycle as f64 * 1e-3;
     r.phase_ns[6] = 20_000 + (cycle % 100) as u32;
     r
 }
 
 /// Pushes `n` records, `burst` at a time every `pause` (the loop's pace: 1 kHz is 1 per ms).
-fn feed(mut tx: Producer<CycleRecord>, n: u64, burst: u64, pause: Duration) -> std::thread::JoinHandle<u64> {
+fn feed(mut tx: Producer<Telemetry>, n: u64, burst: u64, pause: Duration) -> std::thread::JoinHandle<u64> {
     std::thread::spawn(move || {
         let mut refused = 0;
         for c in 1..=n {
@@ -169,7 +169,7 @@ fn fault_transitions_are_announced_on_the_event_service() {
     let listener = FaultListener::open(&names, "fault-listener").unwrap().expect("the daemon created it");
     let modes = [(2, 0), (4, 5), (4, 5), (0, 0), (1, 0)];
     for (i, (mode, cause)) in modes.into_iter().enumerate() {
-        assert!(tx.push(CycleRecord { cycle: i as u64 + 1, mode, fault: cause, ..Default::default() }));
+        assert!(tx.push(Telemetry { cycle: i as u64 + 1, mode, fault: cause, ..Default::default() }));
     }
     let mut ids = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(10);

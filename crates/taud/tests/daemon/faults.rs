@@ -61,7 +61,7 @@ fn forward_kinematics_not_converging_faults_in_the_same_cycle() {
 const COLUMNS: [usize; 3] = [0, 2, 4];
 
 /// Ramps `joints` by `rad_per_cycle`; the fault must come in the first cycle whose record shows `beyond`.
-fn ramp_until(rig: &mut Rig, joints: &[usize], rad_per_cycle: f64, beyond: impl Fn(&tau_loop::CycleRecord) -> bool) {
+fn ramp_until(rig: &mut Rig, joints: &[usize], rad_per_cycle: f64, beyond: impl Fn(&tau_loop::Telemetry) -> bool) {
     for &j in joints {
         rig.dev.ramp_rad[j] = rad_per_cycle;
     }
@@ -81,7 +81,7 @@ fn the_tcp_outside_the_workspace_beyond_the_margin_faults_in_the_same_cycle() {
     rig.dev.shift_ramp_m = [0.0, 0.0002, 0.0];
     let n = rig.cycles_until_fault(2_000);
     let log = &rig.log[rig.log.len() - n..];
-    let beyond = |r: &tau_loop::CycleRecord| {
+    let beyond = |r: &tau_loop::Telemetry| {
         r.fk_status == tau_loop::FkStatus::Converged
             && (0..3).any(|i| (r.tcp_position_m[i] - c[i]).abs() > h[i] + 0.005)
     };
@@ -108,7 +108,7 @@ fn a_joint_too_fast_faults_in_the_cycle_that_reads_it() {
 #[test]
 fn the_tcp_too_fast_faults_in_the_same_cycle() {
     let mut rig = rig("tcp-velocity", "tcp_velocity_m_per_s_max = 0.5\n");
-    let speed = |r: &tau_loop::CycleRecord| r.tcp_velocity_m_per_s.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let speed = |r: &tau_loop::Telemetry| r.tcp_velocity_m_per_s.iter().map(|v| v * v).sum::<f64>().sqrt();
     ramp_until(&mut rig, &COLUMNS, 0.006, |r| speed(r) > 0.5);
     rig.assert_zero_torque_for(50, Mode::Fault(FaultCause::TcpVelocity));
 }

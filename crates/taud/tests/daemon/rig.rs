@@ -9,7 +9,7 @@ use std::rc::Rc;
 
 use tau_device::{Device, DeviceError, EncoderSample, JOINTS, ReadStatus};
 use tau_loop::ring::{Consumer, Producer, ring};
-use tau_loop::{CycleRecord, Driver, Link, LoopCore, ManualClock, Mode, StepEnd};
+use tau_loop::{Driver, Link, LoopCore, ManualClock, Mode, StepEnd, Telemetry};
 use tau_setup::{DaemonConfig, DevicePlan, HapticCycle, SimPlan};
 use tau_sim::SimDevice;
 
@@ -134,10 +134,10 @@ pub struct Rig {
     pub clock: Rc<ManualClock>,
     pub link: Link,
     pub walls: Vec<tau_haptics::Wall>,
-    tx: Producer<CycleRecord>,
-    rx: Consumer<CycleRecord>,
+    tx: Producer<Telemetry>,
+    rx: Consumer<Telemetry>,
     /// Every record, in order.
-    pub log: Vec<CycleRecord>,
+    pub log: Vec<Telemetry>,
 }
 
 impl Rig {
@@ -163,7 +163,7 @@ impl Rig {
     }
 
     /// One cycle; returns its record.
-    pub fn step(&mut self) -> CycleRecord {
+    pub fn step(&mut self) -> Telemetry {
         let end =
             self.driver.step(&mut self.core, &mut self.dev, &mut self.cycle, &*self.clock, &self.link, &mut self.tx);
         assert_ne!(end, StepEnd::Forced);

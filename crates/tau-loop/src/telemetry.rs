@@ -1,4 +1,4 @@
-//! [`CycleRecord`]: everything one cycle knows, as one fixed-size `#[repr(C)]` `Copy` value. The loop fills it
+//! [`Telemetry`]: everything one cycle knows, as one fixed-size `#[repr(C)]` `Copy` value. The loop fills it
 //! each cycle and hands a copy to the non-real-time side through the SPSC ring; the IPC state published to
 //! monitors is built from it.
 //!
@@ -28,7 +28,7 @@ pub enum FkStatus {
 /// One cycle, all of it. Plain numbers only (`#[repr(C)]`, no pointers), 8-byte aligned, fixed size.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 #[repr(C)]
-pub struct CycleRecord {
+pub struct Telemetry {
     /// Cycle counter since start (1 for the first cycle).
     pub cycle: u64,
     /// The cycle's deadline on the loop's monotonic clock (ns).
@@ -103,7 +103,7 @@ pub struct CycleRecord {
     pub phase_ns: [u32; Phase::COUNT],
 }
 
-/// Size of [`CycleRecord`] in bytes (checked at compile time; the IPC payload relies on it).
-pub const CYCLE_RECORD_BYTES: usize = 512;
-const _: () = assert!(std::mem::size_of::<CycleRecord>() == CYCLE_RECORD_BYTES);
-const _: () = assert!(std::mem::align_of::<CycleRecord>() == 8);
+/// Size of [`Telemetry`] in bytes (checked at compile time; the IPC payload relies on it).
+pub const TELEMETRY_BYTES: usize = 512;
+const _: () = assert!(std::mem::size_of::<Telemetry>() == TELEMETRY_BYTES);
+const _: () = assert!(std::mem::align_of::<Telemetry>() == 8);

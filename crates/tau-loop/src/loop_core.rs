@@ -5,8 +5,8 @@
 //!
 //! **Plug-in point.** [`CycleFn`] is where FK, collision, IK and the control law go. It gets the sample and the
 //! record (pre-filled with cycle, mode, q, q̇ and `rearm`), fills the *(cycle function)* fields of
-//! [`CycleRecord`], may mark phase boundaries on the [`Lap`], and returns the torques it asks for. A plain
-//! closure `FnMut(&EncoderSample, &mut CycleRecord) -> [f64; 6]` is a `CycleFn` (all its time counts as
+//! [`Telemetry`], may mark phase boundaries on the [`Lap`], and returns the torques it asks for. A plain
+//! closure `FnMut(&EncoderSample, &mut Telemetry) -> [f64; 6]` is a `CycleFn` (all its time counts as
 //! `control`).
 //!
 //! Not here: sleeping and the deadline grid (`driver.rs`, `schedule.rs`), threads and signals (`taud`).
@@ -15,7 +15,7 @@ use tau_device::{Device, EncoderSample, JOINTS};
 
 use crate::detect::{EncoderMonitor, OverrunMonitor, SafetyLimits, StillDetector, check_outputs};
 use crate::torque::{SoftStart, clamp};
-use crate::{Clock, CycleRecord, Event, FaultCause, Mode, Phase, Timing, transition};
+use crate::{Clock, Event, FaultCause, Mode, Phase, Telemetry, Timing, transition};
 
 /// Everything the cycle is configured with (validated before the first cycle).
 #[derive(Clone, Debug, PartialEq)]
@@ -95,14 +95,14 @@ pub trait CycleFn {
     /// Computes the torques (N·m) for this cycle from `sample`; fills the *(cycle function)* fields of `rec`
     /// (`fk_status`, TCP, reference, contact, …). `rec.rearm` asks for a bumpless start from the present pose.
     /// Must not allocate, lock, log or block.
-    fn run(&mut self, sample: &EncoderSample, rec: &mut CycleRecord, lap: &mut Lap<'_>) -> [f64; JOINTS];
+    fn run(&mut self, sample: &EncoderSample, rec: &mut Telemetry, lap: &mut Lap<'_>) -> [f64; JOINTS];
 }
 
 impl<F> CycleFn for F
 where
-    F: FnMut(&EncoderSample, &mut CycleRecord) -> [f64; JOINTS],
+    F: FnMut(&EncoderSample, &mut Telemetry) -> [f64; JOINTS],
 {
-    fn run(&mut self, sample: &EncoderSample, rec: &mut CycleRecord, _lap: &mut Lap<'_>) -> [f64; JOINTS] {
+    fn run(&mut self, sample: &EncoderSample, rec: &mut Telemetry, _lap: &mut Lap<'_>) -> [f64; JOINTS] {
         self(sample, rec)
     }
 }
@@ -116,7 +116,7 @@ pub struct LoopCore {
     still: StillDetector,
     ramp: SoftStart,
     sample: EncoderSample,
-    rec: CycleRecord,
+    rec: Telemetry,
     timing: Timing,
     cycle: u64,
     output_off: bool,
@@ -139,7 +139,7 @@ impl LoopCore {
             overruns: OverrunMonitor::new(),
             still: StillDetector::new(),
             sample: EncoderSample::default(),
-            rec: CycleRecord::default(),
+            rec: Telemetry::default(),
             timing: Timing::new(),
             cycle: 0,
             output_off: false,
@@ -157,7 +157,7 @@ impl LoopCore {
     }
 
     /// The last cycle's record.
-    pub fn record(&self) -> &CycleRecord {
+    pub fn record(&self) -> &Telemetry {
         &self.rec
     }
 
@@ -194,18 +194,18 @@ impl LoopCore {
         f: &mut F,
         clock: &C,
         input: &CycleInput,
-    ) -> &CycleRecord {
+    ) -> &Telemetry {
         let limits = &self.settings.safety;
         let t_start = clock.now_ns();
         self.cycle += 1;
         let mode_before = self.mode;
-        self.rec = CycleRecord {
+        self.rec = Telemetry {
             cycle: self.cycle,
             t_ns: input.deadline_ns,
             mode: mode_before.code(),
             overran: input.overran,
             overruns: u32::try_from(input.overruns).unwrap_or(u32::MAX),
-            ..CycleRecord::default()
+            ..Telemetry::default()
         };
 
         // Read and check the encoders.
