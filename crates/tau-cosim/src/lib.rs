@@ -19,5 +19,5 @@ mod run;
 mod spring_damper;
 pub mod sweep;
 
-pub use run::{Run, RunError, Sample, run};
+pub use run::{Run, RunError, Sample, ScenarioProblem, run};
 pub use spring_damper::{SpringDamper, SpringDamperOutput};

@@ -29,14 +29,34 @@ pub enum RunError {
     /// The configuration, the gain file, the model or a redesign failed.
     #[error(transparent)]
     Setup(#[from] SetupError),
-    /// The scenario's walls, thresholds or start pose are unusable.
-    #[error("scenario {scenario}: {message}")]
+    /// The scenario's walls, thresholds, start pose or servo step are unusable.
+    #[error("scenario {scenario}: {problem}")]
     Scenario {
         /// Scenario name.
         scenario: String,
         /// What is wrong.
-        message: String,
+        problem: ScenarioProblem,
     },
+}
+
+/// What makes a validated scenario unusable on a configuration (its own file is fine, the combination is not).
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioProblem {
+    /// A wall cannot be built at the operating point.
+    #[error("wall: {0}")]
+    Wall(tau_haptics::WallError),
+    /// The start pose has no joint angles.
+    #[error("start pose: {0}")]
+    StartPose(tau_dynamics::DynamicsError),
+    /// `controller = "spring-damper"` without `[spring_damper]`.
+    #[error("spring_damper missing")]
+    SpringDamperMissing,
+    /// The control cycle refused its parts (thresholds, walls, gains).
+    #[error("{0}")]
+    Cycle(tau_cycle::BuildError),
+    /// The servo step's target is not reachable.
+    #[error("servo: {0}")]
+    Servo(tau_kinematics::IkError),
 }
 
 /// One recorded control cycle. Angles and positions are the TRUE plant's at the start of the cycle; torques are
@@ -118,7 +138,7 @@ fn arr6(v: &Vector6<f64>) -> [f64; 6] {
 /// # Errors
 /// [`RunError`] when the scenario cannot be set up; a diverging run is returned with `diverged_at_s` set.
 pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result<Run, RunError> {
-    let bad = |message: String| RunError::Scenario { scenario: scenario.name.clone(), message };
+    let bad = |problem: ScenarioProblem| RunError::Scenario { scenario: scenario.name.clone(), problem };
     let period_s = scenario.period_s(setup.gains.law.period_s);
     let gains = match gains {
         Some(g) => g.clone(),
@@ -137,7 +157,7 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
         .iter()
         .map(|w| Wall::new(origin.position_m + Vector3::from(w.point_offset_m), w.normal.into()))
         .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| bad(format!("wall: {e}")))?;
+        .map_err(|e| bad(ScenarioProblem::Wall(e)))?;
     let hand: Hand = scenario.hand.to_world(&origin_m);
     let settings = PlantSettings {
         period_s,
@@ -151,12 +171,12 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
         },
     };
     let mut plant = Plant::new(setup.model.clone(), settings, start, hand.clone());
-    let q0 = plant.encoders().map_err(|e| bad(format!("start pose: {e}")))?;
+    let q0 = plant.encoders().map_err(|e| bad(ScenarioProblem::StartPose(e)))?;
     let estimator = VelocityEstimator::new(sim.velocity_filter_hz, period_s);
     let contact = scenario.contact.map(|c| c.config()).unwrap_or_default();
     let mut brain = match scenario.controller {
         Controller::SpringDamper => {
-            let sd = scenario.spring_damper.ok_or_else(|| bad("spring_damper missing".into()))?;
+            let sd = scenario.spring_damper.ok_or_else(|| bad(ScenarioProblem::SpringDamperMissing))?;
             let mut c = SpringDamper::new(
                 setup.model.clone(),
                 walls.clone(),
@@ -171,11 +191,12 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
         Controller::Position => {
             let cycle =
                 Cycle::build(setup.model.clone(), &walls, contact, &gains, sim.estimator_kind(), &q0, &start_tcp)
-                    .map_err(|e| bad(e.to_string()))?;
+                    .map_err(|e| bad(ScenarioProblem::Cycle(e)))?;
             match scenario.servo {
                 None => Brain::Position(Box::new(cycle)),
                 Some(s) => {
-                    let ik = |tcp: &Pose| kin.inverse(tcp, &kin.home_joints()).map_err(|e| bad(format!("servo: {e}")));
+                    let ik =
+                        |tcp: &Pose| kin.inverse(tcp, &kin.home_joints()).map_err(|e| bad(ScenarioProblem::Servo(e)));
                     let target = Pose::new(start_tcp.position_m + Vector3::from(s.step_m), start_tcp.orientation);
                     let before = JointReference { q_rad: ik(&start_tcp)?, qd_rad_per_s: Vector6::zeros() };
                     let after = JointReference { q_rad: ik(&target)?, qd_rad_per_s: Vector6::zeros() };
