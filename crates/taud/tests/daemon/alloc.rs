@@ -9,7 +9,7 @@
 //! thread into the same lock-free queue the command server fills), every cycle recorded (`taud --record`: the
 //! daemon's own `LoopHooks` and recorder thread), and the shutdown to SafeStop. Counted: allocations,
 //! reallocations and frees, all of which must be zero. Then the recording of this run — commands of every kind, a
-//! fault, a clear, the output toggled — is replayed offline (`taud::replay`) and must be bit-identical.
+//! fault, a clear, the output toggled — is replayed offline (`tau_setup::replay`) and must be bit-identical.
 //!
 //! Not here: the logic of those paths (tau-loop's tests).
 

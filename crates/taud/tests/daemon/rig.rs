@@ -1,5 +1,5 @@
 //! The daemon's loop in-process, without threads: the simulated device and the control cycle exactly as `taud`
-//! builds them (`taud::sim::build`), behind [`Faulty`] — a wrapper device that injects each fault cause of the
+//! builds them (`tau_setup::build`), behind [`Faulty`] — a wrapper device that injects each fault cause of the
 //! safety chain — driven by `tau_loop::Driver` on a [`ManualClock`] (deterministic: no real time).
 //!
 //! Not here: the binary (`cli.rs`, `main_job.rs`), real time (`alloc.rs`).
