@@ -2,7 +2,7 @@
 //! device logic is frame-level and runs on any [`CanBus`]; [`MemoryBus`] drives it in tests without a kernel CAN.
 //! Kernel error frames are decoded by [`classify_error_frame`].
 //!
-//! The only crate of the workspace that opens sockets.
+//! The only crate of the workspace that opens CAN sockets.
 //!
 //! Not here: frame layouts and bus load (`tau-protocol`), the loop and its fault detectors (`tau-loop`), the
 //! simulated drives (`tau-simdev`).

@@ -1,6 +1,7 @@
 //! The classic force-rendering wall (thesis §2.1.1, "traditional" haptic rendering), for contrast with the
 //! position control: per cycle, from the same encoders, the same α–β velocity estimate and the same FK,
-//! `τ = Jᵀ(k·p·n − b·(n·v)·n) + g(x)` for every wall the tool penetrates (p > 0), then the same one clamp.
+//! `τ = Jᵀ(k·p·n − b·(n·v)·n) + g(x)` for every wall the tool penetrates (p > 0), clamped to the same torque
+//! limits (its own clamp: it is a co-simulation contrast, not a daemon path).
 //!
 //! Not here: the position-control cycle (`tau-cycle`), the plant.
 

@@ -4,7 +4,7 @@
 //! One [`Cycle::step`]: velocity estimate from the encoder angles (a per-joint α–β tracker) → forward kinematics
 //! warm-started from the previous cycle's pose → rendering (collision with the walls and the workspace box,
 //! contact/release, reference by projection and inverse kinematics: `tau-haptics`) → gravity compensation at the
-//! measured pose (`tau-dynamics`) → the LQR-with-integral-action law and its one clamp (`tau-law`).
+//! measured pose (`tau-dynamics`) → the LQR-with-integral-action law and its saturation (`tau-law`).
 //! In free space the torques only compensate gravity; in contact the law holds the contact point.
 //!
 //! Allocation-free, lock-free, bounded: every step of it is (FK and projection have iteration bounds). Numerical

@@ -8,7 +8,7 @@
 //!   [`server::spawn`] answers commands into a [`CommandSink`].
 //! - Client side: [`Reader`], [`FaultListener`], [`CommandClient`] ([`client`]).
 //!
-//! Not here: the loop, its records and its queues (`tau-loop`; joined in `taud`'s `bridge.rs`). Nothing here runs on
+//! Not here: the loop, its telemetry and its queues (`tau-loop`; joined in `taud`'s `bridge.rs`). Nothing here runs on
 //! the real-time thread.
 
 pub mod client;

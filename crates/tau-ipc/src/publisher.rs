@@ -1,14 +1,14 @@
 //! The daemon's state publisher: a non-real-time thread that drains a [`StateSource`] (in the daemon, the
-//! loop's SPSC ring of cycle records) and publishes every state on `<instance>/state`, a [`Stats`] summary on
+//! loop's SPSC ring of cycle telemetry) and publishes every state on `<instance>/state`, a [`Stats`] summary on
 //! `<instance>/stats` every `stats_period`, and fault transitions on the `<instance>/faults` event service.
 //! It creates the services (clients only open them).
 //!
 //! The real-time thread never touches iceoryx2: a loan allocates, and a new subscriber makes the next `send`
 //! open connections. Here both only cost this thread time; if it falls behind, the loop's ring fills and the
-//! loop drops and counts records (carried in [`State::ring_dropped`] and [`Stats::ring_dropped`]); the loop
+//! loop drops and counts telemetry values (carried in [`State::ring_dropped`] and [`Stats::ring_dropped`]); the loop
 //! never waits.
 //!
-//! Not here: turning cycle records into states (`taud`'s `bridge.rs`), reading (`client.rs`).
+//! Not here: turning cycle telemetry into states (`taud`'s `bridge.rs`), reading (`client.rs`).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};

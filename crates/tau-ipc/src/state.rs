@@ -7,13 +7,14 @@
 //! for another layout fails to open the service (iceoryx2 compares type name and size) instead of reading
 //! garbage; the first field repeats it ([`STATE_VERSION`]) for readers that do not check names.
 //!
-//! Not here: building a `State` from the loop's record (`taud`'s `bridge.rs`), the services (`services.rs`).
+//! Not here: building a `State` from the loop's telemetry (`taud`'s `bridge.rs`), the services (`services.rs`).
 #![allow(unsafe_code)] // The `ZeroCopySend` derive emits `unsafe impl`; the payloads are plain numbers.
 
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Joints in the payload layout (`tau::State.v1`): a constant of the versioned wire layout, which clients read
-/// without linking the robot's model; equal to `tau_kinematics::JOINTS` (checked at compile time in taud's `bridge.rs`).
+/// without linking the robot's model; equal to `tau_kinematics::JOINTS` (checked at compile time in taud's
+/// `bridge.rs`).
 pub const PAYLOAD_JOINTS: usize = 6;
 /// Number of timed phases of a cycle (read, fk, collide, ik, control, write, cycle, wakeup).
 pub const PHASES: usize = 8;

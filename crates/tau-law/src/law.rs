@@ -1,5 +1,6 @@
 //! The per-cycle control law: state feedback about the reference, integral action kept as a torque,
-//! conditional-integration anti-windup, bumpless entry, and the one torque clamp.
+//! conditional-integration anti-windup, bumpless entry, and the law's torque saturation (which the anti-windup
+//! reads). The loop clamps again before every device write (`tau_loop::torque`).
 //!
 //! Not here: validation of the gains (`gains.rs`), anything geometric (the reference comes from `tau-haptics`).
 

@@ -8,8 +8,8 @@
 //! - contact: `u = u_ff − L (x̃ − x̃_ref) − l_i i`, `i ← i + h (q_ref − q)`, with `x̃ = [q̇; q]`. This is exactly
 //!   the sign convention of `tau_control::design_lqi` (`u = −L x̃ − l_i i`, `i_{t+1} = i_t + h (r_t − q_t)`),
 //!   written about the reference instead of the operating point;
-//! - every torque leaves through one clamp: per-joint limits from the [`Gains`] times a soft-start factor
-//!   `limit_scale ∈ [0, 1]`.
+//! - every torque of the law leaves through its one clamp: per-joint limits from the [`Gains`] times a soft-start
+//!   factor `limit_scale ∈ [0, 1]`.
 //!
 //! The integrator is stored as the torque it contributes, `z = −l_i i` (N·m), a change of variables that is
 //! exact for the linear law and makes the anti-windup exact per joint: when joint `j` saturates, `z_j` stops

@@ -1,5 +1,5 @@
 //! [`Driver`]: the loop's outer shell, generic over the clock: sleep until the deadline, measure the wake-up
-//! latency, take requests from the [`Link`], run one [`LoopCore`] cycle, hand its record to the ring, publish
+//! latency, take requests from the [`Link`], run one [`LoopCore`] cycle, hand its telemetry to the ring, publish
 //! the heartbeat, and apply the overrun policy of the [`Scheduler`]. `taud` runs it on the real-time thread
 //! with `clock_nanosleep`; tests run it with a [`crate::ManualClock`].
 //!
@@ -12,12 +12,12 @@ use crate::{Clock, Commands, CycleFn, CycleInput, Link, LoopCore, Mode, Schedule
 
 /// What the owner of the loop does at each cycle boundary, on the real-time thread (so: no allocation, no lock,
 /// no logging, bounded): [`CycleHooks::before`] may add requests and change the cycle function (e.g. commands
-/// from another process), [`CycleHooks::after`] sees the cycle's record, the requests it ran with and the device
+/// from another process), [`CycleHooks::after`] sees the cycle's telemetry, the requests it ran with and the device
 /// (e.g. to record the cycle). A closure `FnMut(&mut Commands, &mut F)` is a `before` hook.
 pub trait CycleHooks<F, D> {
     /// Before the cycle: the requests taken from the [`Link`] may be extended; `f` may be changed.
     fn before(&mut self, commands: &mut Commands, f: &mut F);
-    /// After the cycle: its record, the requests it ran with, the cycle function and the device.
+    /// After the cycle: its telemetry, the requests it ran with, the cycle function and the device.
     fn after(&mut self, _rec: &Telemetry, _input: &CycleInput, _f: &F, _dev: &D) {}
 }
 
@@ -70,7 +70,7 @@ impl Driver {
 
     /// [`Driver::step`] with cycle-boundary hooks: after the [`Link`]'s requests are taken and before the
     /// cycle runs, `boundary.before` may add to the cycle's [`Commands`] and change the cycle function (e.g. apply
-    /// queued IPC commands); after it, `boundary.after` sees its record (e.g. to record it). Neither may
+    /// queued IPC commands); after it, `boundary.after` sees its telemetry (e.g. to record it). Neither may
     /// allocate, lock, log or block.
     #[allow(clippy::too_many_arguments)]
     pub fn step_with<D: Device, F: CycleFn, C: Clock, B: CycleHooks<F, D>>(

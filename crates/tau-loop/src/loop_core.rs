@@ -1,10 +1,10 @@
 //! One cycle of the loop, composed: read → detectors → cycle function (FK → collide → IK → control, supplied
-//! by the caller) → output checks → mode transitions → soft-started clamp → write → sync → record.
+//! by the caller) → output checks → mode transitions → soft-started clamp → write → sync → telemetry.
 //! [`LoopCore`] owns all the state the cycle needs, allocated in [`LoopCore::new`]; [`LoopCore::cycle`]
 //! allocates nothing, takes no lock, logs nothing and has no unbounded loop.
 //!
 //! **Plug-in point.** [`CycleFn`] is where FK, collision, IK and the control law go. It gets the sample and the
-//! record (pre-filled with cycle, mode, q, q̇ and `rearm`), fills the *(cycle function)* fields of
+//! telemetry (pre-filled with cycle, mode, q, q̇ and `rearm`), fills the *(cycle function)* fields of
 //! [`Telemetry`], may mark phase boundaries on the [`Lap`], and returns the torques it asks for. A plain
 //! closure `FnMut(&EncoderSample, &mut Telemetry) -> [f64; 6]` is a `CycleFn` (all its time counts as
 //! `control`).
@@ -107,7 +107,7 @@ where
     }
 }
 
-/// The loop's state: mode, detectors, soft start, the current sample and record, timing histograms.
+/// The loop's state: mode, detectors, soft start, the current sample and telemetry, timing histograms.
 pub struct LoopCore {
     settings: LoopSettings,
     mode: Mode,
@@ -156,7 +156,7 @@ impl LoopCore {
         &self.settings
     }
 
-    /// The last cycle's record.
+    /// The last cycle's telemetry.
     pub fn record(&self) -> &Telemetry {
         &self.rec
     }
@@ -187,7 +187,7 @@ impl LoopCore {
         self.rec.torque_scale = 0.0;
     }
 
-    /// Runs one cycle against `dev` with the cycle function `f`; returns its record.
+    /// Runs one cycle against `dev` with the cycle function `f`; returns its telemetry.
     pub fn cycle<D: Device, F: CycleFn, C: Clock>(
         &mut self,
         dev: &mut D,

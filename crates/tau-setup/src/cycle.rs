@@ -1,6 +1,6 @@
 //! [`HapticCycle`]: the daemon's cycle function — `tau_cycle::Cycle` (α–β velocity estimate → FK warm-started →
 //! rendering by `tau-haptics` → gravity compensation → the `tau-law` LQR-I and its clamp) behind `tau-loop`'s
-//! [`CycleFn`]. It translates, nothing more: the cycle's output into the record's fields (FK status, TCP pose and
+//! [`CycleFn`]. It translates, nothing more: the cycle's output into the telemetry's fields (FK status, TCP pose and
 //! twist, reference, contact, penetration, force, conditioning) and its faults into the loop's causes
 //! (`FkStatus::Failed` for FK; `cycle_fn_fault` [`FAULT_GRAVITY`] / [`FAULT_LAW`]); `rearm` into the bumpless
 //! [`Cycle::reset`] at the present pose; the loop's soft-start scale into the law's limit scale.

@@ -1,5 +1,5 @@
-//! The benchmark: the daemon's loop against the loopback device for N seconds (SCHED_FIFO at the configured
-//! priority and CPU, auto-armed, the stand-in cycle with real FK and IK), its per-phase histograms printed,
+//! The benchmark: the daemon's run (`daemon::run`: the configured device and the real control cycle) for N
+//! seconds (SCHED_FIFO at the configured priority and CPU, auto-armed), its per-phase histograms printed,
 //! then `cyclictest` (rt-tests) with the same period, priority, policy, CPU and duration, so the loop's
 //! wake-up latency is read against the machine's own: the ratio of the two p99s. Both p99s are upper bucket
 //! edges (1.6 % buckets here, 1 µs buckets in cyclictest's histogram).

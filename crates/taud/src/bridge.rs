@@ -1,7 +1,7 @@
 //! The daemon's side of the inter-process interface, between `tau-loop` and `tau-ipc`:
 //!
 //! - [`state_from_telemetry`]: the loop's [`Telemetry`] as the published [`State`].
-//! - [`RingSource`]: the loop's SPSC ring of records as a [`StateSource`] for [`tau_ipc::publisher::spawn`],
+//! - [`RingSource`]: the loop's SPSC ring of telemetry as a [`StateSource`] for [`tau_ipc::publisher::spawn`],
 //!   with the per-phase histograms of the statistics service.
 //! - [`command_queue`]: the lock-free SPSC queue from the command server ([`CommandSender`], a
 //!   [`CommandSink`]) to the loop ([`CommandReceiver`]), emptied at a cycle boundary: `ClearFault`,
@@ -22,7 +22,7 @@ use tau_setup::CycleCommand;
 const _: () = assert!(PHASES == Phase::COUNT);
 const _: () = assert!(tau_ipc::state::PAYLOAD_JOINTS == tau_device::JOINTS, "the payload carries every joint");
 
-/// The published state of one cycle record (`ring_dropped` is set by the publisher).
+/// The published state of one cycle's telemetry (`ring_dropped` is set by the publisher).
 pub fn state_from_telemetry(r: &Telemetry) -> State {
     let bit = |on: bool, b: u32| if on { b } else { 0 };
     State {
@@ -79,7 +79,7 @@ impl RingSource {
         RingSource { rx, window: Timing::new(), tap: None }
     }
 
-    /// Also copies every record into `tap` (e.g. a recorder's ring; full ⇒ dropped and counted there).
+    /// Also copies all telemetry into `tap` (e.g. a recorder's ring; full ⇒ dropped and counted there).
     pub fn with_tap(mut self, tap: Producer<Telemetry>) -> RingSource {
         self.tap = Some(tap);
         self

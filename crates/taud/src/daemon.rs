@@ -1,7 +1,7 @@
 //! The daemon's run, wired: the device and the control cycle that `tau_setup::build` makes from the configuration
 //! (the in-process simulated TAU, or the drives over SocketCAN, whose interface is opened here) →
 //! `tau_loop::Driver` on the real-time thread; with `[ipc]
-//! enabled` the state publisher on the other end of the ring (tapping every record on to the supervisor) and the
+//! enabled` the state publisher on the other end of the ring (tapping all telemetry on to the supervisor) and the
 //! command server, whose queue the loop empties at each cycle boundary (`ipc.rs`); without, the supervisor on the
 //! ring directly; the real-time report logged once; a summary at the end. `main` and the tests call [`run`].
 //!

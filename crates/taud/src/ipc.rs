@@ -1,13 +1,13 @@
 //! The daemon's inter-process interface, started and stopped around the loop (`[ipc]`, docs/ipc.md): the
-//! state publisher (`taud-ipc-pub`: every record of the loop's ring as `<instance>/state`, statistics every
+//! state publisher (`taud-ipc-pub`: all telemetry of the loop's ring as `<instance>/state`, statistics every
 //! second on `<instance>/stats`, fault transitions on `<instance>/faults`) and the command server
 //! (`taud-ipc-cmd`: validated requests on `<instance>/commands` into a lock-free queue the loop empties at a
 //! cycle boundary). Both are non-real-time threads; the loop thread never calls iceoryx2.
 //!
-//! The publisher copies every record into a second ring (the tap) for the supervisor, which thus sees the
-//! same records as without IPC.
+//! The publisher copies all telemetry into a second ring (the tap) for the supervisor, which thus sees the
+//! same telemetry as without IPC.
 //!
-//! Not here: the services (`tau-ipc`), the record → state mapping and the queues (`bridge.rs`), applying the
+//! Not here: the services (`tau-ipc`), the telemetry → state mapping and the queues (`bridge.rs`), applying the
 //! commands (`tau_setup::HapticCycle`, the loop's `Commands`).
 
 use crate::bridge::{CommandReceiver, RingSource};
@@ -42,7 +42,7 @@ pub struct IpcReport {
 pub struct Started {
     /// The handles, to stop after the loop thread returned.
     pub ipc: Ipc,
-    /// The tap: the supervisor's copy of every record.
+    /// The tap: the supervisor's copy of all telemetry.
     pub records: Consumer<Telemetry>,
     /// The loop's end of the command queue.
     pub commands: CommandReceiver,

@@ -5,8 +5,8 @@
 //! the recording ([`record`]) and the benchmark ([`mod@bench`]).
 //!
 //! Threads: `taud-rt` (SCHED_FIFO, the loop, never logs, never allocates after set-up), `taud-supervisor`
-//! (drains records, logs, notifies systemd), `taud-ipc-pub` / `taud-ipc-cmd` (iceoryx2: [`ipc`]), ctrlc's
-//! `ctrl-c` (signals), and `main` (waits).
+//! (drains the loop's telemetry, logs, notifies systemd), `taud-ipc-pub` / `taud-ipc-cmd` (iceoryx2: [`ipc`]),
+//! `taud-record` (`--record`: writes the recording), ctrlc's `ctrl-c` (signals), and `main` (waits).
 //!
 //! Not here: building the cycle and the device from the configuration (`tau-setup`), the loop's logic
 //! (`tau-loop`), the hardware (`tau-device`, `tau-can`), iceoryx2 (`tau-ipc`).

@@ -1,4 +1,5 @@
-//! The `taud` binary: parses arguments, loads and validates the configuration (`--check` stops there), installs
+//! The `taud` binary: parses arguments, loads and validates the configuration (`--check` then builds everything the
+//! run builds through `tau_setup::build`, all but opening a CAN interface, and stops there), installs
 //! the signal handler, then runs the daemon (or the benchmark) and maps the outcome to an exit code
 //! (`taud::exit`).
 //!

@@ -10,7 +10,7 @@
 //! The header's configuration hash (`tau_setup::hash`) covers every file the cycle is built from: the
 //! configuration, the gain file and the simulated device's scenario.
 //!
-//! Not here: the file format (`tau-record`), the replay (`replay.rs`).
+//! Not here: the file format (`tau-record`), the replay (`tau_setup::replay`).
 
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};

@@ -47,12 +47,12 @@ pub struct SupervisorReport {
     pub transitions: Vec<(u64, Mode)>,
     /// Watchdog notifications sent.
     pub watchdog_feeds: u64,
-    /// Per-phase histograms of the records received.
+    /// Per-phase histograms of the telemetry received.
     pub timing: Timing,
     /// The loop's own computation per cycle (ns): the whole cycle less the device's write + sync (which, for
     /// the simulated device, integrates the plant).
     pub compute: Histogram,
-    /// The last record in which torque was applied (`Free`/`Contact`).
+    /// The last telemetry in which torque was applied (`Free`/`Contact`).
     pub last_applying: Option<Telemetry>,
     /// Mean penetration (m) and mean force magnitude (N) of the contact cycles of the last full second that
     /// had any; `None` if no second had contact.
