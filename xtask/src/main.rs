@@ -5,6 +5,8 @@
 //! - `cargo xtask demo`: the main job on a fresh machine.
 //! - `cargo xtask bench [FILTER]`: runs the criterion benches and prints their medians as a table
 //!   (the numbers in `docs/performance.md`).
+//! - `cargo xtask explore [ROUNDS]`: the property tests with fresh random seeds, ROUNDS times (CI runs them with
+//!   one fixed seed); a failing case is saved by proptest in the crate's `tests/proptest-regressions/`.
 //! - `cargo xtask hil-smoke`: boots the HIL guest (qemu, Debian's kernel, `vcan0`) and proves that CAN and
 //!   host-built binaries work in it (see `hil`).
 //! - `cargo xtask hil`: the HIL tests in that guest (conformance over vcan, faults, watchdog, flood, bus load).
@@ -26,10 +28,11 @@ fn main() -> ExitCode {
         Some("test") => test(),
         Some("demo") => demo(),
         Some("bench") => bench(args.get(1).map(String::as_str)),
+        Some("explore") => explore(args.get(1).map(String::as_str)),
         Some("hil-smoke") => hil::smoke::main(&args[1..]),
         Some("hil") => hil::suite::main(&args[1..]),
         _ => {
-            eprintln!("usage: cargo xtask <test|demo|bench [FILTER]|hil-smoke|hil>");
+            eprintln!("usage: cargo xtask <test|demo|bench [FILTER]|explore [ROUNDS]|hil-smoke|hil>");
             return ExitCode::from(2);
         }
     };
@@ -146,6 +149,45 @@ fn test() -> Result<()> {
     if failed > 0 {
         bail!("{failed} tests failed");
     }
+    Ok(())
+}
+
+/// The crates whose tests hold property tests (`proptest!`).
+const PROPTEST_CRATES: [&str; 6] =
+    ["tau-kinematics", "tau-dynamics", "tau-control", "tau-law", "tau-haptics", "tau-protocol"];
+
+/// `cargo xtask explore [ROUNDS]`: runs the property-testing crates' tests ROUNDS times (default 5), each time with
+/// fresh random seeds (no `PROPTEST_RNG_SEED`), and stops at the first failure. proptest then has written the
+/// shrunk case into the crate's `tests/proptest-regressions/*.txt`, which every later run (CI's fixed seed
+/// included) replays first: commit it with the fix.
+fn explore(rounds: Option<&str>) -> Result<()> {
+    let rounds: u32 = match rounds {
+        None => 5,
+        Some(r) => match r.parse() {
+            Ok(n) if (1..=1000).contains(&n) => n,
+            _ => bail!("explore: ROUNDS must be a whole number in 1..=1000, got `{r}`"),
+        },
+    };
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut args = vec!["test", "--release", "--locked"];
+    for c in PROPTEST_CRATES {
+        args.extend(["-p", c]);
+    }
+    for round in 1..=rounds {
+        eprintln!("xtask: explore round {round}/{rounds}: property tests with fresh seeds");
+        let status = Command::new(&cargo)
+            .args(&args)
+            .env_remove("PROPTEST_RNG_SEED")
+            .status()
+            .with_context(|| format!("cannot start {cargo}"))?;
+        if !status.success() {
+            bail!(
+                "explore round {round}: a property test failed ({status}); proptest saved the case in the crate's \
+                 tests/proptest-regressions/ (see `git status`): commit it with the fix"
+            );
+        }
+    }
+    eprintln!("xtask: explore: {rounds} rounds with fresh seeds, no failure");
     Ok(())
 }
 
