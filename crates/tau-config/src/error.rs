@@ -37,8 +37,9 @@ impl fmt::Display for ConfigError {
 
 impl std::error::Error for ConfigError {}
 
-/// Maps between byte offsets, key paths and line numbers of one TOML document.
-pub(crate) struct SourceMap<'a> {
+/// Maps between byte offsets, key paths and line numbers of one TOML document: positions every rejection of the
+/// configuration, and of other files validated the same way (the scenario files of `tau-setup`).
+pub struct SourceMap<'a> {
     file: &'a Path,
     text: &'a str,
     root: Option<DeTable<'a>>,
@@ -69,7 +70,8 @@ fn steps(path: &str) -> Vec<Step<'_>> {
 }
 
 impl<'a> SourceMap<'a> {
-    pub(crate) fn new(file: &'a Path, text: &'a str) -> SourceMap<'a> {
+    /// The map of `text`, read from `file` (or a name for in-memory text).
+    pub fn new(file: &'a Path, text: &'a str) -> SourceMap<'a> {
         let root = DeTable::parse(text).ok().map(|t| t.into_inner());
         SourceMap { file, text, root }
     }
@@ -146,8 +148,9 @@ impl<'a> SourceMap<'a> {
         best.map(|(_, p)| p).unwrap_or_default()
     }
 
-    /// An error at `path`, with the line of that key.
-    pub(crate) fn error(&self, path: &str, message: impl Into<String>) -> ConfigError {
+    /// An error at `path` (a dotted key such as `control.period_s`, array items numbered from 1 as in
+    /// `wall[2].normal`), with the line and column of that key (or of its nearest parent in the text).
+    pub fn error(&self, path: &str, message: impl Into<String>) -> ConfigError {
         ConfigError {
             file: self.file.to_path_buf(),
             position: self.span_of(path).map(|s| self.line_col(s.start)),
@@ -156,14 +159,24 @@ impl<'a> SourceMap<'a> {
         }
     }
 
-    /// An error reported by the TOML parser or deserializer.
+    /// An error reported by the TOML parser or deserializer, with the configuration's hints on what to do.
     pub(crate) fn toml_error(&self, e: &toml::de::Error) -> ConfigError {
+        let mut error = self.parse_error(e);
+        error.message = with_hint(&error.message);
+        error
+    }
+
+    /// An error reported by the TOML parser or deserializer (syntax, an unknown or missing key, a wrong type),
+    /// positioned and keyed, with the parser's own message.
+    pub fn parse_error(&self, e: &toml::de::Error) -> ConfigError {
         let span = e.span();
         ConfigError {
             file: self.file.to_path_buf(),
             position: span.as_ref().map(|s| self.line_col(s.start)),
-            key: span.map(|s| self.key_at(s.start)).unwrap_or_default(),
-            message: with_hint(e.message().trim()),
+            // An empty span at the start is the document itself (a missing top-level key): no key to name, not
+            // the first key of the file.
+            key: span.filter(|s| *s != (0..0)).map(|s| self.key_at(s.start)).unwrap_or_default(),
+            message: e.message().trim().to_string(),
         }
     }
 }
