@@ -6,7 +6,7 @@
 //!
 //! Deterministic: no clock reaches the numbers (the wall-clock time is reported beside them, never in them).
 //!
-//! Not here: the scenario schema (`scenario.rs`), the metrics (`metrics.rs`), files (`output.rs`).
+//! Not here: the scenario schema (`tau_setup::scenario`), the metrics (`metrics.rs`), files (`output.rs`).
 
 use std::time::Instant;
 
@@ -173,7 +173,7 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
     let mut plant = Plant::new(setup.model.clone(), settings, start, hand.clone());
     let q0 = plant.encoders().map_err(|e| bad(ScenarioProblem::StartPose(e)))?;
     let estimator = VelocityEstimator::new(sim.velocity_filter_hz, period_s);
-    let contact = scenario.contact.map(|c| c.config()).unwrap_or_default();
+    let contact = scenario.contact;
     let mut brain = match scenario.controller {
         Controller::SpringDamper => {
             let sd = scenario.spring_damper.ok_or_else(|| bad(ScenarioProblem::SpringDamperMissing))?;

@@ -5,8 +5,8 @@
 //! - [`DaemonConfig`] (`config.rs`): the configuration file, read once, with the loop's period check.
 //! - [`Setup`] (`setup.rs`): the model and the gain file, hash-checked against the configuration and turned into
 //!   the runtime gains; a redesign for another period or other weights.
-//! - [`Scenario`] (`scenario.rs`): a scenario file (the simulated device's hand, start pose, walls; the
-//!   co-simulator's analysis and expected metrics).
+//! - [`Scenario`] (`scenario/`): a scenario file (the simulated device's hand, start pose, walls; the
+//!   co-simulator's analysis and expected metrics), read like the configuration: raw schema, then validated.
 //! - [`HapticCycle`] (`cycle.rs`): the control cycle (`tau-cycle`) as the loop's cycle function, and the
 //!   [`CycleCommand`]s it applies at a cycle boundary.
 //! - [`build`] (`rig.rs`): configuration → [`Rig`]: the cycle, its walls and the device `[device] kind` chose.

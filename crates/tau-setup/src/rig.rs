@@ -89,7 +89,7 @@ pub fn build(cfg: &DaemonConfig) -> Result<Rig, SetupError> {
             let model = setup.model.clone();
             let plant = Plant::new(model.clone(), settings, State::at_rest(model.platform_pose(&start_tcp)), hand);
             let q0 = plant.encoders().map_err(SetupError::StartPose)?;
-            let contact = scenario.as_ref().and_then(|s| s.contact).map(|c| c.config()).unwrap_or_default();
+            let contact = scenario.as_ref().map(|s| s.contact).unwrap_or_default();
             let cycle = Cycle::build(model, &walls, contact, &gains, sim.estimator_kind(), &q0, &start_tcp)
                 .map_err(SetupError::Cycle)?;
             Ok(Rig {

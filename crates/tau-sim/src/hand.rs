@@ -2,14 +2,13 @@
 //! sinusoid, or a sum) and/or a spring–damper hand that follows a target trajectory; the force on the TCP is their
 //! sum.
 //!
-//! Not here: the plant the force acts on (`plant.rs`).
+//! Not here: the plant the force acts on (`plant.rs`); the scenario file's `[hand]` schema and its checks
+//! (`tau_setup::scenario`).
 
 use nalgebra::Vector3;
-use serde::Deserialize;
 
 /// A force that depends on time only.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+#[derive(Clone, Debug, PartialEq)]
 pub enum ForceProfile {
     /// `force_n` from `at_s` on (zero before).
     Step {
@@ -88,8 +87,7 @@ impl ForceProfile {
 
 /// A target trajectory for the spring–damper hand: piecewise-linear waypoints (time, position), held after the
 /// last one.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Trajectory {
     /// Waypoints `[t_s, x_m, y_m, z_m]`, times increasing.
     pub waypoints: Vec<[f64; 4]>,
@@ -122,8 +120,7 @@ impl Trajectory {
 }
 
 /// A hand modelled as a spring and damper between the TCP and a moving target.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct SpringHand {
     /// Stiffness of the hand's grip (N/m).
     pub stiffness_n_per_m: f64,
@@ -134,11 +131,9 @@ pub struct SpringHand {
 }
 
 /// The scripted hand: the sum of force profiles and an optional spring–damper hand.
-#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Hand {
     /// Force profiles, summed.
-    #[serde(default)]
     pub force: Vec<ForceProfile>,
     /// Spring–damper hand following a trajectory.
     pub spring: Option<SpringHand>,

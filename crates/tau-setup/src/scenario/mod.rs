@@ -2,19 +2,24 @@
 //! controller), how (period, substeps, encoder resolution, velocity filter, which imperfections are on), how the
 //! run is analysed (the event time, the steady window) and the metrics it is expected to meet.
 //!
-//! Raw TOML is parsed with unknown keys rejected; `toml` errors carry the line, column and key, and every
-//! error names the file. Positions are offsets from the operating point (the workspace centre, thesis Table 3),
-//! in metres, world frame (z up, gravity along −z).
+//! Read like the main configuration: the text is parsed into the raw schema (`raw.rs`, unknown keys rejected),
+//! then lowered (`lower.rs`) into the validated types here, defaults filled in. Every rejection is a
+//! [`ScenarioError`] shown as `tau_config::ConfigError`s are, ``file:line:column: `key`: message``, the message
+//! saying what is wrong and what is allowed. Positions are offsets from the operating point (the workspace
+//! centre, thesis Table 3), in metres, world frame (z up, gravity along −z).
 //!
 //! The simulated device of the daemon (`[device] kind = "sim"`), the simulated drives (`tau-simdev`) and the
 //! co-simulator (`tau cosim`) all load scenarios here.
 //!
 //! Not here: running the scenario (`tau-cosim`), computing the metrics (`tau_cosim::metrics`).
 
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+mod lower;
+mod raw;
 
-use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use tau_config::{Config, ConfigError, SourceMap};
 use tau_haptics::ContactConfig;
 use tau_sim::{ForceProfile, Hand};
 
@@ -27,6 +32,16 @@ pub const SUBSTEPS_DEFAULT: u32 = 10;
 pub const VELOCITY_FILTER_HZ_DEFAULT: f64 = 800.0;
 /// Finest integration step the co-simulator accepts (s): 10 kHz or faster.
 pub const STEP_S_MAX: f64 = 1e-4;
+/// Most integration steps per control period (`[simulation] substeps`).
+pub const SUBSTEPS_MAX: u32 = 1000;
+/// Longest simulated time of a scenario (s).
+pub const DURATION_S_MAX: f64 = 60.0;
+/// Default length of the final window over which steady values are averaged (s).
+pub const STEADY_S_DEFAULT: f64 = 0.1;
+/// Default smallest penetration swing that counts as a reversal for `oscillation` (m).
+pub const OSCILLATION_TOLERANCE_M_DEFAULT: f64 = 1e-6;
+/// Default settling band (m).
+pub const SETTLE_BAND_M_DEFAULT: f64 = 2e-6;
 
 /// Every metric the co-simulator may produce (`tau_cosim::metrics::evaluate`, the keys of `metrics.json`): an
 /// `[expect]` or `[acceptance]` key must be one of them.
@@ -62,9 +77,8 @@ pub const METRIC_KEYS: &[&str] = &[
     "orientation_deviation_max_rad",
 ];
 
-/// Which controller runs.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
+/// Which controller runs (`controller`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Controller {
     /// The position-control rendering of `tau-cycle` (contact point → IK → LQR-I).
     #[default]
@@ -74,8 +88,7 @@ pub enum Controller {
 }
 
 /// Where the law's joint state comes from (`[simulation] estimator`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Estimator {
     /// The Kalman observer of the gain file (encoders and commanded torques).
     #[default]
@@ -84,13 +97,12 @@ pub enum Estimator {
     AlphaBeta,
 }
 
-/// How the plant is simulated (`[simulation]`); every key optional.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+/// How the plant is simulated (`[simulation]`); every key optional, [`Simulation::default`] the defaults.
+#[derive(Clone, Debug, PartialEq)]
 pub struct Simulation {
     /// Control period (s); the gain file's when absent (then the committed gains are used).
     pub period_s: Option<f64>,
-    /// Integration steps per control period; the step must be ≤ [`STEP_S_MAX`].
+    /// Integration steps per control period (1 ..= [`SUBSTEPS_MAX`]); the step must be ≤ [`STEP_S_MAX`].
     pub substeps: u32,
     /// Encoder counts per joint revolution (all joints).
     pub counts_per_rev: f64,
@@ -159,8 +171,7 @@ impl Default for Simulation {
 }
 
 /// A virtual wall (`[[wall]]`).
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct WallSpec {
     /// A point on the surface, offset from the operating point (m).
     pub point_offset_m: [f64; 3],
@@ -168,36 +179,8 @@ pub struct WallSpec {
     pub normal: [f64; 3],
 }
 
-/// Contact thresholds (`[contact]`), overriding [`ContactConfig::default`].
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ContactSpec {
-    /// See [`ContactConfig::enter_threshold_m`].
-    pub enter_threshold_m: Option<f64>,
-    /// See [`ContactConfig::release_threshold_n`].
-    pub release_threshold_n: Option<f64>,
-    /// See [`ContactConfig::release_cycles`].
-    pub release_cycles: Option<u32>,
-    /// See [`ContactConfig::escape_distance_m`].
-    pub escape_distance_m: Option<f64>,
-}
-
-impl ContactSpec {
-    /// The thresholds, defaults filled in.
-    pub fn config(&self) -> ContactConfig {
-        let d = ContactConfig::default();
-        ContactConfig {
-            enter_threshold_m: self.enter_threshold_m.unwrap_or(d.enter_threshold_m),
-            release_threshold_n: self.release_threshold_n.unwrap_or(d.release_threshold_n),
-            release_cycles: self.release_cycles.unwrap_or(d.release_cycles),
-            escape_distance_m: self.escape_distance_m.unwrap_or(d.escape_distance_m),
-        }
-    }
-}
-
 /// The thesis's Table 2 case (`[servo]`): no walls, the controller holds a joint reference that steps.
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ServoSpec {
     /// The TCP step (m), from the operating point to the new reference.
     pub step_m: [f64; 3],
@@ -206,8 +189,7 @@ pub struct ServoSpec {
 }
 
 /// The spring–damper wall (`[spring_damper]`), for `controller = "spring-damper"`.
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SpringDamperSpec {
     /// Wall stiffness k (N/m).
     pub stiffness_n_per_m: f64,
@@ -216,56 +198,38 @@ pub struct SpringDamperSpec {
 }
 
 /// How the run is analysed (`[analysis]`).
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Analysis {
     /// The event the metrics are measured from (s): the push, the disturbance, the pull, the slide start.
     pub event_s: f64,
-    /// Length of the final window over which steady values are averaged (s).
-    #[serde(default = "default_steady_s")]
+    /// Length of the final window over which steady values are averaged (s); [`STEADY_S_DEFAULT`] when absent.
     pub steady_s: f64,
-    /// Smallest penetration swing (m) that counts as a reversal for `oscillation` (below: encoder-level jitter).
-    #[serde(default = "default_oscillation_tolerance_m")]
+    /// Smallest penetration swing (m) that counts as a reversal for `oscillation` (below: encoder-level jitter);
+    /// [`OSCILLATION_TOLERANCE_M_DEFAULT`] when absent.
     pub oscillation_tolerance_m: f64,
     /// Settling band (m): a signal has settled once it stays within this of its final value (or 2 % of the
-    /// step, whichever is larger).
-    #[serde(default = "default_settle_band_m")]
+    /// step, whichever is larger); [`SETTLE_BAND_M_DEFAULT`] when absent.
     pub settle_band_m: f64,
 }
 
-fn default_steady_s() -> f64 {
-    0.1
-}
-fn default_oscillation_tolerance_m() -> f64 {
-    1e-6
-}
-fn default_settle_band_m() -> f64 {
-    2e-6
-}
-
-/// An expected metric (`[expect]`): a bound or a boolean.
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
-#[serde(untagged)]
+/// An expected metric (`[expect]`, `[acceptance]`): a bound or a boolean.
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Expectation {
     /// The metric must equal this boolean.
     Flag(bool),
-    /// The metric must lie within the bounds given.
+    /// The metric must lie within the bounds given (at least one).
     Range {
         /// Smallest allowed value.
-        #[serde(default)]
         min: Option<f64>,
         /// Largest allowed value.
-        #[serde(default)]
         max: Option<f64>,
     },
 }
 
-/// The raw hand: [`tau_sim::Hand`] with target positions as offsets from the operating point.
-#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// The hand (`[hand]`): [`tau_sim::Hand`] with target positions as offsets from the operating point.
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct HandSpec {
     /// Force profiles, summed (N, world frame).
-    #[serde(default)]
     pub force: Vec<ForceProfile>,
     /// Spring–damper hand; waypoints `[t_s, dx_m, dy_m, dz_m]` are offsets from the operating point.
     pub spring: Option<tau_sim::SpringHand>,
@@ -286,9 +250,8 @@ impl HandSpec {
     }
 }
 
-/// A scenario file.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// A scenario file, validated.
+#[derive(Clone, Debug, PartialEq)]
 pub struct Scenario {
     /// Short name (the output's file names).
     pub name: String,
@@ -297,57 +260,44 @@ pub struct Scenario {
     /// Simulated time (s).
     pub duration_s: f64,
     /// The controller.
-    #[serde(default)]
     pub controller: Controller,
     /// Simulation settings.
-    #[serde(default)]
     pub simulation: Simulation,
     /// Start pose: TCP offset from the operating point (m); the platform level, at rest.
-    #[serde(default)]
     pub start_offset_m: [f64; 3],
     /// Virtual walls.
-    #[serde(default)]
     pub wall: Vec<WallSpec>,
-    /// Contact thresholds.
-    pub contact: Option<ContactSpec>,
+    /// Contact thresholds (`[contact]`; [`ContactConfig::default`] for the keys it leaves out).
+    pub contact: ContactConfig,
     /// The Table 2 servo case (then `wall` must be empty).
     pub servo: Option<ServoSpec>,
     /// The spring–damper wall's parameters.
     pub spring_damper: Option<SpringDamperSpec>,
     /// The hand.
-    #[serde(default)]
     pub hand: HandSpec,
     /// Analysis settings.
     pub analysis: Analysis,
     /// Expected metrics, by metrics.json key: what this code measures today, checked by a test (a regression
     /// guard).
-    #[serde(default)]
     pub expect: BTreeMap<String, Expectation>,
     /// The issue's acceptance rows, by metrics.json key: evaluated and reported (met or not, with the value) in
     /// `metrics.json` and by the test, never loosened to pass.
-    #[serde(default)]
     pub acceptance: BTreeMap<String, Expectation>,
 }
 
-/// Why a scenario was rejected.
-#[derive(Debug, thiserror::Error)]
-#[error("{}: {message}", file.display())]
-pub struct ScenarioError {
-    /// The scenario file.
-    pub file: PathBuf,
-    /// What is wrong, with the key (and from `toml`, the line and column).
-    pub message: String,
-}
+/// Why a scenario was rejected: the file, line, column and dotted key, and what is wrong and allowed, shown as
+/// the configuration's errors are: ``file:line:column: `key`: message``.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error(transparent)]
+pub struct ScenarioError(pub ConfigError);
 
 impl Scenario {
     /// Reads and validates a scenario file.
     ///
     /// # Errors
-    /// Unreadable file, TOML or schema errors (with line, column and key), invalid values (with the key).
+    /// Unreadable file, TOML or schema errors, invalid values: each with the file, line, column and key.
     pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ScenarioError { file: path.to_path_buf(), message: format!("cannot read the file: {e}") })?;
-        Scenario::parse(&text, path)
+        Scenario::parse(&Config::read(path).map_err(ScenarioError)?, path)
     }
 
     /// Parses and validates scenario text; `file` names it in errors.
@@ -355,83 +305,9 @@ impl Scenario {
     /// # Errors
     /// As [`Scenario::load`].
     pub fn parse(text: &str, file: &Path) -> Result<Scenario, ScenarioError> {
-        let err = |message: String| ScenarioError { file: file.to_path_buf(), message };
-        let s: Scenario = toml::from_str(text).map_err(|e| err(e.to_string().trim_end().to_string()))?;
-        s.validate().map_err(err)?;
-        Ok(s)
-    }
-
-    fn validate(&self) -> Result<(), String> {
-        let positive = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(format!("key `{key}`: must be positive and finite, got {v}"))
-            }
-        };
-        positive("duration_s", self.duration_s)?;
-        if self.duration_s > 60.0 {
-            return Err(format!("key `duration_s`: at most 60 s, got {}", self.duration_s));
-        }
-        let sim = &self.simulation;
-        if let Some(p) = sim.period_s {
-            positive("simulation.period_s", p)?;
-        }
-        positive("simulation.counts_per_rev", sim.counts_per_rev)?;
-        positive("simulation.velocity_filter_hz", sim.velocity_filter_hz)?;
-        for (key, v) in [
-            ("q_angle", sim.q_angle),
-            ("q_velocity", sim.q_velocity),
-            ("q_integral", sim.q_integral),
-            ("observer_process_noise_rad_per_s2", sim.observer_process_noise_rad_per_s2),
-        ] {
-            if let Some(q) = v {
-                positive(&format!("simulation.{key}"), q)?;
-            }
-        }
-        if sim.substeps == 0 || sim.substeps > 1000 {
-            return Err(format!("key `simulation.substeps`: must be 1..=1000, got {}", sim.substeps));
-        }
-        positive("analysis.steady_s", self.analysis.steady_s)?;
-        positive("analysis.oscillation_tolerance_m", self.analysis.oscillation_tolerance_m)?;
-        positive("analysis.settle_band_m", self.analysis.settle_band_m)?;
-        if !(self.analysis.event_s.is_finite() && (0.0..self.duration_s).contains(&self.analysis.event_s)) {
-            return Err(format!("key `analysis.event_s`: must lie in [0, duration_s), got {}", self.analysis.event_s));
-        }
-        if self.servo.is_some() && !self.wall.is_empty() {
-            return Err("key `servo`: the servo case has no walls; remove `[[wall]]` or `[servo]`".into());
-        }
-        match (self.controller, &self.spring_damper) {
-            (Controller::SpringDamper, None) => {
-                return Err("key `spring_damper`: required with controller = \"spring-damper\"".into());
-            }
-            (Controller::SpringDamper, Some(sd)) => {
-                positive("spring_damper.stiffness_n_per_m", sd.stiffness_n_per_m)?;
-                if !(sd.damping_n_s_per_m.is_finite() && sd.damping_n_s_per_m >= 0.0) {
-                    return Err("key `spring_damper.damping_n_s_per_m`: must be finite and ≥ 0".into());
-                }
-                if self.servo.is_some() {
-                    return Err("key `servo`: the spring–damper controller renders walls only".into());
-                }
-            }
-            (Controller::Position, _) => {}
-        }
-        for (i, w) in self.wall.iter().enumerate() {
-            if tau_haptics::Wall::new(w.point_offset_m.into(), w.normal.into()).is_err() {
-                return Err(format!("key `wall[{i}]`: point and normal must be finite and the normal non-zero"));
-            }
-        }
-        if let Some(c) = &self.contact {
-            c.config().validate().map_err(|e| format!("key `contact`: {e}"))?;
-        }
-        for (table, key) in
-            self.expect.keys().map(|k| ("expect", k)).chain(self.acceptance.keys().map(|k| ("acceptance", k)))
-        {
-            if !METRIC_KEYS.contains(&key.as_str()) {
-                return Err(format!("key `{table}.{key}`: not a metric; known: {}", METRIC_KEYS.join(", ")));
-            }
-        }
-        Ok(())
+        let map = SourceMap::new(file, text);
+        let raw: raw::RawScenario = toml::from_str(text).map_err(|e| ScenarioError(with_hint(map.parse_error(&e))))?;
+        lower::lower(&map, raw).map_err(ScenarioError)
     }
 
     /// The control period (s) given the gain file's.
@@ -440,39 +316,208 @@ impl Scenario {
     }
 }
 
+/// Adds what to do to the parser's terse messages.
+fn with_hint(mut e: ConfigError) -> ConfigError {
+    if e.message.starts_with("missing field") {
+        e.message.push_str(": add it (the committed config/scenarios/*.toml are examples)");
+    } else if e.message.starts_with("unknown field") {
+        e.message.push_str("; check the spelling (unknown keys are rejected so that a typo cannot be ignored)");
+    }
+    e
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// Five lines: top-level keys of a snippet go before them (from line 1), tables after (from line 6).
     const MINIMAL: &str = "name = \"x\"\ndescription = \"d\"\nduration_s = 1.0\n[analysis]\nevent_s = 0.5\n";
 
-    fn check_rejected(extra: &str, expected: &str) {
+    /// The message for MINIMAL with `extra` (a whole file if it starts with `name`).
+    fn rejection(extra: &str) -> String {
         // Top-level keys must come before the first table.
-        let text = if extra.starts_with('[') { format!("{MINIMAL}{extra}") } else { format!("{extra}{MINIMAL}") };
-        let e = Scenario::parse(&text, Path::new("s.toml")).expect_err("must be rejected");
-        let msg = e.to_string();
-        assert!(msg.starts_with("s.toml: "), "{msg}");
-        assert!(msg.contains(expected), "{msg} lacks {expected}");
+        let text = match extra {
+            _ if extra.starts_with("name") => extra.to_string(),
+            _ if extra.starts_with('[') => format!("{MINIMAL}{extra}"),
+            _ => format!("{extra}{MINIMAL}"),
+        };
+        Scenario::parse(&text, Path::new("s.toml")).expect_err("must be rejected").to_string()
     }
 
     #[test]
     fn minimal_scenario_has_the_defaults() {
         let s = Scenario::parse(MINIMAL, Path::new("s.toml")).expect("valid");
+        assert_eq!(s.simulation, Simulation::default());
         assert_eq!(s.simulation.counts_per_rev, COUNTS_PER_REV_DEFAULT);
         assert_eq!(s.simulation.substeps, SUBSTEPS_DEFAULT);
         assert!(s.simulation.quantization && s.simulation.transport_delay && s.simulation.torque_saturation);
         assert_eq!(s.controller, Controller::Position);
+        assert_eq!(s.contact, ContactConfig::default());
+        let a = s.analysis;
+        assert_eq!(
+            (a.steady_s, a.oscillation_tolerance_m, a.settle_band_m),
+            (STEADY_S_DEFAULT, OSCILLATION_TOLERANCE_M_DEFAULT, SETTLE_BAND_M_DEFAULT)
+        );
     }
 
     #[test]
-    fn rejections_name_the_key() {
-        check_rejected("bogus = 1\n", "bogus");
-        check_rejected("[simulation]\nsubsteps = 0\n", "simulation.substeps");
-        check_rejected("[simulation]\ncounts_per_rev = -1.0\n", "simulation.counts_per_rev");
-        check_rejected("[expect]\nnot_a_metric = { max = 1.0 }\n", "expect.not_a_metric");
-        check_rejected("controller = \"spring-damper\"\n", "spring_damper");
-        check_rejected("[[wall]]\npoint_offset_m = [0.0, 0.0, 0.0]\nnormal = [0.0, 0.0, 0.0]\n", "wall[0]");
-        check_rejected("[hand]\nforce = [{ kind = \"step\", force_n = [1.0, 0.0, 0.0] }]\n", "at_s");
+    fn every_rejection_names_the_file_line_column_and_key() {
+        let cases: &[(&str, &str)] = &[
+            (
+                "bogus = 1\n",
+                "s.toml:1:1: `bogus`: unknown field `bogus`, expected one of `name`, `description`, `duration_s`, `controller`, `simulation`, `start_offset_m`, `wall`, `contact`, `servo`, `spring_damper`, `hand`, `analysis`, `expect`, `acceptance`; check the spelling (unknown keys are rejected so that a typo cannot be ignored)",
+            ),
+            ("[simulation]\nsubsteps = 0\n", "s.toml:7:1: `simulation.substeps`: must be 1 ..= 1000, got 0"),
+            (
+                "[simulation]\ncounts_per_rev = -1.0\n",
+                "s.toml:7:1: `simulation.counts_per_rev`: must be positive and finite, got -1",
+            ),
+            ("[simulation]\nperiod_s = 0.0\n", "s.toml:7:1: `simulation.period_s`: must be positive and finite, got 0"),
+            ("[simulation]\nq_angle = nan\n", "s.toml:7:1: `simulation.q_angle`: must be positive and finite, got NaN"),
+            (
+                "[simulation]\nr_torque_rate = -1.0\n",
+                "s.toml:7:1: `simulation.r_torque_rate`: must be finite and ≥ 0, got -1",
+            ),
+            (
+                "[simulation]\nestimator = \"kalman\"\n",
+                "s.toml:7:13: `simulation.estimator`: unknown variant `kalman`, expected `observer` or `alpha-beta`",
+            ),
+            (
+                "[simulation]\nsubsteps = -3\n",
+                "s.toml:7:12: `simulation.substeps`: invalid value: integer `-3`, expected u32",
+            ),
+            (
+                "[simulation]\nbogus = 1\n",
+                "s.toml:7:1: `simulation.bogus`: unknown field `bogus`, expected one of `period_s`, `substeps`, `counts_per_rev`, `velocity_filter_hz`, `estimator`, `observer_process_noise_rad_per_s2`, `r_torque_rate`, `quantization`, `transport_delay`, `torque_saturation`, `q_angle`, `q_velocity`, `q_integral`; check the spelling (unknown keys are rejected so that a typo cannot be ignored)",
+            ),
+            (
+                "name = \"x\"\ndescription = \"d\"\nduration_s = 1.0\n[analysis]\nevent_s = 1.0\n",
+                "s.toml:5:1: `analysis.event_s`: must lie in [0, duration_s = 1) s, got 1",
+            ),
+            (
+                "name = \"x\"\ndescription = \"d\"\nduration_s = 1.0\n[analysis]\nevent_s = 0.5\nsteady_s = 0.0\n",
+                "s.toml:6:1: `analysis.steady_s`: must be positive and finite, got 0",
+            ),
+            (
+                "name = \"x\"\ndescription = \"d\"\nduration_s = 1.0\n",
+                "s.toml:1:1: missing field `analysis`: add it (the committed config/scenarios/*.toml are examples)",
+            ),
+            (
+                "[expect]\nnot_a_metric = { max = 1.0 }\n",
+                "s.toml:7:1: `expect.not_a_metric`: not a metric; known: simulated_s, wall_clock_s, speed_x_real_time, diverged, fault_cycles, stiffness_static_n_per_m, stiffness_dynamic_n_per_m, penetration_peak_m, penetration_steady_m, penetration_approach_peak_m, penetration_ripple_m, force_steady_n, oscillation, settling_time_s, contact_fraction, slide_distance_m, release_delay_s, contact_after_release, penetration_after_release_max_m, torque_beyond_gravity_after_release_max_nm, torque_beyond_gravity_max_nm, hand_force_max_n, hand_force_rms_n, tcp_tracking_error_max_m, overshoot_pct, rise_time_s, joint_deviation_max_rad, tcp_deviation_max_m, orientation_deviation_max_rad",
+            ),
+            (
+                "[expect]\ndiverged = \"no\"\n",
+                "s.toml:7:12: `expect.diverged`: invalid type: string \"no\", expected `true`, `false` or a range `{ min = …, max = … }` (either bound or both)",
+            ),
+            (
+                "[expect]\npenetration_peak_m = { maxx = 1.0 }\n",
+                "s.toml:7:24: `expect.penetration_peak_m.maxx`: unknown field `maxx`, expected `min` or `max`; check the spelling (unknown keys are rejected so that a typo cannot be ignored)",
+            ),
+            (
+                "[expect]\npenetration_peak_m = {}\n",
+                "s.toml:7:1: `expect.penetration_peak_m`: give `min`, `max` or both",
+            ),
+            (
+                "[acceptance]\npenetration_peak_m = { min = 2.0, max = 1e-3 }\n",
+                "s.toml:7:35: `acceptance.penetration_peak_m.max`: must not be below min = 2, got 0.001",
+            ),
+            (
+                "controller = \"spring-damper\"\n",
+                "s.toml:1:1: `controller`: \"spring-damper\" needs a `[spring_damper]` table (stiffness_n_per_m, damping_n_s_per_m)",
+            ),
+            (
+                "controller = \"impedance\"\n",
+                "s.toml:1:14: `controller`: unknown variant `impedance`, expected `position` or `spring-damper`",
+            ),
+            (
+                "[spring_damper]\nstiffness_n_per_m = 0.0\ndamping_n_s_per_m = 1.0\n",
+                "s.toml:7:1: `spring_damper.stiffness_n_per_m`: must be positive and finite, got 0",
+            ),
+            (
+                "[[wall]]\npoint_offset_m = [0.0, 0.0, 0.0]\nnormal = [0.0, 0.0, 0.0]\n",
+                "s.toml:8:1: `wall[1].normal`: must not be zero (the outward normal, pointing into free space; any length, it is normalised)",
+            ),
+            (
+                "[[wall]]\npoint_offset_m = [0.0, 0.0, 0.0]\nnormal = [1.0, 0.0, 0.0]\n[[wall]]\npoint_offset_m = [0.0, inf, 0.0]\nnormal = [1.0, 0.0, 0.0]\n",
+                "s.toml:10:1: `wall[2].point_offset_m`: all three components must be finite numbers, got [0, inf, 0]",
+            ),
+            (
+                "[[wall]]\npoint_offset_m = [0.0, 0.0]\nnormal = [1.0, 0.0, 0.0]\n",
+                "s.toml:7:18: `wall[1].point_offset_m`: invalid length 2, expected an array of length 3",
+            ),
+            (
+                "[servo]\nstep_m = [0.0005, 0.0, 0.0]\nat_s = 0.1\n[[wall]]\npoint_offset_m = [0.0, 0.0, 0.0]\nnormal = [1.0, 0.0, 0.0]\n",
+                "s.toml:6:2: `servo`: the servo case has no walls; remove the `[[wall]]` tables or `[servo]`",
+            ),
+            (
+                "[servo]\nstep_m = [0.0005, 0.0, 0.0]\nat_s = 2.0\n",
+                "s.toml:8:1: `servo.at_s`: must lie in [0, duration_s = 1) s, got 2",
+            ),
+            (
+                "[contact]\nenter_threshold_m = 0.0\n",
+                "s.toml:7:1: `contact.enter_threshold_m`: must be a positive, finite depth in metres, got 0",
+            ),
+            ("[contact]\nrelease_cycles = 0\n", "s.toml:7:1: `contact.release_cycles`: must be at least 1"),
+            (
+                "[hand]\nforce = [{ kind = \"step\", force_n = [1.0, 0.0, 0.0] }]\n",
+                "s.toml:7:9: `hand.force`: missing field `at_s`: add it (the committed config/scenarios/*.toml are examples)",
+            ),
+            (
+                "[[hand.force]]\nkind = \"step\"\nforce_n = [1.0, 0.0, 0.0]\n",
+                "s.toml:6:1: `hand.force`: missing field `at_s`: add it (the committed config/scenarios/*.toml are examples)",
+            ),
+            (
+                "[[hand.force]]\nkind = \"shove\"\nforce_n = [1.0, 0.0, 0.0]\n",
+                "s.toml:7:8: `hand.force[1].kind`: unknown variant `shove`, expected one of `step`, `ramp`, `sinusoid`, `window`",
+            ),
+            (
+                "[[hand.force]]\nkind = \"step\"\nforce_n = [1.0, 0.0, 0.0]\nat_s = 0.1\n[[hand.force]]\nkind = \"window\"\nforce_n = [1.0, 0.0, 0.0]\nfrom_s = 0.5\nuntil_s = 0.4\n",
+                "s.toml:14:1: `hand.force[2].until_s`: must not be before from_s = 0.5 s, got 0.4",
+            ),
+            (
+                "[hand.spring]\nstiffness_n_per_m = 100.0\ndamping_n_s_per_m = 1.0\n[hand.spring.target]\nwaypoints = []\n",
+                "s.toml:10:1: `hand.spring.target.waypoints`: give at least one waypoint [t_s, dx_m, dy_m, dz_m]",
+            ),
+            (
+                "[hand.spring]\nstiffness_n_per_m = 100.0\ndamping_n_s_per_m = 1.0\n[hand.spring.target]\nwaypoints = [[0.5, 0.0, 0.0, 0.0], [0.2, 0.0, 0.0, 0.0]]\n",
+                "s.toml:10:36: `hand.spring.target.waypoints[2]`: its time 0.2 s is before the previous waypoint's 0.5 s: list the waypoints in time order",
+            ),
+            (
+                "[hand.spring]\nstiffness_n_per_m = -100.0\ndamping_n_s_per_m = 1.0\n[hand.spring.target]\nwaypoints = [[0.0, 0.0, 0.0, 0.0]]\n",
+                "s.toml:7:1: `hand.spring.stiffness_n_per_m`: must be finite and ≥ 0, got -100",
+            ),
+            (
+                "start_offset_m = [0.0, 0.0, nan]\n",
+                "s.toml:1:1: `start_offset_m`: all three components must be finite numbers, got [0, 0, NaN]",
+            ),
+            (
+                "name = \"x\"\ndescription = \"d\"\nduration_s = 61.0\n[analysis]\nevent_s = 0.5\n",
+                "s.toml:3:1: `duration_s`: at most 60 s of simulated time, got 61",
+            ),
+            (
+                "name = \"x\"\ndescription = \"d\"\nduration_s = -1.0\n[analysis]\nevent_s = 0.5\n",
+                "s.toml:3:1: `duration_s`: must be positive and finite, got -1",
+            ),
+            (
+                "name = \"x\"\ndescription = \"d\"\nduration_s = 1.0\n[analysis\nevent_s = 0.5\n",
+                "s.toml:4:10: unclosed table, expected `]`",
+            ),
+        ];
+        let mut wrong = Vec::new();
+        for (extra, expected) in cases {
+            let got = rejection(extra);
+            if got != *expected {
+                wrong.push(format!("{extra:?}\n  expected: {expected}\n  got:      {got}"));
+            }
+        }
+        assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+    }
+
+    #[test]
+    fn an_unreadable_file_is_named() {
+        let e = Scenario::load(Path::new("no/such/scenario.toml")).expect_err("no file");
+        assert!(e.to_string().starts_with("no/such/scenario.toml: cannot read the file: "), "{e}");
     }
 
     #[test]
@@ -485,5 +530,11 @@ mod tests {
         let hand = s.hand.to_world(&[1.0, 2.0, 3.0]);
         let w = hand.spring.expect("spring").target.waypoints[0];
         assert_eq!(w, [0.0, 1.001, 2.0, 3.0]);
+    }
+
+    #[test]
+    fn numbers_print_readably() {
+        let shown: Vec<String> = [0.0, -1.0, 0.5, 81_920.0, 1e-9, 3e7, f64::NAN].map(lower::readable).into();
+        assert_eq!(shown, ["0", "-1", "0.5", "81920", "1e-9", "3e7", "NaN"]);
     }
 }

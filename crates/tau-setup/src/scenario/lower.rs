@@ -1,0 +1,342 @@
+//! Raw scenario → the validated [`Scenario`]: defaults filled in, every value checked, every rejection a
+//! [`ConfigError`] at the file, line, column and dotted key it is about (array items numbered from 1, as in the
+//! configuration's errors: `wall[1].normal`, `hand.force[2].at_s`), saying what is allowed.
+//!
+//! Not here: the schema (`raw.rs`), the public types and file I/O (`mod.rs`).
+
+use std::collections::BTreeMap;
+
+use tau_config::{ConfigError, SourceMap};
+use tau_haptics::{ContactConfig, ContactConfigError};
+use tau_sim::{ForceProfile, SpringHand, Trajectory};
+
+use super::raw::{
+    RawAnalysis, RawContact, RawController, RawEstimator, RawExpectation, RawForce, RawHand, RawRange, RawScenario,
+    RawServo, RawSimulation, RawSpringDamper, RawSpringHand, RawWall,
+};
+use super::{
+    Analysis, Controller, DURATION_S_MAX, Estimator, Expectation, HandSpec, METRIC_KEYS,
+    OSCILLATION_TOLERANCE_M_DEFAULT, SETTLE_BAND_M_DEFAULT, STEADY_S_DEFAULT, SUBSTEPS_MAX, Scenario, ServoSpec,
+    Simulation, SpringDamperSpec, WallSpec,
+};
+
+type Result<T> = std::result::Result<T, ConfigError>;
+
+/// A number as a reader writes it: `0.5`, `-1`, `81920`, and `1e-9` or `3e7` rather than a row of zeros.
+pub(super) fn readable(v: f64) -> String {
+    let a = v.abs();
+    if a.is_finite() && a != 0.0 && !(1e-4..1e6).contains(&a) { format!("{v:e}") } else { format!("{v}") }
+}
+
+struct Lower<'a> {
+    map: &'a SourceMap<'a>,
+}
+
+impl Lower<'_> {
+    fn error(&self, key: &str, message: impl Into<String>) -> ConfigError {
+        self.map.error(key, message)
+    }
+
+    /// A finite number with `ok(v)`; `what` says what is allowed.
+    fn number(&self, key: &str, v: f64, what: &str, ok: fn(f64) -> bool) -> Result<f64> {
+        if v.is_finite() && ok(v) {
+            Ok(v)
+        } else {
+            Err(self.error(key, format!("must be {what}, got {}", readable(v))))
+        }
+    }
+
+    fn finite(&self, key: &str, v: f64) -> Result<f64> {
+        self.number(key, v, "a finite number", |_| true)
+    }
+
+    fn positive(&self, key: &str, v: f64) -> Result<f64> {
+        self.number(key, v, "positive and finite", |x| x > 0.0)
+    }
+
+    fn non_negative(&self, key: &str, v: f64) -> Result<f64> {
+        self.number(key, v, "finite and ≥ 0", |x| x >= 0.0)
+    }
+
+    /// Within `[0, duration_s)`: a time during the run.
+    fn during(&self, key: &str, v: f64, duration_s: f64) -> Result<f64> {
+        if v.is_finite() && (0.0..duration_s).contains(&v) {
+            Ok(v)
+        } else {
+            Err(self
+                .error(key, format!("must lie in [0, duration_s = {}) s, got {}", readable(duration_s), readable(v))))
+        }
+    }
+
+    fn vec3(&self, key: &str, v: [f64; 3]) -> Result<[f64; 3]> {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(v)
+        } else {
+            let shown: Vec<String> = v.iter().map(|x| readable(*x)).collect();
+            Err(self.error(key, format!("all three components must be finite numbers, got [{}]", shown.join(", "))))
+        }
+    }
+
+    fn simulation(&self, s: &RawSimulation) -> Result<Simulation> {
+        let d = Simulation::default();
+        let key = |k: &str| format!("simulation.{k}");
+        let positive = |k: &str, v: Option<f64>| v.map(|x| self.positive(&key(k), x)).transpose();
+        let substeps = s.substeps.unwrap_or(d.substeps);
+        if !(1..=SUBSTEPS_MAX).contains(&substeps) {
+            return Err(self.error(&key("substeps"), format!("must be 1 ..= {SUBSTEPS_MAX}, got {substeps}")));
+        }
+        Ok(Simulation {
+            period_s: positive("period_s", s.period_s)?,
+            substeps,
+            counts_per_rev: self.positive(&key("counts_per_rev"), s.counts_per_rev.unwrap_or(d.counts_per_rev))?,
+            velocity_filter_hz: self
+                .positive(&key("velocity_filter_hz"), s.velocity_filter_hz.unwrap_or(d.velocity_filter_hz))?,
+            estimator: match s.estimator {
+                None => d.estimator,
+                Some(RawEstimator::Observer) => Estimator::Observer,
+                Some(RawEstimator::AlphaBeta) => Estimator::AlphaBeta,
+            },
+            observer_process_noise_rad_per_s2: positive(
+                "observer_process_noise_rad_per_s2",
+                s.observer_process_noise_rad_per_s2,
+            )?,
+            r_torque_rate: s.r_torque_rate.map(|x| self.non_negative(&key("r_torque_rate"), x)).transpose()?,
+            quantization: s.quantization.unwrap_or(d.quantization),
+            transport_delay: s.transport_delay.unwrap_or(d.transport_delay),
+            torque_saturation: s.torque_saturation.unwrap_or(d.torque_saturation),
+            q_angle: positive("q_angle", s.q_angle)?,
+            q_velocity: positive("q_velocity", s.q_velocity)?,
+            q_integral: positive("q_integral", s.q_integral)?,
+        })
+    }
+
+    fn wall(&self, i: usize, w: &RawWall) -> Result<WallSpec> {
+        let at = |k: &str| format!("wall[{}].{k}", i + 1);
+        let point_offset_m = self.vec3(&at("point_offset_m"), w.point_offset_m)?;
+        let normal = self.vec3(&at("normal"), w.normal)?;
+        if tau_haptics::Wall::new(point_offset_m.into(), normal.into()).is_err() {
+            return Err(self.error(
+                &at("normal"),
+                "must not be zero (the outward normal, pointing into free space; any length, it is normalised)",
+            ));
+        }
+        Ok(WallSpec { point_offset_m, normal })
+    }
+
+    fn contact(&self, c: Option<&RawContact>) -> Result<ContactConfig> {
+        let d = ContactConfig::default();
+        let Some(c) = c else { return Ok(d) };
+        let config = ContactConfig {
+            enter_threshold_m: c.enter_threshold_m.unwrap_or(d.enter_threshold_m),
+            release_threshold_n: c.release_threshold_n.unwrap_or(d.release_threshold_n),
+            release_cycles: c.release_cycles.unwrap_or(d.release_cycles),
+            escape_distance_m: c.escape_distance_m.unwrap_or(d.escape_distance_m),
+        };
+        config.validate().map_err(|e| {
+            let field = match e {
+                ContactConfigError::EnterThreshold(_) => "enter_threshold_m",
+                ContactConfigError::ReleaseThreshold(_) => "release_threshold_n",
+                ContactConfigError::ReleaseCycles => "release_cycles",
+                ContactConfigError::EscapeDistance(_) => "escape_distance_m",
+            };
+            // The model's message starts with the field's name, which the key already gives.
+            let message = e.to_string();
+            let message = message.strip_prefix(field).map_or(message.as_str(), str::trim_start);
+            self.error(&format!("contact.{field}"), message)
+        })?;
+        Ok(config)
+    }
+
+    fn servo(&self, s: &RawServo, duration_s: f64) -> Result<ServoSpec> {
+        Ok(ServoSpec {
+            step_m: self.vec3("servo.step_m", s.step_m)?,
+            at_s: self.during("servo.at_s", s.at_s, duration_s)?,
+        })
+    }
+
+    fn spring_damper(&self, s: &RawSpringDamper) -> Result<SpringDamperSpec> {
+        Ok(SpringDamperSpec {
+            stiffness_n_per_m: self.positive("spring_damper.stiffness_n_per_m", s.stiffness_n_per_m)?,
+            damping_n_s_per_m: self.non_negative("spring_damper.damping_n_s_per_m", s.damping_n_s_per_m)?,
+        })
+    }
+
+    fn force(&self, i: usize, f: &RawForce) -> Result<ForceProfile> {
+        let at = |k: &str| format!("hand.force[{}].{k}", i + 1);
+        Ok(match *f {
+            RawForce::Step { force_n, at_s } => ForceProfile::Step {
+                force_n: self.vec3(&at("force_n"), force_n)?,
+                at_s: self.finite(&at("at_s"), at_s)?,
+            },
+            RawForce::Ramp { force_n, start_s, duration_s } => ForceProfile::Ramp {
+                force_n: self.vec3(&at("force_n"), force_n)?,
+                start_s: self.finite(&at("start_s"), start_s)?,
+                duration_s: self.non_negative(&at("duration_s"), duration_s)?,
+            },
+            RawForce::Sinusoid { offset_n, amplitude_n, frequency_hz, start_s } => ForceProfile::Sinusoid {
+                offset_n: self.vec3(&at("offset_n"), offset_n)?,
+                amplitude_n: self.vec3(&at("amplitude_n"), amplitude_n)?,
+                frequency_hz: self.non_negative(&at("frequency_hz"), frequency_hz)?,
+                start_s: self.finite(&at("start_s"), start_s)?,
+            },
+            RawForce::Window { force_n, from_s, until_s } => {
+                let from_s = self.finite(&at("from_s"), from_s)?;
+                let until_s = self.finite(&at("until_s"), until_s)?;
+                if until_s < from_s {
+                    return Err(self.error(
+                        &at("until_s"),
+                        format!("must not be before from_s = {} s, got {}", readable(from_s), readable(until_s)),
+                    ));
+                }
+                ForceProfile::Window { force_n: self.vec3(&at("force_n"), force_n)?, from_s, until_s }
+            }
+        })
+    }
+
+    fn spring_hand(&self, s: &RawSpringHand) -> Result<SpringHand> {
+        let key = "hand.spring.target.waypoints";
+        let waypoints = &s.target.waypoints;
+        if waypoints.is_empty() {
+            return Err(self.error(key, "give at least one waypoint [t_s, dx_m, dy_m, dz_m]"));
+        }
+        for (i, w) in waypoints.iter().enumerate() {
+            let at = format!("{key}[{}]", i + 1);
+            if !w.iter().all(|x| x.is_finite()) {
+                return Err(self.error(&at, "all four entries [t_s, dx_m, dy_m, dz_m] must be finite numbers"));
+            }
+            if let Some(before) = i.checked_sub(1).map(|j| waypoints[j][0])
+                && w[0] < before
+            {
+                return Err(self.error(
+                    &at,
+                    format!(
+                        "its time {} s is before the previous waypoint's {} s: list the waypoints in time order",
+                        readable(w[0]),
+                        readable(before)
+                    ),
+                ));
+            }
+        }
+        Ok(SpringHand {
+            stiffness_n_per_m: self.non_negative("hand.spring.stiffness_n_per_m", s.stiffness_n_per_m)?,
+            damping_n_s_per_m: self.non_negative("hand.spring.damping_n_s_per_m", s.damping_n_s_per_m)?,
+            target: Trajectory { waypoints: waypoints.clone() },
+        })
+    }
+
+    fn hand(&self, h: &RawHand) -> Result<HandSpec> {
+        Ok(HandSpec {
+            force: h.force.iter().enumerate().map(|(i, f)| self.force(i, f)).collect::<Result<_>>()?,
+            spring: h.spring.as_ref().map(|s| self.spring_hand(s)).transpose()?,
+        })
+    }
+
+    fn analysis(&self, a: &RawAnalysis, duration_s: f64) -> Result<Analysis> {
+        let positive =
+            |k: &str, v: Option<f64>, default: f64| self.positive(&format!("analysis.{k}"), v.unwrap_or(default));
+        Ok(Analysis {
+            event_s: self.during("analysis.event_s", a.event_s, duration_s)?,
+            steady_s: positive("steady_s", a.steady_s, STEADY_S_DEFAULT)?,
+            oscillation_tolerance_m: positive(
+                "oscillation_tolerance_m",
+                a.oscillation_tolerance_m,
+                OSCILLATION_TOLERANCE_M_DEFAULT,
+            )?,
+            settle_band_m: positive("settle_band_m", a.settle_band_m, SETTLE_BAND_M_DEFAULT)?,
+        })
+    }
+
+    /// `[expect]` or `[acceptance]` (`table`): known metrics, each a flag or a range with at least one bound.
+    fn expectations(
+        &self,
+        table: &str,
+        raw: BTreeMap<String, RawExpectation>,
+    ) -> Result<BTreeMap<String, Expectation>> {
+        raw.into_iter()
+            .map(|(metric, e)| {
+                let key = format!("{table}.{metric}");
+                if !METRIC_KEYS.contains(&metric.as_str()) {
+                    return Err(self.error(&key, format!("not a metric; known: {}", METRIC_KEYS.join(", "))));
+                }
+                let e = match e {
+                    RawExpectation::Flag(b) => Expectation::Flag(b),
+                    RawExpectation::Range(RawRange { min, max }) => {
+                        let bound = |name: &str, v: Option<f64>| {
+                            v.map(|x| self.finite(&format!("{key}.{name}"), x)).transpose()
+                        };
+                        let (min, max) = (bound("min", min)?, bound("max", max)?);
+                        match (min, max) {
+                            (None, None) => return Err(self.error(&key, "give `min`, `max` or both")),
+                            (Some(lo), Some(hi)) if hi < lo => {
+                                return Err(self.error(
+                                    &format!("{key}.max"),
+                                    format!("must not be below min = {}, got {}", readable(lo), readable(hi)),
+                                ));
+                            }
+                            _ => {}
+                        }
+                        Expectation::Range { min, max }
+                    }
+                };
+                Ok((metric, e))
+            })
+            .collect()
+    }
+}
+
+/// Validates a parsed scenario; `map` positions the errors in its text.
+pub(super) fn lower(map: &SourceMap<'_>, raw: RawScenario) -> Result<Scenario> {
+    let l = Lower { map };
+    let duration_s = l.positive("duration_s", raw.duration_s)?;
+    if duration_s > DURATION_S_MAX {
+        return Err(l.error(
+            "duration_s",
+            format!("at most {} s of simulated time, got {}", readable(DURATION_S_MAX), readable(duration_s)),
+        ));
+    }
+    let controller = match raw.controller {
+        RawController::Position => Controller::Position,
+        RawController::SpringDamper => Controller::SpringDamper,
+    };
+    let simulation = l.simulation(&raw.simulation)?;
+    let start_offset_m = l.vec3("start_offset_m", raw.start_offset_m)?;
+    let wall = raw.wall.iter().enumerate().map(|(i, w)| l.wall(i, w)).collect::<Result<Vec<_>>>()?;
+    let contact = l.contact(raw.contact.as_ref())?;
+    let servo = raw.servo.as_ref().map(|s| l.servo(s, duration_s)).transpose()?;
+    let spring_damper = raw.spring_damper.as_ref().map(|s| l.spring_damper(s)).transpose()?;
+    if servo.is_some() && !wall.is_empty() {
+        return Err(l.error("servo", "the servo case has no walls; remove the `[[wall]]` tables or `[servo]`"));
+    }
+    if controller == Controller::SpringDamper {
+        if spring_damper.is_none() {
+            return Err(l.error(
+                "controller",
+                "\"spring-damper\" needs a `[spring_damper]` table (stiffness_n_per_m, damping_n_s_per_m)",
+            ));
+        }
+        if servo.is_some() {
+            return Err(l.error(
+                "servo",
+                "the spring–damper controller renders walls only; remove `[servo]` or use controller = \"position\"",
+            ));
+        }
+    }
+    let hand = l.hand(&raw.hand)?;
+    let analysis = l.analysis(&raw.analysis, duration_s)?;
+    Ok(Scenario {
+        name: raw.name,
+        description: raw.description,
+        duration_s,
+        controller,
+        simulation,
+        start_offset_m,
+        wall,
+        contact,
+        servo,
+        spring_damper,
+        hand,
+        analysis,
+        expect: l.expectations("expect", raw.expect)?,
+        acceptance: l.expectations("acceptance", raw.acceptance)?,
+    })
+}
