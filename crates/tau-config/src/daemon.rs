@@ -8,7 +8,7 @@
 use std::path::PathBuf;
 
 use crate::ConfigError;
-use crate::error::SourceMap;
+use crate::error::{SourceMap, num};
 use crate::raw::{RawDevice, RawDeviceKind, RawRt, RawSafety, RawWall};
 
 type Result<T> = std::result::Result<T, ConfigError>;
@@ -94,6 +94,9 @@ impl Default for Safety {
     }
 }
 
+/// The shortest wall normal `tau_haptics::Wall::new` accepts (it normalises it; shorter has no direction).
+const WALL_NORMAL_LENGTH_MIN: f64 = 1e-9;
+
 /// The largest `safety.overruns_max` (the loop keeps a fixed history of this many overruns).
 pub const OVERRUNS_MAX_LIMIT: u32 = 64;
 
@@ -171,7 +174,7 @@ impl Lower<'_> {
     fn num(&self, v: Option<f64>, key: &str, what: &str, ok: fn(f64) -> bool, default: f64) -> Result<f64> {
         let Some(x) = v else { return Ok(default) };
         if !(x.is_finite() && ok(x)) {
-            return Err(self.map.error(key, format!("{x} is not allowed; must be {what}")));
+            return Err(self.map.error(key, format!("{} is not allowed; must be {what}", num(x))));
         }
         Ok(x)
     }
@@ -187,7 +190,7 @@ impl Lower<'_> {
     ) -> Result<[f64; 6]> {
         let Some(a) = v else { return Ok(default) };
         if let Some(j) = a.iter().position(|&x| !(x.is_finite() && ok(x))) {
-            return Err(self.map.error(key, format!("joint {}: {} is not allowed; must be {what}", j + 1, a[j])));
+            return Err(self.map.error(key, format!("joint {}: {} is not allowed; must be {what}", j + 1, num(a[j]))));
         }
         Ok(a)
     }
@@ -230,8 +233,8 @@ impl Lower<'_> {
                 format!(
                     "joint {}: the maximum {} rad is not above the minimum {} rad",
                     j + 1,
-                    joint_rad_max[j],
-                    joint_rad_min[j]
+                    num(joint_rad_max[j]),
+                    num(joint_rad_min[j])
                 ),
             ));
         }
@@ -308,7 +311,35 @@ impl Lower<'_> {
         })
     }
 
-    fn device(&self, d: &RawDevice, folder: &std::path::Path, control_period_s: f64) -> Result<DeviceSettings> {
+    /// Every torque limit fits the plan's torque field: a larger limit would saturate on the wire, so the drives
+    /// would apply less than the law and the safety chain believe.
+    fn torques_on_the_wire(&self, can: &tau_protocol::CanSettings, torque_nm_max: &[f64; 6]) -> Result<()> {
+        let wire = can.plan.torque_nm_wire_max();
+        let Some(j) = (0..6).find(|&j| torque_nm_max[j] > wire[j]) else { return Ok(()) };
+        let spec = can.plan.spec();
+        Err(self.map.error(
+            "limits.torque_nm_max",
+            format!(
+                "joint {}: {} N*m is beyond the CAN plan's wire range of ±{} N*m ({}-bit torque field at {} units \
+                 per N*m, device.can.torque_bits and device.can.axis[{}].torque_units_per_nm); lower the limit, \
+                 lower torque_units_per_nm or raise torque_bits",
+                j + 1,
+                num(torque_nm_max[j]),
+                num(wire[j]),
+                spec.torque_bits,
+                num(spec.axes[j].torque_units_per_nm),
+                j + 1
+            ),
+        ))
+    }
+
+    fn device(
+        &self,
+        d: &RawDevice,
+        folder: &std::path::Path,
+        control_period_s: f64,
+        torque_nm_max: &[f64; 6],
+    ) -> Result<DeviceSettings> {
         match d.kind {
             RawDeviceKind::Can => {
                 let s = &d.sim;
@@ -338,13 +369,16 @@ impl Lower<'_> {
                     return Err(self.map.error(
                         "device.can.period_s",
                         format!(
-                            "{} s differs from [control] period_s = {control_period_s} s: the bus runs one cycle per \
-                             control period; set both to the same value",
-                            raw.period_s
+                            "{} s differs from [control] period_s = {} s: the bus runs one cycle per control period; \
+                             set both to the same value",
+                            num(raw.period_s),
+                            num(control_period_s)
                         ),
                     ));
                 }
-                Ok(DeviceSettings::Can(Box::new(crate::can::lower_can(self.map, raw)?)))
+                let can = crate::can::lower_can(self.map, raw)?;
+                self.torques_on_the_wire(&can, torque_nm_max)?;
+                Ok(DeviceSettings::Can(Box::new(can)))
             }
             RawDeviceKind::Sim => {
                 if d.can.is_some() {
@@ -383,20 +417,37 @@ impl Lower<'_> {
         }
     }
 
-    fn walls(&self, walls: &[RawWall]) -> Result<Vec<WallSettings>> {
+    /// The walls, each one `tau_haptics::Wall::new` accepts at `home_m + point_offset_m` (so that the daemon's
+    /// set-up cannot fail on one without a line and a key): a finite point, a normal longer than 1e-9.
+    fn walls(&self, walls: &[RawWall], home_m: [f64; 3]) -> Result<Vec<WallSettings>> {
         walls
             .iter()
             .enumerate()
             .map(|(i, w)| {
                 let at = |k: &str| format!("wall[{}].{k}", i + 1);
-                if !w.point_offset_m.iter().all(|x| x.is_finite()) {
-                    return Err(self.map.error(&at("point_offset_m"), "all three components must be finite numbers"));
+                if !(0..3).all(|k| w.point_offset_m[k].is_finite() && (home_m[k] + w.point_offset_m[k]).is_finite()) {
+                    return Err(self.map.error(
+                        &at("point_offset_m"),
+                        "all three components must be finite numbers (an offset from the operating point, m)",
+                    ));
                 }
                 let n2: f64 = w.normal.iter().map(|x| x * x).sum();
                 if !(n2.is_finite() && n2 > 0.0) {
                     return Err(self.map.error(
                         &at("normal"),
                         "must be a finite, non-zero vector (the outward normal, pointing into free space)",
+                    ));
+                }
+                let length = n2.sqrt();
+                if length <= WALL_NORMAL_LENGTH_MIN {
+                    return Err(self.map.error(
+                        &at("normal"),
+                        format!(
+                            "its length {} is too short to give a direction; make it longer than {} (any length \
+                             above that will do: it is normalised)",
+                            num(length),
+                            num(WALL_NORMAL_LENGTH_MIN)
+                        ),
                     ));
                 }
                 Ok(WallSettings { point_offset_m: w.point_offset_m, normal: w.normal })
@@ -415,8 +466,8 @@ pub(crate) fn lower(
     Ok(DaemonSettings {
         rt: l.rt(&raw.rt)?,
         safety: l.safety(&raw.safety)?,
-        device: l.device(&raw.device, folder, raw.control.period_s)?,
-        walls: l.walls(&raw.wall)?,
+        device: l.device(&raw.device, folder, raw.control.period_s, &raw.limits.torque_nm_max)?,
+        walls: l.walls(&raw.wall, raw.geometry.home.tcp_position_m)?,
         ipc: crate::ipc::lower(map, &raw.ipc)?,
     })
 }

@@ -170,14 +170,48 @@ impl<'a> SourceMap<'a> {
     /// positioned and keyed, with the parser's own message.
     pub fn parse_error(&self, e: &toml::de::Error) -> ConfigError {
         let span = e.span();
+        let message = e.message().trim();
+        if let (Some(span), true) = (&span, message.starts_with("duplicate key")) {
+            // The document does not parse, so there is no key map: the key is the span's text, in the table of
+            // the last header above it.
+            let (key, table) = self.duplicate_key(span.clone());
+            let message = if table {
+                "duplicate table: it is already defined above; merge the two into one"
+            } else {
+                "duplicate key: it is already set above in the same table; keep one of the two"
+            };
+            return ConfigError {
+                file: self.file.to_path_buf(),
+                position: Some(self.line_col(span.start)),
+                key,
+                message: message.to_string(),
+            };
+        }
         ConfigError {
             file: self.file.to_path_buf(),
             position: span.as_ref().map(|s| self.line_col(s.start)),
             // An empty span at the start is the document itself (a missing top-level key): no key to name, not
             // the first key of the file.
             key: span.filter(|s| *s != (0..0)).map(|s| self.key_at(s.start)).unwrap_or_default(),
-            message: e.message().trim().to_string(),
+            message: message.to_string(),
         }
+    }
+
+    /// The dotted key a "duplicate key" span names: a table header (`[control]` twice) or a key under the
+    /// nearest header above it; and whether it is a table.
+    fn duplicate_key(&self, span: Range<usize>) -> (String, bool) {
+        let Some(name) = self.text.get(span.clone()) else { return (String::new(), false) };
+        let name = name.trim().trim_matches(['[', ']']).trim();
+        let line_start = self.text[..span.start].rfind('\n').map_or(0, |i| i + 1);
+        if self.text[line_start..].trim_start().starts_with('[') {
+            return (name.to_string(), true);
+        }
+        let header = self.text[..line_start].lines().rev().map(str::trim).find(|l| l.starts_with('['));
+        let key = match header.map(|h| h.split('#').next().unwrap_or(h).trim().trim_matches(['[', ']']).trim()) {
+            Some(table) if !table.is_empty() => format!("{table}.{name}"),
+            _ => name.to_string(),
+        };
+        (key, false)
     }
 }
 
@@ -190,4 +224,11 @@ fn with_hint(message: &str) -> String {
     } else {
         message.to_string()
     }
+}
+
+/// A number as messages print it: plain for everyday magnitudes, in exponent form (`1e308`, `1.5e-9`) from 1e6 up
+/// and below 1e-4, where `{}` would write every digit (1e308 is 309 of them).
+pub(crate) fn num(x: f64) -> String {
+    let a = x.abs();
+    if x.is_finite() && a != 0.0 && !(1e-4..1e6).contains(&a) { format!("{x:e}") } else { format!("{x}") }
 }

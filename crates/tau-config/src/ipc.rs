@@ -7,7 +7,7 @@
 use serde::Deserialize;
 
 use crate::ConfigError;
-use crate::error::SourceMap;
+use crate::error::{SourceMap, num};
 
 /// `[ipc]` as written (every key optional).
 #[derive(Debug, Default, Deserialize)]
@@ -58,7 +58,7 @@ pub(crate) fn lower(map: &SourceMap<'_>, raw: &RawIpc) -> Result<IpcSettings, Co
     let scale = |v: Option<f64>, key: &str, default: f64| -> Result<f64, ConfigError> {
         let x = v.unwrap_or(default);
         if !(x.is_finite() && x > 0.0 && x <= 1.0) {
-            return Err(map.error(key, format!("{x} is out of range; allowed 0 < scale <= 1")));
+            return Err(map.error(key, format!("{} is out of range; allowed 0 < scale <= 1", num(x))));
         }
         Ok(x)
     };
@@ -67,7 +67,7 @@ pub(crate) fn lower(map: &SourceMap<'_>, raw: &RawIpc) -> Result<IpcSettings, Co
     if min > max {
         return Err(map.error(
             "ipc.stiffness_scale_max",
-            format!("{max} is below stiffness_scale_min = {min}; allowed stiffness_scale_min ..= 1"),
+            format!("{} is below stiffness_scale_min = {}; allowed stiffness_scale_min ..= 1", num(max), num(min)),
         ));
     }
     Ok(IpcSettings {

@@ -27,6 +27,11 @@ pub const OBSERVER_PROCESS_NOISE_RAD_PER_S2_DEFAULT: f64 = 1000.0;
 /// Default observer measurement noise (rad, 1σ): the quantization of 81 920 counts per revolution, 2π/81920/√12.
 pub const OBSERVER_MEASUREMENT_NOISE_RAD_DEFAULT: f64 = 2.214e-5;
 
+/// The largest torque limit a joint may have (N·m, `[limits] torque_nm_max`): twice what the TAU's joints can
+/// take from a small DC motor (≲ 0.5 N·m peak) through the ~10:1 capstan (docs/modelling.md); a larger value is a
+/// typo (the thesis works in N·mm) or a different machine. `config/tau.toml` says so beside the key.
+pub const TORQUE_NM_PHYSICAL_MAX: f64 = 10.0;
+
 /// The default configuration file, relative to the repository root (or the working directory).
 pub const DEFAULT_PATH: &str = "config/tau.toml";
 

@@ -10,7 +10,7 @@ use tau_kinematics::{
 use nalgebra::Matrix3;
 use tau_dynamics::{BodyParams, ChainParams, DynamicsParams, JointParams};
 
-use crate::error::SourceMap;
+use crate::error::{SourceMap, num};
 use crate::raw::{RawBody, RawBranch, RawChain, RawConfig, RawControl, RawDynamics, RawKinematics, RawLimits};
 use crate::{ConfigError, ControlSettings};
 
@@ -37,7 +37,7 @@ impl Lower<'_> {
         if v > 0.0 && v.is_finite() {
             Ok(v)
         } else {
-            Err(self.map.error(key, format!("must be a positive finite number, got {v}")))
+            Err(self.map.error(key, format!("must be a positive finite number, got {}", num(v))))
         }
     }
 
@@ -62,7 +62,7 @@ impl Lower<'_> {
                 if offset_m.abs() >= length_m {
                     return Err(self.map.error(
                         &at("elbow.offset_m"),
-                        format!("|offset_m| must be less than length_m ({length_m} m), got {offset_m}"),
+                        format!("|offset_m| must be less than length_m ({} m), got {}", num(length_m), num(offset_m)),
                     ));
                 }
                 Link::Elbow(ElbowLink {
@@ -126,12 +126,12 @@ impl Lower<'_> {
         if !(0.0..1.0).contains(&refuse) {
             return Err(self
                 .map
-                .error("kinematics.singularity_refuse_ratio", format!("must be in [0, 1), got {refuse}")));
+                .error("kinematics.singularity_refuse_ratio", format!("must be in [0, 1), got {}", num(refuse))));
         }
         if !(refuse..1.0).contains(&warn) {
             return Err(self.map.error(
                 "kinematics.singularity_warn_ratio",
-                format!("must be in [singularity_refuse_ratio = {refuse}, 1), got {warn}"),
+                format!("must be in [singularity_refuse_ratio = {}, 1), got {}", num(refuse), num(warn)),
             ));
         }
         Ok(SolverSettings {
@@ -154,7 +154,7 @@ impl Lower<'_> {
         if v >= 0.0 && v.is_finite() {
             Ok(v)
         } else {
-            Err(self.map.error(key, format!("must be a finite number >= 0, got {v}")))
+            Err(self.map.error(key, format!("must be a finite number >= 0, got {}", num(v))))
         }
     }
 
@@ -189,7 +189,7 @@ impl Lower<'_> {
             if !(0.0..=1.0).contains(&fraction) {
                 return Err(self
                     .map
-                    .error(&at("lower_arm_elbow_fraction"), format!("must lie in [0, 1], got {fraction}")));
+                    .error(&at("lower_arm_elbow_fraction"), format!("must lie in [0, 1], got {}", num(fraction))));
             }
             Ok(ChainParams {
                 revolving_inertia_kg_m2: self
@@ -224,7 +224,9 @@ impl Lower<'_> {
     fn control(&self, c: &RawControl) -> Result<ControlSettings> {
         let period_s = self.positive("control.period_s", c.period_s)?;
         if !(1e-5..=0.1).contains(&period_s) {
-            return Err(self.map.error("control.period_s", format!("must lie in [1e-5, 0.1] s, got {period_s}")));
+            return Err(self
+                .map
+                .error("control.period_s", format!("must lie in [1e-5, 0.1] s, got {}", num(period_s))));
         }
         Ok(ControlSettings {
             period_s,
@@ -259,14 +261,27 @@ impl Lower<'_> {
 
     fn limits(&self, l: &RawLimits) -> Result<[f64; 6]> {
         let mut out = [0.0; 6];
-        for (j, v) in l.torque_nm_max.iter().enumerate() {
-            if !(*v > 0.0 && v.is_finite()) {
+        let max = crate::TORQUE_NM_PHYSICAL_MAX;
+        for (j, &v) in l.torque_nm_max.iter().enumerate() {
+            if !(v > 0.0 && v.is_finite()) {
                 return Err(self.map.error(
                     "limits.torque_nm_max",
-                    format!("joint {}: must be a positive finite torque (N*m), got {v}", j + 1),
+                    format!("joint {}: must be a positive finite torque (N*m), got {}", j + 1, num(v)),
                 ));
             }
-            out[j] = *v;
+            if v > max {
+                return Err(self.map.error(
+                    "limits.torque_nm_max",
+                    format!(
+                        "joint {}: {} N*m is above the physical maximum of {} N*m for the TAU's drives; the limits \
+                         are in N*m (not N*mm)",
+                        j + 1,
+                        num(v),
+                        num(max)
+                    ),
+                ));
+            }
+            out[j] = v;
         }
         Ok(out)
     }

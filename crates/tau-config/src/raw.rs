@@ -47,8 +47,10 @@ pub struct RawBody {
     /// Mass (kg).
     pub mass_kg: f64,
     /// Centre of mass in the body's frame (m).
+    #[serde(deserialize_with = "exact::array")]
     pub com_m: [f64; 3],
     /// Inertia tensor about the centre of mass, in the body's frame (kg·m²), rows.
+    #[serde(deserialize_with = "exact::matrix3")]
     pub inertia_kg_m2: [[f64; 3]; 3],
 }
 
@@ -129,6 +131,7 @@ pub struct RawControl {
 #[serde(deny_unknown_fields)]
 pub struct RawLimits {
     /// Largest torque per joint (N·m), joints 1..6.
+    #[serde(deserialize_with = "exact::array")]
     pub torque_nm_max: [f64; 6],
 }
 
@@ -137,10 +140,12 @@ pub struct RawLimits {
 #[serde(deny_unknown_fields)]
 pub struct RawGeometry {
     /// TCP in the platform frame (m).
+    #[serde(deserialize_with = "exact::array")]
     pub tcp_in_platform_m: [f64; 3],
     /// The operating point.
     pub home: RawHome,
     /// Joint angles at the operating point (deg), needed only for chains without a closed-form inverse.
+    #[serde(default, deserialize_with = "exact::option")]
     pub home_joints_hint_deg: Option<[f64; 6]>,
     /// `[[geometry.chain]]`, exactly three.
     pub chain: Vec<RawChain>,
@@ -151,8 +156,10 @@ pub struct RawGeometry {
 #[serde(deny_unknown_fields)]
 pub struct RawHome {
     /// TCP position (m).
+    #[serde(deserialize_with = "exact::array")]
     pub tcp_position_m: [f64; 3],
     /// Roll, pitch, yaw (rad).
+    #[serde(deserialize_with = "exact::array")]
     pub rpy_rad: [f64; 3],
 }
 
@@ -163,8 +170,10 @@ pub struct RawChain {
     /// Arm pivot height (m).
     pub pivot_z_m: f64,
     /// Arm pivot offset in the revolving frame (m).
+    #[serde(deserialize_with = "exact::array")]
     pub pivot_in_revolving_m: [f64; 3],
     /// Arm joint axis in the revolving frame (unit vector).
+    #[serde(deserialize_with = "exact::array")]
     pub arm_axis_in_revolving: [f64; 3],
     /// Passive elbow link (give this or two `rod`s).
     pub elbow: Option<RawElbow>,
@@ -187,10 +196,13 @@ pub enum RawBranch {
 #[serde(deny_unknown_fields)]
 pub struct RawElbow {
     /// Elbow centre in the upper-arm frame (m).
+    #[serde(deserialize_with = "exact::array")]
     pub elbow_in_arm_m: [f64; 3],
     /// Elbow axis in the upper-arm frame (unit vector).
+    #[serde(deserialize_with = "exact::array")]
     pub axis_in_arm: [f64; 3],
     /// Spherical joint in the platform frame (m).
+    #[serde(deserialize_with = "exact::array")]
     pub s_in_platform_m: [f64; 3],
     /// Elbow centre to spherical joint centre (m).
     pub length_m: f64,
@@ -205,8 +217,10 @@ pub struct RawElbow {
 #[serde(deny_unknown_fields)]
 pub struct RawRod {
     /// Joint centre on the upper arm (m).
+    #[serde(deserialize_with = "exact::array")]
     pub u_in_arm_m: [f64; 3],
     /// Spherical joint in the platform frame (m).
+    #[serde(deserialize_with = "exact::array")]
     pub s_in_platform_m: [f64; 3],
     /// Rod length (m).
     pub length_m: f64,
@@ -217,8 +231,10 @@ pub struct RawRod {
 #[serde(deny_unknown_fields)]
 pub struct RawWorkspace {
     /// Box centre (m).
+    #[serde(deserialize_with = "exact::array")]
     pub center_m: [f64; 3],
     /// Half edge lengths (m).
+    #[serde(deserialize_with = "exact::array")]
     pub half_extent_m: [f64; 3],
 }
 
@@ -289,10 +305,13 @@ pub struct RawRt {
 #[serde(deny_unknown_fields)]
 pub struct RawSafety {
     /// Lower joint limits (rad).
+    #[serde(default, deserialize_with = "exact::option")]
     pub joint_rad_min: Option<[f64; 6]>,
     /// Upper joint limits (rad).
+    #[serde(default, deserialize_with = "exact::option")]
     pub joint_rad_max: Option<[f64; 6]>,
     /// Joint speed limits (rad/s).
+    #[serde(default, deserialize_with = "exact::option")]
     pub joint_velocity_rad_per_s_max: Option<[f64; 6]>,
     /// TCP linear speed limit (m/s).
     pub tcp_velocity_m_per_s_max: Option<f64>,
@@ -364,7 +383,84 @@ pub struct RawSimDevice {
 #[serde(deny_unknown_fields)]
 pub struct RawWall {
     /// A point on the surface, offset from the operating point `geometry.home.tcp_position_m` (m).
+    #[serde(deserialize_with = "exact::array")]
     pub point_offset_m: [f64; 3],
     /// Outward normal (into free space; any non-zero length).
+    #[serde(deserialize_with = "exact::array")]
     pub normal: [f64; 3],
+}
+
+/// Deserializers for fixed-length arrays that reject a wrong length both ways ("expected 3 numbers, got 4"):
+/// serde's own `[T; N]` rejects too few elements but with TOML silently drops extra ones (even of another type).
+pub(crate) mod exact {
+    use std::fmt;
+    use std::marker::PhantomData;
+
+    use serde::de::{self, Deserialize, Deserializer, IgnoredAny, SeqAccess, Visitor};
+
+    /// An array of exactly `N` elements of `T`; `noun` names them in the message ("numbers", "rows").
+    struct Exact<T, const N: usize> {
+        noun: &'static str,
+        _t: PhantomData<T>,
+    }
+
+    impl<'de, T: Deserialize<'de>, const N: usize> Visitor<'de> for Exact<T, N> {
+        type Value = [T; N];
+
+        fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+            write!(f, "an array of {N} {}", self.noun)
+        }
+
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<[T; N], A::Error> {
+            let mut items = Vec::with_capacity(N);
+            let mut extra = 0usize;
+            loop {
+                if items.len() < N {
+                    match seq.next_element::<T>()? {
+                        Some(x) => items.push(x),
+                        None => break,
+                    }
+                } else if seq.next_element::<IgnoredAny>()?.is_some() {
+                    extra += 1;
+                } else {
+                    break;
+                }
+            }
+            let got = items.len() + extra;
+            let wrong = || de::Error::custom(format!("expected {N} {}, got {got}", self.noun));
+            if extra > 0 {
+                return Err(wrong());
+            }
+            items.try_into().map_err(|_| wrong())
+        }
+    }
+
+    fn numbers<'de, D: Deserializer<'de>, const N: usize>(d: D) -> Result<[f64; N], D::Error> {
+        d.deserialize_seq(Exact::<f64, N> { noun: "numbers", _t: PhantomData })
+    }
+
+    /// `[f64; N]`, exactly `N` numbers.
+    pub(crate) fn array<'de, D: Deserializer<'de>, const N: usize>(d: D) -> Result<[f64; N], D::Error> {
+        numbers(d)
+    }
+
+    /// An optional `[f64; N]` (use with `#[serde(default)]`).
+    pub(crate) fn option<'de, D: Deserializer<'de>, const N: usize>(d: D) -> Result<Option<[f64; N]>, D::Error> {
+        numbers(d).map(Some)
+    }
+
+    /// One row of a 3 × 3 matrix.
+    struct Row([f64; 3]);
+
+    impl<'de> Deserialize<'de> for Row {
+        fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Row, D::Error> {
+            numbers(d).map(Row)
+        }
+    }
+
+    /// A 3 × 3 matrix as three rows of three numbers.
+    pub(crate) fn matrix3<'de, D: Deserializer<'de>>(d: D) -> Result<[[f64; 3]; 3], D::Error> {
+        let rows: [Row; 3] = d.deserialize_seq(Exact::<Row, 3> { noun: "rows", _t: PhantomData })?;
+        Ok(rows.map(|r| r.0))
+    }
 }

@@ -43,15 +43,22 @@ fn shipped_can_configs_are_valid() {
 #[test]
 fn shipped_can_configs_are_complete_daemon_configs_with_tau_toml_model() {
     let tau = std::fs::read_to_string(repo().join("config/tau.toml")).unwrap();
-    let model = &tau[tau.find("[geometry]").unwrap()..tau.find("\n# The device:").unwrap()];
+    // The model's sections, [geometry] to [limits]; the daemon's sections below them are each rig's own (the
+    // CAN rigs soft-start, the simulated device of config/tau.toml starts held).
+    let model = &tau[tau.find("[geometry]").unwrap()..tau.find("\n# ---- The daemon").unwrap()];
     for kind in ["classic", "fd"] {
         let path = repo().join(format!("config/can-{kind}.toml"));
         let text = std::fs::read_to_string(&path).unwrap();
-        assert!(text.contains(model), "{}: the sections above [device] must be config/tau.toml's", path.display());
+        assert!(
+            text.contains(model),
+            "{}: the model's sections ([geometry] to [limits]) must be config/tau.toml's",
+            path.display()
+        );
         let c = tau_config::Config::load(&path).unwrap_or_else(|e| panic!("{e}"));
         let tau_config::DeviceSettings::Can(can) = &c.daemon.device else {
             panic!("{}: kind = \"can\"", path.display())
         };
         assert_eq!(**can, load_can(&path).unwrap(), "the daemon and the tools read the same plan");
+        assert!(c.daemon.safety.soft_start_s >= 1.0, "{}: a rig soft-starts for at least 1 s", path.display());
     }
 }

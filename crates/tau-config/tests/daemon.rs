@@ -74,7 +74,13 @@ fn rejections_name_file_line_and_key() {
             3,
             "`safety.joint_rad_max`: joint 4: the maximum -1 rad is not above the minimum 0 rad",
         ),
-        ("[safety]\njoint_rad_max = [1, 1, 1]\n", 2, "invalid length 3, expected an array of length 6"),
+        ("[safety]\njoint_rad_max = [1, 1, 1]\n", 2, "`safety.joint_rad_max`: expected 6 numbers, got 3"),
+        (
+            "[safety]\njoint_velocity_rad_per_s_max = [1, 1, 1, 1, 1, 1, \"junk\"]\n",
+            2,
+            "`safety.joint_velocity_rad_per_s_max`: expected 6 numbers, got 7",
+        ),
+        ("[safety]\ntcp_velocity_m_per_s_max = -1e300\n", 2, "-1e300 is not allowed; must be > 0"),
         ("[safety]\nsoft_start_s = nan\n", 2, "`safety.soft_start_s`: NaN is not allowed; must be in 0 ..= 60"),
         ("[safety]\noverruns_max = 65\n", 2, "`safety.overruns_max`: 65 is out of range; allowed 1 ..= 64"),
         (
@@ -93,6 +99,16 @@ fn rejections_name_file_line_and_key() {
             "[[wall]]\npoint_offset_m = [0, 0, 0]\nnormal = [0, 0, 0]\n",
             3,
             "`wall[1].normal`: must be a finite, non-zero vector",
+        ),
+        (
+            "[[wall]]\npoint_offset_m = [0, 0, 0]\nnormal = [0, 1e-10, 0]\n",
+            3,
+            "`wall[1].normal`: its length 1e-10 is too short to give a direction; make it longer than 1e-9",
+        ),
+        (
+            "[[wall]]\npoint_offset_m = [0, 0, 0]\nnormal = [0, 0, 1, 0]\n",
+            3,
+            "`wall[1].normal`: expected 3 numbers, got 4",
         ),
     ] {
         let got = parse(extra).expect_err(extra);

@@ -496,6 +496,13 @@ impl Plan {
             .fold(0, |saturated, (layout, frame)| saturated | Plan::encode(layout, raw, counter, frame))
     }
 
+    /// The largest torque magnitude (N·m) each joint's torque field carries without saturating, either sign: the
+    /// field's largest signed value (`2^(torque_bits−1) − 1` units) over the joint's `torque_units_per_nm`.
+    pub fn torque_nm_wire_max(&self) -> [f64; AXES] {
+        let (_, max) = bits::signed_range(u32::from(self.spec.torque_bits));
+        std::array::from_fn(|j| max as f64 / self.spec.axes[j].torque_units_per_nm)
+    }
+
     /// The torques (N·m) that the torque frames carry for a request: rounded to torque units and saturated.
     pub fn wire_torques_nm(&self, torques_nm: &[f64; AXES]) -> [f64; AXES] {
         let (min, max) = bits::signed_range(u32::from(self.spec.torque_bits));

@@ -107,6 +107,17 @@ fn a_plan_above_the_budget_is_refused_with_load_and_budget() {
 }
 
 #[test]
+fn the_wire_range_is_the_largest_torque_that_does_not_saturate() {
+    let plan = classic();
+    let max = plan.torque_nm_wire_max();
+    assert!(max.iter().all(|m| (m - 3.2767).abs() < 1e-12), "16 bits at 10000 units per N*m: {max:?}");
+    let mut frames = [Frame::empty(0, 0, false); 6];
+    assert_eq!(plan.encode_torques(&max, 0, &mut frames), 0, "+max fits");
+    assert_eq!(plan.encode_torques(&max.map(|t| -t), 0, &mut frames), 0, "-max fits");
+    assert_eq!(plan.encode_torques(&max.map(|t| t + 1e-4), 0, &mut frames), 0b11_1111, "one unit more saturates");
+}
+
+#[test]
 fn bad_settings_name_their_key() {
     let base = classic_text();
     let cases = [

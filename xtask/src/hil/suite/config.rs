@@ -54,7 +54,7 @@ pub(super) fn write_taud_config(root: &Path) -> Result<PathBuf> {
 }
 
 /// `source` (a CAN configuration, relative to the root) with the edits every guest copy needs (`vcan0`, degraded
-/// real time allowed, armed by itself, the guest's drive watchdog) and then `edits`, each `(text, replacement)`
+/// real time allowed, armed by itself, the guest's drive watchdog, no soft start) and then `edits`, each `(text, replacement)`
 /// replacing its first match.
 fn guest_can_config(root: &Path, source: &str, edits: &[(&str, String)]) -> Result<String> {
     let mut text = std::fs::read_to_string(root.join(source)).with_context(|| source.to_owned())?;
@@ -63,6 +63,9 @@ fn guest_can_config(root: &Path, source: &str, edits: &[(&str, String)]) -> Resu
         ("\nrequired = true ", "\nrequired = false ".to_owned()),
         ("\nauto_arm = false ", "\nauto_arm = true ".to_owned()),
         ("drive_watchdog_s = 0.02 ", format!("drive_watchdog_s = {GUEST_WATCHDOG_S} ")),
+        // The shipped rigs soft-start for 1 s; the guest's simulated drives start at rest, held, and its tests
+        // measure from the first armed cycles, as they did before the rigs' soft start was turned on.
+        ("\nsoft_start_s = 1.0 ", "\nsoft_start_s = 0.0 ".to_owned()),
     ];
     for (from, to) in common.iter().chain(edits) {
         if !text.contains(from) {
@@ -124,6 +127,7 @@ mod tests {
         assert!(walls.contains("[[wall]]\npoint_offset_m = [-0.01, 0.0, 0.0]\nnormal = [1.0, 0.0, 0.0]\n"), "{walls}");
         let text = guest_can_config(&root, "config/can-fd.toml", &[]).unwrap();
         assert!(text.contains("interface = \"vcan0\"") && text.contains("\nauto_arm = true "));
+        assert!(text.contains("\nsoft_start_s = 0.0 "), "the guest's copy starts without a soft start");
         assert!(text.contains(&format!("drive_watchdog_s = {GUEST_WATCHDOG_S} ")));
         let e = guest_can_config(&root, "config/can-classic.toml", &[("no such line", String::new())])
             .unwrap_err()
