@@ -1,5 +1,6 @@
 //! The configuration file's schema as plain serde types: what `config/tau.toml` may contain, key by key.
-//! Unknown keys are rejected. Units are SI and part of every key's name.
+//! Unknown keys are rejected, and a fixed-length array of the wrong length either way ([`exact`]). Units are SI
+//! and part of every key's name.
 //!
 //! Not here: checks of values (ranges, unit vectors, counts): see `lower.rs`.
 
