@@ -128,8 +128,21 @@ fn unused_dependencies() -> Result<()> {
     if !installed {
         cargo(&["install", "cargo-machete", "--version", MACHETE_VERSION, "--locked"])?;
     }
+    // From the workspace root and without a path argument: cargo-machete 0.9.1 takes the `machete` of `cargo machete
+    // PATH` for a path too, and fails on it ("IO error for operation on machete").
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    cargo(&["machete", root.to_str().context("the workspace path is not UTF-8")?])
+    eprintln!("xtask: $ (cd {}) {cargo_bin} machete", root.display());
+    let status = Command::new(&cargo_bin)
+        .arg("machete")
+        .current_dir(&root)
+        .status()
+        .with_context(|| format!("cannot start {cargo_bin} machete"))?;
+    if !status.success() {
+        bail!(
+            "`cargo machete` found unused dependencies ({status}): remove them, or name a false positive in the crate's `[package.metadata.cargo-machete] ignored` with why"
+        );
+    }
+    Ok(())
 }
 
 fn test() -> Result<()> {
