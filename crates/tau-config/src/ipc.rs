@@ -45,16 +45,21 @@ impl Default for IpcSettings {
 /// Longest instance name.
 pub const INSTANCE_CHARS_MAX: usize = 32;
 
+/// The rule for an instance name, wherever it comes from (`[ipc] instance`, `taud --ipc-instance`): 1 ..=
+/// [`INSTANCE_CHARS_MAX`] of `A-Z a-z 0-9 _ -`, so that it is one path component of the iceoryx2 service names
+/// (no `/`, no `..`, never empty). `Err` says what is wrong and what is allowed.
+pub fn check_instance(instance: &str) -> Result<(), String> {
+    let ok_char = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == '-';
+    if instance.is_empty() || instance.len() > INSTANCE_CHARS_MAX || !instance.chars().all(ok_char) {
+        return Err(format!("{instance:?} is not allowed; must be 1 ..= {INSTANCE_CHARS_MAX} of A-Z a-z 0-9 _ -"));
+    }
+    Ok(())
+}
+
 pub(crate) fn lower(map: &SourceMap<'_>, raw: &RawIpc) -> Result<IpcSettings, ConfigError> {
     let d = IpcSettings::default();
     let instance = raw.instance.clone().unwrap_or(d.instance);
-    let ok_char = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == '-';
-    if instance.is_empty() || instance.len() > INSTANCE_CHARS_MAX || !instance.chars().all(ok_char) {
-        return Err(map.error(
-            "ipc.instance",
-            format!("{instance:?} is not allowed; must be 1 ..= {INSTANCE_CHARS_MAX} of A-Z a-z 0-9 _ -"),
-        ));
-    }
+    check_instance(&instance).map_err(|message| map.error("ipc.instance", message))?;
     let scale = |v: Option<f64>, key: &str, default: f64| -> Result<f64, ConfigError> {
         let x = v.unwrap_or(default);
         if !(x.is_finite() && x > 0.0 && x <= 1.0) {

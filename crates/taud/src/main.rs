@@ -1,11 +1,15 @@
 //! The `taud` binary: parses arguments, loads and validates the configuration (`--check` then builds everything the
 //! run builds through `tau_setup::build`, all but opening a CAN interface, and stops there), installs
 //! the signal handler, then runs the daemon (or the benchmark) and maps the outcome to an exit code
-//! (`taud::exit`).
+//! (`taud::exit`). Every argument is checked before anything starts (exit 2 with what is allowed): durations
+//! positive and finite, the CPU one of this machine's, the IPC instance by the rule of `[ipc] instance`, the
+//! summary file created.
 //!
 //! Not here: anything the daemon does (the `taud` library).
 
-use std::path::PathBuf;
+use std::fs::File;
+use std::io::Write;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::time::Duration;
@@ -25,8 +29,9 @@ struct Args {
     /// Validate the configuration and exit (0 valid, 2 rejected).
     #[arg(long)]
     check: bool,
-    /// Stop by itself after this many seconds (default: run until SIGINT/SIGTERM).
-    #[arg(long, value_name = "S")]
+    /// Stop by itself after this many seconds, a positive finite number, at least one control period (default:
+    /// run until SIGINT/SIGTERM).
+    #[arg(long, value_name = "S", value_parser = run_seconds, allow_negative_numbers = true)]
     run_seconds: Option<f64>,
     /// For an emulated host only (a VM without KVM, whose simulated device runs slower than real time): run the
     /// loop every N × `[control] period_s` of wall clock while the control and the safety chain keep counting
@@ -34,8 +39,8 @@ struct Args {
     /// so that no production file can turn it on. See docs/can-protocol.md, "Running on an emulated host".
     #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
     time_dilation: u32,
-    /// Pin the loop thread to this CPU, overriding `rt.cpu`.
-    #[arg(long, value_name = "N")]
+    /// Pin the loop thread to this CPU (one of this machine's online CPUs), overriding `rt.cpu`.
+    #[arg(long, value_name = "N", value_parser = cpu, allow_negative_numbers = true)]
     cpu: Option<usize>,
     /// SCHED_FIFO priority of the loop thread (1..=98), overriding `rt.priority`.
     #[arg(long, value_name = "P", value_parser = clap::value_parser!(u8).range(1..=98))]
@@ -43,17 +48,20 @@ struct Args {
     /// Arm by itself, overriding `safety.auto_arm`.
     #[arg(long)]
     auto_arm: bool,
-    /// Benchmark: run the loop for S seconds, print per-phase histograms, then run cyclictest alike.
-    #[arg(long, value_name = "S")]
+    /// Benchmark: run the loop for S whole seconds (at least 1), print per-phase histograms, then run cyclictest
+    /// alike.
+    #[arg(long, value_name = "S", value_parser = bench_seconds, allow_negative_numbers = true)]
     bench_seconds: Option<u64>,
-    /// Write the run's summary (mode, final torques, contact, timing) as JSON to this file at exit.
+    /// Write the run's summary (mode, final torques, contact, timing) as JSON to this file at exit. The file is
+    /// created before the run starts (a path that cannot be written is refused at once) and removed again if the
+    /// run fails.
     #[arg(long, value_name = "FILE")]
     summary_json: Option<PathBuf>,
     /// With --bench-seconds: skip cyclictest.
     #[arg(long)]
     no_cyclictest: bool,
-    /// IPC service prefix, overriding `ipc.instance`.
-    #[arg(long, value_name = "NAME")]
+    /// IPC service prefix, overriding `ipc.instance` (the same rule: 1 ..= 32 of A-Z a-z 0-9 _ -).
+    #[arg(long, value_name = "NAME", value_parser = ipc_instance)]
     ipc_instance: Option<String>,
     /// No IPC services, overriding `ipc.enabled`.
     #[arg(long)]
@@ -66,6 +74,46 @@ struct Args {
 
 fn code(c: i32) -> ExitCode {
     ExitCode::from(c as u8)
+}
+
+/// `--run-seconds`: a positive finite number (clap names the option and the value before the message).
+fn run_seconds(s: &str) -> Result<f64, String> {
+    const ALLOWED: &str = "a positive finite number of seconds, e.g. 0.5 (leave the option out to run until \
+                           SIGINT/SIGTERM)";
+    match s.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        Ok(x) => Err(format!("{x} is not allowed; give {ALLOWED}")),
+        Err(_) => Err(format!("not a number; give {ALLOWED}")),
+    }
+}
+
+/// `--bench-seconds`: a whole number of seconds, at least 1.
+fn bench_seconds(s: &str) -> Result<u64, String> {
+    match s.trim().parse::<u64>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err("not allowed; give a whole number of seconds, at least 1, e.g. 60".into()),
+    }
+}
+
+/// `--cpu`: one of this machine's online CPUs (the same check `rt.cpu` gets below).
+fn cpu(s: &str) -> Result<usize, String> {
+    let n = s.trim().parse::<usize>().map_err(|_| "not a CPU number; give one of this machine's CPUs, e.g. 1")?;
+    taud::rt::check_cpu(n).map(|()| n)
+}
+
+/// `--ipc-instance`: the rule of `[ipc] instance`.
+fn ipc_instance(s: &str) -> Result<String, String> {
+    tau_config::ipc::check_instance(s).map(|()| s.to_string())
+}
+
+/// Creates the `--summary-json` file before the run, so that a path that cannot be written is refused at once.
+fn create_summary(path: &Path) -> Result<File, String> {
+    File::create(path).map_err(|e| {
+        format!(
+            "--summary-json {}: cannot create the file: {e}; give a path in an existing folder this user can write",
+            path.display()
+        )
+    })
 }
 
 fn main() -> ExitCode {
@@ -86,6 +134,20 @@ fn main() -> ExitCode {
     };
     if let Some(cpu) = args.cpu {
         cfg.tau.daemon.rt.cpu = Some(cpu);
+    } else if let Some(Err(e)) = cfg.tau.daemon.rt.cpu.map(taud::rt::check_cpu) {
+        // The file is valid on some machine (0 ..= 1023), not on this one: refused here, as `--cpu` is.
+        eprintln!("taud: {}: `rt.cpu`: {e} (set rt.cpu accordingly, or override it with --cpu)", args.config.display());
+        return code(exit::CONFIG);
+    }
+    if let Some(s) = args.run_seconds
+        && s < cfg.period_ns as f64 * 1e-9
+    {
+        eprintln!(
+            "taud: --run-seconds {s} is shorter than one control period ({} s, `[control] period_s`); give at least \
+             that, or leave the option out to run until SIGINT/SIGTERM",
+            cfg.period_ns as f64 * 1e-9
+        );
+        return code(exit::CONFIG);
     }
     if let Some(p) = args.priority {
         cfg.tau.daemon.rt.priority = p;
@@ -145,6 +207,13 @@ fn main() -> ExitCode {
             }
         };
     }
+    let summary = match args.summary_json.as_deref().map(|p| create_summary(p).map(|f| (p, f))).transpose() {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("taud: {e}");
+            return code(exit::CONFIG);
+        }
+    };
     let opts = RunOptions {
         run_seconds: args.run_seconds,
         time_dilation: args.time_dilation,
@@ -152,11 +221,18 @@ fn main() -> ExitCode {
         supervisor: None,
         record: args.record.clone(),
     };
-    match taud::daemon::run(&cfg, &opts, link) {
+    let outcome = taud::daemon::run(&cfg, &opts, link);
+    if outcome.is_err()
+        && let Some((path, _)) = &summary
+    {
+        // No summary: no file (rather than an empty one).
+        let _ = std::fs::remove_file(path);
+    }
+    match outcome {
         Ok(o) => {
-            if let Some(path) = &args.summary_json {
+            if let Some((path, mut file)) = summary {
                 let text = serde_json::to_string_pretty(&taud::daemon::summary_json(&o)).unwrap_or_default();
-                if let Err(e) = std::fs::write(path, text + "\n") {
+                if let Err(e) = file.write_all((text + "\n").as_bytes()) {
                     tracing::error!("cannot write the summary to {}: {e}", path.display());
                     return code(exit::FAILURE);
                 }

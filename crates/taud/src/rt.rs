@@ -4,6 +4,9 @@
 //! What could not be had is collected into one [`RtReport`]; the caller logs it once, and [`start`] either
 //! refuses (`rt.required = true`) or lets the thread run degraded.
 //!
+//! [`check_cpu`] says, before anything starts, whether a CPU to pin to (`--cpu`, `rt.cpu`) is one of this
+//! machine's online CPUs.
+//!
 //! This module never logs: the real-time thread must not, and the report is the caller's to print.
 //!
 //! Not here: the loop itself (`tau_loop::Driver`), the libc calls (`sys.rs`), host set-up (docs/realtime.md).
@@ -189,6 +192,40 @@ fn prefault_stack(bytes: usize) {
     std::hint::black_box(&chunk);
 }
 
+/// Where Linux lists the online CPUs (`0-3,6`).
+const ONLINE_CPUS: &str = "/sys/devices/system/cpu/online";
+
+/// Parses a kernel CPU list (`0-3,6,8-9`) into inclusive ranges; `None` if it is not one.
+fn parse_cpu_list(text: &str) -> Option<Vec<(usize, usize)>> {
+    text.trim()
+        .split(',')
+        .map(|part| match part.split_once('-') {
+            Some((a, b)) => Some((a.parse().ok()?, b.parse().ok()?)),
+            None => part.parse().ok().map(|c| (c, c)),
+        })
+        .collect()
+}
+
+/// Whether `cpu` is one of `online` (the ranges of [`parse_cpu_list`]); `Err` names the CPUs there are.
+fn cpu_among(cpu: usize, online: &[(usize, usize)]) -> Result<(), String> {
+    if online.iter().any(|&(a, b)| (a..=b).contains(&cpu)) {
+        return Ok(());
+    }
+    let list: Vec<String> =
+        online.iter().map(|&(a, b)| if a == b { a.to_string() } else { format!("{a}..={b}") }).collect();
+    Err(format!("cpu {cpu}: this machine has CPUs {}; pin to one of them or not at all", list.join(", ")))
+}
+
+/// Whether the loop thread can be pinned to `cpu`: it must be online (`/sys/devices/system/cpu/online`). Not
+/// the process's affinity mask nor `available_parallelism`: under `isolcpus=` the isolated CPU, the one meant
+/// for the loop, is outside the default mask. `Ok` when the list cannot be read (the pinning then reports).
+pub fn check_cpu(cpu: usize) -> Result<(), String> {
+    match std::fs::read_to_string(ONLINE_CPUS).ok().as_deref().and_then(parse_cpu_list) {
+        Some(online) => cpu_among(cpu, &online),
+        None => Ok(()),
+    }
+}
+
 /// Locks memory, spawns the real-time thread and runs `body` on it once its set-up is complete — or, when the
 /// set-up fell short, runs it degraded (`rt.required = false`) or refuses (`rt.required = true`).
 /// Returns after the set-up, with the report and the running thread.
@@ -236,4 +273,24 @@ where
     }
     let _ = go_tx.send(true);
     Ok(RtThread { report, handle })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cpu_lists_parse_and_name_the_cpus_there_are() {
+        assert_eq!(parse_cpu_list("0-3,6,8-9\n"), Some(vec![(0, 3), (6, 6), (8, 9)]));
+        assert_eq!(parse_cpu_list("0\n"), Some(vec![(0, 0)]));
+        assert_eq!(parse_cpu_list("x"), None);
+        let online = parse_cpu_list("0-3,6").unwrap();
+        assert!(cpu_among(6, &online).is_ok() && cpu_among(2, &online).is_ok());
+        assert_eq!(
+            cpu_among(9999, &online).unwrap_err(),
+            "cpu 9999: this machine has CPUs 0..=3, 6; pin to one of them or not at all"
+        );
+        // This machine: CPU 0 is always online.
+        assert!(check_cpu(0).is_ok());
+    }
 }

@@ -1,7 +1,8 @@
 //! The `taud` binary as a user and as systemd run it: `--check` (valid, rejected with file:line:key, line
 //! numbers kept across the daemon's own tables), a timed run, SIGTERM handling (finish, zero, disable, exit 0,
 //! summary), the sd_notify protocol (READY, STATUS, WATCHDOG, STOPPING) over a fake `NOTIFY_SOCKET` with the
-//! journal log format, and `rt.required` refusing or degrading without real-time privileges.
+//! journal log format, `rt.required` refusing or degrading without real-time privileges, and every bad
+//! argument (duration, CPU, IPC instance, summary path) refused before anything starts with exit 2.
 //!
 //! Not here: the loop's behaviour (tau-loop's tests), the unit file (`systemd.rs`).
 
@@ -286,4 +287,92 @@ fn a_can_interface_that_cannot_be_opened_is_a_clear_error_before_any_cycle() {
     let o = taud(&["--config", path.to_str().unwrap(), "--run-seconds", "0.1"]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("[device.can] interface `taunocan9`: cannot open it"), "{}", stderr(&o));
+}
+
+/// Runs taud with `args` after `--config <a runnable config>`; the run must be refused at once with exit 2 and
+/// every one of `expected` in its stderr, before any loop started.
+fn refused(config: &Path, args: &[&str], expected: &[&str]) {
+    let mut all = vec!["--config", config.to_str().unwrap()];
+    all.extend_from_slice(args);
+    let started = Instant::now();
+    let o = taud(&all);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+    for e in expected {
+        assert!(err.contains(e), "{args:?}: expected {e:?} in: {err}");
+    }
+    assert!(!err.contains("loop running"), "{args:?}: refused only after the start: {err}");
+    assert!(started.elapsed() < Duration::from_secs(10), "{args:?}");
+}
+
+#[test]
+fn run_and_bench_seconds_must_be_positive_and_finite() {
+    let path = config_with("bad-seconds", RUNNABLE);
+    let allowed = "give a positive finite number of seconds";
+    for v in ["nan", "NaN", "0", "-1", "inf", "-0", "1e400", "soon"] {
+        refused(&path, &["--run-seconds", v], &["--run-seconds", allowed]);
+    }
+    refused(&path, &["--run-seconds=-1"], &["--run-seconds", allowed]);
+    // Positive, but not one period of `[control] period_s`: it would stop before the first cycle.
+    refused(&path, &["--run-seconds", "1e-9"], &["--run-seconds 0.000000001 is shorter than one control period"]);
+    for v in ["0", "-1", "1.5"] {
+        refused(&path, &["--bench-seconds", v], &["--bench-seconds", "give a whole number of seconds, at least 1"]);
+    }
+}
+
+#[test]
+fn ipc_instance_follows_the_rule_of_the_configuration() {
+    let path = config_with("bad-instance", RUNNABLE);
+    let long = "x".repeat(33);
+    for v in ["", "a/b", "../../x", "a b", long.as_str(), "tä"] {
+        refused(
+            &path,
+            &["--check", "--ipc-instance", v],
+            &["--ipc-instance", &format!("{v:?} is not allowed; must be 1 ..= 32 of A-Z a-z 0-9 _ -")],
+        );
+    }
+    // The same text as the file's rule gives for `[ipc] instance`.
+    let file = config_with("bad-instance-file", &format!("{RUNNABLE}[ipc]\ninstance = \"a/b\"\n"));
+    refused(&file, &["--check"], &["`ipc.instance`: \"a/b\" is not allowed; must be 1 ..= 32 of A-Z a-z 0-9 _ -"]);
+    let ok = taud(&["--check", "--config", path.to_str().unwrap(), "--ipc-instance", "rig-2_b"]);
+    assert!(ok.status.success(), "{}", stderr(&ok));
+}
+
+#[test]
+fn a_cpu_this_machine_does_not_have_is_refused_at_once() {
+    let path = config_with("bad-cpu", RUNNABLE);
+    refused(&path, &["--cpu", "9999", "--run-seconds", "1"], &["--cpu", "cpu 9999: this machine has CPUs 0"]);
+    refused(&path, &["--check", "--cpu", "9999"], &["cpu 9999: this machine has CPUs 0"]);
+    refused(&path, &["--cpu", "-1"], &["--cpu", "not a CPU number"]);
+    let ok = taud(&["--check", "--config", path.to_str().unwrap(), "--cpu", "0"]);
+    assert!(ok.status.success(), "{}", stderr(&ok));
+    // `rt.cpu` in the file gets the same check, in --check and at the start; --cpu overrides it.
+    let file = config_with("bad-rt-cpu", "[rt]\nrequired = false\ncpu = 1023\n[safety]\nauto_arm = true\n");
+    for args in [&["--check"][..], &["--run-seconds", "0.05"]] {
+        refused(&file, args, &["`rt.cpu`: cpu 1023: this machine has CPUs 0", "override it with --cpu"]);
+    }
+    let ok = taud(&["--check", "--config", file.to_str().unwrap(), "--cpu", "0"]);
+    assert!(ok.status.success(), "{}", stderr(&ok));
+}
+
+#[test]
+fn a_summary_path_that_cannot_be_written_is_refused_before_the_run() {
+    let path = config_with("bad-summary", RUNNABLE);
+    let dir = temp_dir("bad-summary-out");
+    let missing = dir.join("no-such-folder/summary.json");
+    let m = missing.to_str().unwrap();
+    refused(
+        &path,
+        &["--run-seconds", "5", "--summary-json", m],
+        &[&format!("--summary-json {m}: cannot create the file: No such file or directory"), "existing folder"],
+    );
+    // A folder, not a file.
+    refused(&path, &["--run-seconds", "5", "--summary-json", dir.to_str().unwrap()], &["cannot create the file"]);
+    // A good path: created, then written with the summary at exit.
+    let good = dir.join("summary.json");
+    let o =
+        taud(&["--config", path.to_str().unwrap(), "--run-seconds", "0.05", "--summary-json", good.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&good).unwrap()).unwrap();
+    assert!(summary.is_object(), "{summary}");
 }
