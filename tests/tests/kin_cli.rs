@@ -105,3 +105,41 @@ fn committed_workspace_figure_is_current() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_non_finite_input_is_named_by_its_element_and_value() {
+    for (args, expected) in [
+        (&["kin", "ik", "--position-m", "0.14,nan,0"][..], "--position-m: element 2 of 3 is NaN; give three finite"),
+        (&["kin", "ik", "--position-m", "0.14,0,0", "--rpy-rad", "0,0,-inf"], "--rpy-rad: element 3 of 3 is -inf"),
+        (&["kin", "fk", "--joints-deg", "1,2,3,inf,5,6"], "--joints-deg: element 4 of 6 is inf; give six finite"),
+        (&["kin", "ik", "--position-m", "0.14,0"], "--position-m takes three finite comma-separated numbers, got 2"),
+        (&["kin", "fk", "--joints-deg", "1,2,3"], "--joints-deg takes six finite comma-separated angles (deg), got 3"),
+    ] {
+        let out = run("tau", args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(expected), "{args:?}: expected {expected:?} in {err}");
+    }
+}
+
+#[test]
+fn a_workspace_grid_too_fine_is_refused_with_the_step_that_fits() {
+    let svg = std::env::temp_dir().join(format!("tau-ws-fine-{}.svg", std::process::id()));
+    let out = run("tau", &["kin", "workspace", "--step-mm", "1e-300", "--out", svg.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    let expected = "--step-mm 1.000e-300 gives a grid of inf points over the 70 × 70 × 70 mm box (cube and --band-mm \
+                    10); at most 1000000 (SCAN_POINTS_MAX): give --step-mm 0.8 or more, or a smaller --band-mm";
+    assert!(err.contains(expected), "{err}");
+    for args in [&["--step-mm", "1e-300"][..], &["--step-mm", "0.1"], &["--band-mm", "1e9"], &["--band-mm", "1e300"]] {
+        let started = std::time::Instant::now();
+        let mut all = vec!["kin", "workspace", "--out", svg.to_str().unwrap()];
+        all.extend_from_slice(args);
+        let out = run("tau", &all);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("points over the") && err.contains("at most 1000000 (SCAN_POINTS_MAX): give "), "{err}");
+        assert!(err.lines().all(|l| l.len() < 400), "numbers are printed readably: {err}");
+        assert!(started.elapsed() < std::time::Duration::from_secs(10), "{args:?}");
+        assert!(!svg.exists(), "{args:?}");
+    }
+}

@@ -1,4 +1,5 @@
-//! `tau kin`: forward and inverse kinematics at the command line, and the workspace scan with its plot.
+//! `tau kin`: forward and inverse kinematics at the command line, and the workspace scan with its plot (its
+//! grid bounded by [`SCAN_POINTS_MAX`]). A bad input is named by its option, element and value.
 //!
 //! Not here: the kinematics itself (`tau-kinematics`); this file parses arguments and formats results.
 
@@ -37,7 +38,7 @@ pub enum KinCommand {
     },
     /// Scans the workspace cube and a band around it: reachability and condition number, plotted on slices.
     Workspace {
-        /// Grid step (mm).
+        /// Grid step (mm); the scan's grid (cube and band) may have at most 1 000 000 points (SCAN_POINTS_MAX).
         #[arg(long, default_value_t = 5.0)]
         step_mm: f64,
         /// Width of the band scanned around the cube (mm).
@@ -54,10 +55,82 @@ pub enum KinCommand {
     },
 }
 
+/// Most points of the workspace scan's grid (cube and band): 100³, an IK and an FK solve each (the default
+/// 5 mm step over the shipped cube and band is 15³; 0.8 mm, the finest it allows there, takes minutes in a debug
+/// build). Beyond it a scan would run for hours or, at a step of 1e-300 mm, never end.
+pub const SCAN_POINTS_MAX: f64 = 1e6;
+
+/// `v` as `--{name}`'s `count` finite values (`what`: "angles (deg)"); `Err` names the count, or the first
+/// element (1-based) that is not finite and its value.
+fn finite<'a>(name: &str, v: &'a [f64], count: usize, what: &str) -> Result<&'a [f64], Failure> {
+    let words = ["zero", "one", "two", "three", "four", "five", "six"];
+    let n = words.get(count).copied().unwrap_or("several");
+    if v.len() != count {
+        return Err(Failure::Input(format!(
+            "--{name} takes {n} finite comma-separated {what}, got {} value{}",
+            v.len(),
+            if v.len() == 1 { "" } else { "s" }
+        )));
+    }
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(i) => Err(Failure::Input(format!(
+            "--{name}: element {} of {count} is {}; give {n} finite comma-separated {what}",
+            i + 1,
+            v[i]
+        ))),
+        None => Ok(v),
+    }
+}
+
 fn three(name: &str, v: &[f64]) -> Result<Vector3<f64>, Failure> {
-    match v {
-        [a, b, c] if v.iter().all(|x| x.is_finite()) => Ok(Vector3::new(*a, *b, *c)),
-        _ => Err(Failure::Input(format!("--{name} takes three finite comma-separated numbers, got {}", v.len()))),
+    finite(name, v, 3, "numbers").map(Vector3::from_column_slice)
+}
+
+/// Grid intervals along x, y, z for a box of half extents `half` (m) at `step_m`, as reals (never cast before
+/// they are known to be small).
+fn grid_intervals(half: &Vector3<f64>, step_m: f64) -> [f64; 3] {
+    [0, 1, 2].map(|i| (2.0 * half[i] / step_m).round().max(1.0))
+}
+
+/// Refuses a scan whose grid would exceed [`SCAN_POINTS_MAX`], naming the smallest step that fits.
+fn check_grid(half: &Vector3<f64>, step_mm: f64, band_mm: f64) -> Result<(), Failure> {
+    let points = |step_m: f64| grid_intervals(half, step_m).iter().map(|n| n + 1.0).product::<f64>();
+    if points(step_mm * 1e-3) <= SCAN_POINTS_MAX {
+        return Ok(());
+    }
+    // The smallest step (in 0.1 mm) that fits, from the cube root of volume per point upwards (a few steps: the
+    // estimate leaves out the grid's last point on each axis).
+    let volume = 8.0 * half.x * half.y * half.z;
+    let mut fit_mm = ((volume / SCAN_POINTS_MAX).cbrt() * 1e4).ceil() / 10.0;
+    for _ in 0..1000 {
+        if !fit_mm.is_finite() || points(fit_mm * 1e-3) <= SCAN_POINTS_MAX {
+            break;
+        }
+        fit_mm = (fit_mm * 1.01 * 10.0).ceil() / 10.0;
+    }
+    let fix = if fit_mm.is_finite() && fit_mm < 1e6 {
+        format!("give --step-mm {fit_mm:.1} or more, or a smaller --band-mm")
+    } else {
+        "give a smaller --band-mm".to_string()
+    };
+    Err(Failure::Input(format!(
+        "--step-mm {} gives a grid of {} points over the {} × {} × {} mm box (cube and --band-mm {}); at most \
+         {SCAN_POINTS_MAX:.0} (SCAN_POINTS_MAX): {fix}",
+        readable(step_mm),
+        readable(points(step_mm * 1e-3)),
+        readable(2e3 * half.x),
+        readable(2e3 * half.y),
+        readable(2e3 * half.z),
+        readable(band_mm),
+    )))
+}
+
+/// A number as a user reads it: plain between 0.001 and 10⁶, else in exponent form (never 300 digits).
+fn readable(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() || (1e-3..1e6).contains(&x.abs()) {
+        format!("{}", (x * 1e3).round() / 1e3)
+    } else {
+        format!("{x:.3e}")
     }
 }
 
@@ -65,12 +138,7 @@ fn three(name: &str, v: &[f64]) -> Result<Vector3<f64>, Failure> {
 pub fn run(cmd: KinCommand) -> Result<(), Failure> {
     match cmd {
         KinCommand::Fk { joints_deg, config } => {
-            if joints_deg.len() != 6 || !joints_deg.iter().all(|x| x.is_finite()) {
-                return Err(Failure::Input(format!(
-                    "--joints-deg takes six finite comma-separated angles (deg), got {}",
-                    joints_deg.len()
-                )));
-            }
+            finite("joints-deg", &joints_deg, 6, "angles (deg)")?;
             let kin = config.load()?.kinematics;
             let q = Joints::from_iterator(joints_deg.iter().map(|d| d.to_radians()));
             let fk = kin.forward(&q, &kin.geometry().home).map_err(|e| Failure::Input(e.to_string()))?;
@@ -104,6 +172,7 @@ pub fn run(cmd: KinCommand) -> Result<(), Failure> {
             }
             let rpy = three("rpy-rad", &rpy_rad)?;
             let kin = config.load()?.kinematics;
+            check_grid(&(kin.geometry().workspace.half_extent_m + Vector3::repeat(band_mm * 1e-3)), step_mm, band_mm)?;
             let report = scan(&kin, step_mm * 1e-3, band_mm * 1e-3, rpy);
             std::fs::write(&out, &report.svg).with_context(|| format!("cannot write {}", out.display()))?;
             print_json(&report.summary(&out))
@@ -148,8 +217,8 @@ impl ScanReport {
 fn scan(kin: &Kinematics, step_m: f64, band_m: f64, rpy: Vector3<f64>) -> ScanReport {
     let ws = &kin.geometry().workspace;
     let half = ws.half_extent_m + Vector3::repeat(band_m);
-    let n = |i: usize| (2.0 * half[i] / step_m).round().max(1.0) as usize;
-    let (nx, ny, nz) = (n(0), n(1), n(2));
+    // At most SCAN_POINTS_MAX points (`check_grid`): the casts are exact.
+    let [nx, ny, nz] = grid_intervals(&half, step_m).map(|n| n as usize);
     let at = |i: usize, k: usize, count: usize| ws.center_m[k] - half[k] + 2.0 * half[k] * i as f64 / count as f64;
     let mut report = ScanReport {
         svg: String::new(),
