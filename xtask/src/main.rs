@@ -128,12 +128,14 @@ fn unused_dependencies() -> Result<()> {
     if !installed {
         cargo(&["install", "cargo-machete", "--version", MACHETE_VERSION, "--locked"])?;
     }
-    // From the workspace root and without a path argument: cargo-machete 0.9.1 takes the `machete` of `cargo machete
-    // PATH` for a path too, and fails on it ("IO error for operation on machete").
+    // cargo-machete knows it runs as `cargo machete` (and skips the `machete` argument) only when `CARGO` is set and
+    // `CARGO_PKG_NAME` is not; under `cargo xtask` (a `cargo run`) both are, so it took `machete` for a path to scan
+    // and failed ("IO error for operation on machete") on a clean clone: the variable is removed for it.
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     eprintln!("xtask: $ (cd {}) {cargo_bin} machete", root.display());
     let status = Command::new(&cargo_bin)
         .arg("machete")
+        .env_remove("CARGO_PKG_NAME")
         .current_dir(&root)
         .status()
         .with_context(|| format!("cannot start {cargo_bin} machete"))?;
