@@ -124,7 +124,11 @@ const MACHETE_VERSION: &str = "0.9.1";
 /// A false positive is named in the crate's `[package.metadata.cargo-machete] ignored = [...]`, with why.
 fn unused_dependencies() -> Result<()> {
     let cargo_bin = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let installed = Command::new(&cargo_bin).args(["machete", "--version"]).output().is_ok_and(|o| o.status.success());
+    let installed = Command::new(&cargo_bin)
+        .args(["machete", "--version"])
+        .env_remove("CARGO_PKG_NAME")
+        .output()
+        .is_ok_and(|o| o.status.success());
     if !installed {
         cargo(&["install", "cargo-machete", "--version", MACHETE_VERSION, "--locked"])?;
     }
