@@ -228,7 +228,7 @@ fn with_hint(message: &str) -> String {
 
 /// A number as messages print it: plain for everyday magnitudes, in exponent form (`1e308`, `1.5e-9`) from 1e6 up
 /// and below 1e-4, where `{}` would write every digit (1e308 is 309 of them).
-pub(crate) fn num(x: f64) -> String {
+pub fn num(x: f64) -> String {
     let a = x.abs();
     if x.is_finite() && a != 0.0 && !(1e-4..1e6).contains(&a) { format!("{x:e}") } else { format!("{x}") }
 }

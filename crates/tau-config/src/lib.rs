@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 pub use daemon::{
     DaemonSettings, DeviceSettings, OVERRUNS_MAX_LIMIT, RtSettings, Safety, SimDeviceSettings, WallSettings,
 };
-pub use error::{ConfigError, SourceMap};
+pub use error::{ConfigError, SourceMap, num};
 pub use gains::{GainFile, OperatingPoint, model_hash};
 pub use ipc::IpcSettings;
 use tau_kinematics::Kinematics;

@@ -6,7 +6,7 @@
 
 use std::collections::BTreeMap;
 
-use tau_config::{ConfigError, SourceMap};
+use tau_config::{ConfigError, SourceMap, num};
 use tau_haptics::{ContactConfig, ContactConfigError};
 use tau_sim::{ForceProfile, SpringHand, Trajectory};
 
@@ -22,12 +22,6 @@ use super::{
 
 type Result<T> = std::result::Result<T, ConfigError>;
 
-/// A number as a reader writes it: `0.5`, `-1`, `81920`, and `1e-9` or `3e7` rather than a row of zeros.
-pub(super) fn readable(v: f64) -> String {
-    let a = v.abs();
-    if a.is_finite() && a != 0.0 && !(1e-4..1e6).contains(&a) { format!("{v:e}") } else { format!("{v}") }
-}
-
 struct Lower<'a> {
     map: &'a SourceMap<'a>,
 }
@@ -39,11 +33,7 @@ impl Lower<'_> {
 
     /// A finite number with `ok(v)`; `what` says what is allowed.
     fn number(&self, key: &str, v: f64, what: &str, ok: fn(f64) -> bool) -> Result<f64> {
-        if v.is_finite() && ok(v) {
-            Ok(v)
-        } else {
-            Err(self.error(key, format!("must be {what}, got {}", readable(v))))
-        }
+        if v.is_finite() && ok(v) { Ok(v) } else { Err(self.error(key, format!("must be {what}, got {}", num(v)))) }
     }
 
     fn finite(&self, key: &str, v: f64) -> Result<f64> {
@@ -63,8 +53,7 @@ impl Lower<'_> {
         if v.is_finite() && (0.0..duration_s).contains(&v) {
             Ok(v)
         } else {
-            Err(self
-                .error(key, format!("must lie in [0, duration_s = {}) s, got {}", readable(duration_s), readable(v))))
+            Err(self.error(key, format!("must lie in [0, duration_s = {}) s, got {}", num(duration_s), num(v))))
         }
     }
 
@@ -72,7 +61,7 @@ impl Lower<'_> {
         if v.iter().all(|x| x.is_finite()) {
             Ok(v)
         } else {
-            let shown: Vec<String> = v.iter().map(|x| readable(*x)).collect();
+            let shown: Vec<String> = v.iter().map(|x| num(*x)).collect();
             Err(self.error(key, format!("all three components must be finite numbers, got [{}]", shown.join(", "))))
         }
     }
@@ -185,7 +174,7 @@ impl Lower<'_> {
                 if until_s < from_s {
                     return Err(self.error(
                         &at("until_s"),
-                        format!("must not be before from_s = {} s, got {}", readable(from_s), readable(until_s)),
+                        format!("must not be before from_s = {} s, got {}", num(from_s), num(until_s)),
                     ));
                 }
                 ForceProfile::Window { force_n: self.vec3(&at("force_n"), force_n)?, from_s, until_s }
@@ -211,8 +200,8 @@ impl Lower<'_> {
                     &at,
                     format!(
                         "its time {} s is before the previous waypoint's {} s: list the waypoints in time order",
-                        readable(w[0]),
-                        readable(before)
+                        num(w[0]),
+                        num(before)
                     ),
                 ));
             }
@@ -270,7 +259,7 @@ impl Lower<'_> {
                             (Some(lo), Some(hi)) if hi < lo => {
                                 return Err(self.error(
                                     &format!("{key}.max"),
-                                    format!("must not be below min = {}, got {}", readable(lo), readable(hi)),
+                                    format!("must not be below min = {}, got {}", num(lo), num(hi)),
                                 ));
                             }
                             _ => {}
@@ -291,7 +280,7 @@ pub(super) fn lower(map: &SourceMap<'_>, raw: RawScenario) -> Result<Scenario> {
     if duration_s > DURATION_S_MAX {
         return Err(l.error(
             "duration_s",
-            format!("at most {} s of simulated time, got {}", readable(DURATION_S_MAX), readable(duration_s)),
+            format!("at most {} s of simulated time, got {}", num(DURATION_S_MAX), num(duration_s)),
         ));
     }
     let controller = match raw.controller {

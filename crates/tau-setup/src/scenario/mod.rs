@@ -534,7 +534,7 @@ mod tests {
 
     #[test]
     fn numbers_print_readably() {
-        let shown: Vec<String> = [0.0, -1.0, 0.5, 81_920.0, 1e-9, 3e7, f64::NAN].map(lower::readable).into();
+        let shown: Vec<String> = [0.0, -1.0, 0.5, 81_920.0, 1e-9, 3e7, f64::NAN].map(tau_config::num).into();
         assert_eq!(shown, ["0", "-1", "0.5", "81920", "1e-9", "3e7", "NaN"]);
     }
 }
