@@ -21,6 +21,8 @@ pub struct RawIpc {
     pub stiffness_scale_min: Option<f64>,
     /// Largest stiffness scale a command may set.
     pub stiffness_scale_max: Option<f64>,
+    /// See [`IpcSettings::command_group`].
+    pub command_group: Option<String>,
 }
 
 /// `[ipc]`, validated.
@@ -34,11 +36,19 @@ pub struct IpcSettings {
     pub stiffness_scale_min: f64,
     /// Largest stiffness scale a command may set (≤ 1: the designed gains).
     pub stiffness_scale_max: f64,
+    /// A group whose members may command the daemon besides its own user (and root); `None`: nobody else.
+    pub command_group: Option<String>,
 }
 
 impl Default for IpcSettings {
     fn default() -> Self {
-        IpcSettings { enabled: true, instance: "taud".into(), stiffness_scale_min: 0.1, stiffness_scale_max: 1.0 }
+        IpcSettings {
+            enabled: true,
+            instance: "taud".into(),
+            stiffness_scale_min: 0.1,
+            stiffness_scale_max: 1.0,
+            command_group: None,
+        }
     }
 }
 
@@ -52,6 +62,18 @@ pub fn check_instance(instance: &str) -> Result<(), String> {
     let ok_char = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == '-';
     if instance.is_empty() || instance.len() > INSTANCE_CHARS_MAX || !instance.chars().all(ok_char) {
         return Err(format!("{instance:?} is not allowed; must be 1 ..= {INSTANCE_CHARS_MAX} of A-Z a-z 0-9 _ -"));
+    }
+    Ok(())
+}
+
+/// A POSIX group name as `groupadd` takes it: 1 ..= 32 of a-z 0-9 _ -, not starting with a digit or `-`.
+pub fn check_group(name: &str) -> Result<(), String> {
+    let ok_char = |c: char| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_' || c == '-';
+    let first_ok = name.chars().next().is_some_and(|c| c.is_ascii_lowercase() || c == '_');
+    if !first_ok || name.len() > 32 || !name.chars().all(ok_char) {
+        return Err(format!(
+            "{name:?} is not a group name; allowed: 1 ..= 32 of a-z 0-9 _ -, starting with a letter or _ (e.g. \"taud\")"
+        ));
     }
     Ok(())
 }
@@ -75,7 +97,11 @@ pub(crate) fn lower(map: &SourceMap<'_>, raw: &RawIpc) -> Result<IpcSettings, Co
             format!("{} is below stiffness_scale_min = {}; allowed stiffness_scale_min ..= 1", num(max), num(min)),
         ));
     }
+    if let Some(g) = &raw.command_group {
+        check_group(g).map_err(|message| map.error("ipc.command_group", message))?;
+    }
     Ok(IpcSettings {
+        command_group: raw.command_group.clone(),
         enabled: raw.enabled.unwrap_or(d.enabled),
         instance,
         stiffness_scale_min: min,

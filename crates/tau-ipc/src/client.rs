@@ -1,5 +1,5 @@
 //! The client side, for monitors and tools: [`Reader`] (the state or statistics stream), [`FaultListener`]
-//! and [`CommandClient`]. Clients only *open* services; until the daemon has created them, `connect` says
+//! (both iceoryx2) and [`CommandClient`] (the daemon's command socket). Clients only *open* services; until the daemon has created them, `connect` says
 //! "not yet" and can be retried. An opened service outlives a daemon restart (this client keeps it), and the
 //! restarted daemon's publisher joins it, so a reader keeps reading; a reader tells the daemon is away by
 //! [`Reader::publishers`] being 0.
@@ -7,9 +7,11 @@
 //! Not here: creating services (`publisher.rs`, `server.rs`).
 
 use std::fmt::Debug;
+use std::io::{ErrorKind, Read, Write};
+use std::os::unix::net::UnixStream;
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::client::Client;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
@@ -17,8 +19,10 @@ use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
 use crate::command::{CommandRequest, CommandResponse};
+use crate::root::IpcRoot;
 use crate::services::{IpcError, ServiceNames, node};
 use crate::state::{State, Stats};
+use crate::wire;
 
 /// A payload a [`Reader`] can read.
 pub trait Topic: Debug + Copy + ZeroCopySend + 'static {
@@ -50,7 +54,14 @@ pub struct Reader<T: Topic> {
     node: Node<ipc::Service>,
     names: ServiceNames,
     buffer: usize,
+    waiting_for: Option<String>,
+    /// Since when the open service has had no publisher.
+    orphaned_since: Option<Instant>,
 }
+
+/// A service without a publisher for this long is given up and opened anew: its gateway died, and the new one
+/// may have had to replace it (a damaged service).
+const ORPHANED_FOR: Duration = Duration::from_secs(1);
 
 impl<T: Topic> Reader<T> {
     /// A reader with its own node (`node_name`) and a queue of `buffer` samples (≤ the service's maximum,
@@ -59,7 +70,7 @@ impl<T: Topic> Reader<T> {
     /// # Errors
     /// [`IpcError`] if the node cannot be created.
     pub fn new(names: ServiceNames, node_name: &str, buffer: usize) -> Result<Reader<T>, IpcError> {
-        Ok(Reader { open: None, node: node(node_name)?, names, buffer })
+        Ok(Reader { open: None, node: node(node_name)?, names, buffer, waiting_for: None, orphaned_since: None })
     }
 
     /// Opens the service if it is not open yet. `Ok(false)`: it does not exist (no daemon yet).
@@ -73,7 +84,21 @@ impl<T: Topic> Reader<T> {
         let name = T::service(&self.names);
         let svc = match self.node.service_builder(&name).publish_subscribe::<T>().open() {
             Ok(svc) => svc,
-            Err(PublishSubscribeOpenError::DoesNotExist) => return Ok(false),
+            // Not there, going away, or half made or half removed (the gateway died or is starting again;
+            // another user scribbled on its segments): "not yet", and the reason kept for the caller.
+            Err(
+                e @ (PublishSubscribeOpenError::DoesNotExist
+                | PublishSubscribeOpenError::IsMarkedForDestruction
+                | PublishSubscribeOpenError::VersionMismatch
+                | PublishSubscribeOpenError::ServiceInCorruptedState
+                | PublishSubscribeOpenError::HangsInCreation
+                | PublishSubscribeOpenError::InternalFailure
+                // A service being created is readable by its creator only until iceoryx2 sets its permissions.
+                | PublishSubscribeOpenError::InsufficientPermissions),
+            ) => {
+                self.waiting_for = Some(format!("{e:?}"));
+                return Ok(false);
+            }
             Err(e) => return Err(IpcError::ice(format!("opening {name}"), e)),
         };
         let sub = svc
@@ -84,6 +109,12 @@ impl<T: Topic> Reader<T> {
             .map_err(|e| IpcError::ice(format!("subscribing to {name}"), e))?;
         self.open = Some(Open { sub, svc });
         Ok(true)
+    }
+
+    /// Why the last [`Reader::connect`] found no service to open (`DoesNotExist`: no daemon yet; others: a
+    /// gateway that is starting again, or a service left damaged, which its restart replaces).
+    pub fn waiting_for(&self) -> Option<&str> {
+        self.waiting_for.as_deref()
     }
 
     /// Whether the service is open.
@@ -103,8 +134,20 @@ impl<T: Topic> Reader<T> {
     pub fn receive(&mut self) -> Result<Option<T>, IpcError> {
         let Some(open) = &self.open else { return Ok(None) };
         match open.sub.receive() {
-            Ok(Some(sample)) => Ok(Some(*sample.payload())),
-            Ok(None) => Ok(None),
+            Ok(Some(sample)) => {
+                self.orphaned_since = None;
+                Ok(Some(*sample.payload()))
+            }
+            Ok(None) => {
+                if open.svc.dynamic_config().number_of_publishers() > 0 {
+                    self.orphaned_since = None;
+                } else if self.orphaned_since.get_or_insert_with(Instant::now).elapsed() >= ORPHANED_FOR {
+                    // Reopened by the next `connect` (the same service if it still exists, else its replacement).
+                    self.open = None;
+                    self.orphaned_since = None;
+                }
+                Ok(None)
+            }
             Err(e) => Err(IpcError::ice("receiving", e)),
         }
     }
@@ -131,7 +174,10 @@ impl FaultListener {
         let node = node(node_name)?;
         let svc = match node.service_builder(&names.faults()).event().open() {
             Ok(svc) => svc,
-            Err(iceoryx2::service::builder::event::EventOpenError::DoesNotExist) => return Ok(None),
+            Err(
+                iceoryx2::service::builder::event::EventOpenError::DoesNotExist
+                | iceoryx2::service::builder::event::EventOpenError::IsMarkedForDestruction,
+            ) => return Ok(None),
             Err(e) => return Err(IpcError::ice(format!("opening {}", names.faults()), e)),
         };
         let listener = svc.listener_builder().create().map_err(|e| IpcError::ice("creating a fault listener", e))?;
@@ -154,66 +200,101 @@ impl FaultListener {
 /// Why a command got no response.
 #[derive(Debug, thiserror::Error)]
 pub enum CommandClientError {
-    /// The command service does not exist: the daemon is not running.
-    #[error("no daemon: the command service {0} does not exist")]
+    /// The command socket is not there or nobody answers it: the daemon is not running.
+    #[error("no daemon: nothing answers the command socket {0}")]
     NoDaemon(String),
     /// No response within the timeout.
     #[error("no response within {0:?}")]
     Timeout(Duration),
+    /// The socket could not be used (e.g. this user may not enter its folder).
+    #[error("the command socket {path}: {source}")]
+    Io {
+        /// The socket.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
     /// iceoryx2 failed.
     #[error(transparent)]
     Ipc(#[from] IpcError),
 }
 
-/// Sends commands to the daemon and waits for their responses.
+/// Sends commands to the daemon over its command socket (`root.rs`: in the runtime folder, next to the iceoryx2
+/// root) and waits for their responses. The daemon checks who is calling: its own user, root and the members
+/// of its `[ipc] command_group` may command; anybody else gets a rejection saying so.
 pub struct CommandClient {
-    client: Option<Client<ipc::Service, CommandRequest, (), CommandResponse, ()>>,
-    node: Node<ipc::Service>,
-    names: ServiceNames,
+    socket: PathBuf,
+    stream: Option<UnixStream>,
 }
 
 impl CommandClient {
-    /// A client with its own node; opens the service on first use.
+    /// A client of `names`' daemon (`_label` names the client in logs; kept for the callers of the iceoryx2
+    /// version); connects on first use, and again after the daemon restarted.
     ///
     /// # Errors
-    /// [`IpcError`] if the node cannot be created.
-    pub fn new(names: ServiceNames, node_name: &str) -> Result<CommandClient, IpcError> {
-        Ok(CommandClient { client: None, node: node(node_name)?, names })
+    /// None today (kept fallible for the callers).
+    pub fn new(names: ServiceNames, _label: &str) -> Result<CommandClient, IpcError> {
+        Ok(CommandClient::at(IpcRoot::get().command_socket(names.instance())))
     }
 
-    fn client(&mut self) -> Result<&Client<ipc::Service, CommandRequest, (), CommandResponse, ()>, CommandClientError> {
-        if self.client.is_none() {
-            let name = self.names.commands();
-            let svc =
-                match self.node.service_builder(&name).request_response::<CommandRequest, CommandResponse>().open() {
-                    Ok(svc) => svc,
-                    Err(iceoryx2::service::builder::request_response::RequestResponseOpenError::DoesNotExist) => {
-                        return Err(CommandClientError::NoDaemon(name.to_string()));
-                    }
-                    Err(e) => return Err(IpcError::ice(format!("opening {name}"), e).into()),
-                };
-            let client = svc.client_builder().create().map_err(|e| IpcError::ice("creating a command client", e))?;
-            self.client = Some(client);
+    /// A client of the socket at `socket`.
+    pub fn at(socket: PathBuf) -> CommandClient {
+        CommandClient { socket, stream: None }
+    }
+
+    fn io(&self, source: std::io::Error) -> CommandClientError {
+        CommandClientError::Io { path: self.socket.display().to_string(), source }
+    }
+
+    fn connect(&mut self) -> Result<&mut UnixStream, CommandClientError> {
+        if self.stream.is_none() {
+            let s = match UnixStream::connect(&self.socket) {
+                Ok(s) => s,
+                Err(e) if matches!(e.kind(), ErrorKind::NotFound | ErrorKind::ConnectionRefused) => {
+                    return Err(CommandClientError::NoDaemon(self.socket.display().to_string()));
+                }
+                Err(e) => return Err(self.io(e)),
+            };
+            self.stream = Some(s);
         }
-        Ok(self.client.as_ref().unwrap_or_else(|| unreachable!("set above")))
+        Ok(self.stream.as_mut().unwrap_or_else(|| unreachable!("set above")))
     }
 
-    /// Sends `req` and waits up to `timeout` for the response.
+    fn exchange(&mut self, req: &CommandRequest, timeout: Duration) -> Result<CommandResponse, std::io::Error> {
+        let stream = self.stream.as_mut().ok_or(ErrorKind::NotConnected)?;
+        stream.set_write_timeout(Some(timeout))?;
+        stream.set_read_timeout(Some(timeout))?;
+        stream.write_all(wire::bytes(req))?;
+        let mut buf = [0u8; size_of::<CommandResponse>()];
+        stream.read_exact(&mut buf)?;
+        wire::from_bytes(&buf).ok_or_else(|| ErrorKind::InvalidData.into())
+    }
+
+    /// Sends `req` and waits up to `timeout` for the response. A connection the daemon closed (it restarted, or
+    /// refused this user) is opened once more.
     ///
     /// # Errors
     /// [`CommandClientError`].
     pub fn send(&mut self, req: CommandRequest, timeout: Duration) -> Result<CommandResponse, CommandClientError> {
-        let client = self.client()?;
-        let pending = client.send_copy(req).map_err(|e| IpcError::ice("sending a command", e))?;
-        let deadline = Instant::now() + timeout;
-        loop {
-            if let Some(resp) = pending.receive().map_err(|e| IpcError::ice("receiving a response", e))? {
-                return Ok(*resp.payload());
+        let fresh = self.stream.is_none();
+        self.connect()?;
+        match self.exchange(&req, timeout) {
+            Ok(r) => Ok(r),
+            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
+                self.stream = None;
+                Err(CommandClientError::Timeout(timeout))
             }
-            if Instant::now() >= deadline {
-                return Err(CommandClientError::Timeout(timeout));
+            Err(e) => {
+                self.stream = None;
+                if fresh {
+                    return Err(self.io(e));
+                }
+                self.connect()?;
+                self.exchange(&req, timeout).map_err(|e| {
+                    self.stream = None;
+                    self.io(e)
+                })
             }
-            std::thread::sleep(Duration::from_millis(1));
         }
     }
 }

@@ -14,13 +14,16 @@
 pub mod client;
 pub mod command;
 pub mod publisher;
+pub mod root;
 pub mod server;
 pub mod services;
 pub mod state;
+pub mod wire;
 
 pub use client::{CommandClient, CommandClientError, FaultListener, Reader};
 pub use command::{Command, CommandError, CommandLimits, CommandRequest, CommandResponse, Validator, WallSpec};
 pub use publisher::{PublisherHandle, PublisherReport, PublisherSettings, StateSource};
-pub use server::{CommandSink, ServerHandle, ServerReport, ServerSettings};
+pub use root::IpcRoot;
+pub use server::{CommandAccess, CommandSink, ServerHandle, ServerReport, ServerSettings};
 pub use services::{IpcError, ServiceNames};
 pub use state::{PhaseSummary, State, Stats};

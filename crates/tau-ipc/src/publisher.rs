@@ -97,6 +97,18 @@ impl PublisherHandle {
         self.counters.published.load(Ordering::Relaxed)
     }
 
+    /// Its counts so far (`ring_dropped`: 0, known to the source).
+    pub fn report(&self) -> PublisherReport {
+        let c = &self.counters;
+        PublisherReport {
+            published: c.published.load(Ordering::Relaxed),
+            publish_failed: c.publish_failed.load(Ordering::Relaxed),
+            ring_dropped: 0,
+            fault_events: c.faults.load(Ordering::Relaxed),
+            stats_published: c.stats.load(Ordering::Relaxed),
+        }
+    }
+
     /// Stops the thread after a final drain and reports.
     ///
     /// # Errors
@@ -144,6 +156,32 @@ pub fn spawn<S: StateSource>(source: S, settings: PublisherSettings) -> Result<P
     Ok(PublisherHandle { stop, counters, thread: Some(thread) })
 }
 
+/// Opens or creates a service with `build`; if that fails — a service left damaged (another user scribbled on
+/// its segments: `VersionMismatch`, `ServiceInCorruptedState`), or one somebody else created first with other
+/// settings — removes it by force and builds it once more. Clients that still hold the old one see no publisher
+/// and open the new one (`Reader` does that by itself).
+#[allow(unsafe_code)]
+pub(crate) fn create_or_replace<T, E: std::fmt::Debug>(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+    pattern: MessagingPattern,
+    mut build: impl FnMut() -> Result<T, E>,
+) -> Result<T, IpcError> {
+    let first = match build() {
+        Ok(t) => return Ok(t),
+        Err(e) => e,
+    };
+    tracing::warn!("{name}: cannot open or create it ({first:?}); removing it and creating it anew");
+    // SAFETY: iceoryx2 asks that no other process use the service. The daemon's instance lock makes this
+    // gateway its only publisher; clients may still map the old segments (their mappings stay valid after the
+    // files are removed, they just carry no more data), and the service is unusable as it is.
+    match unsafe { node.force_remove_service(name, pattern) } {
+        Ok(_) => {}
+        Err(e) => tracing::warn!("{name}: removing it failed: {e:?}"),
+    }
+    build().map_err(|e| IpcError::ice(format!("creating {name} (after removing the old one)"), e))
+}
+
 /// A service (kept alive with its port) and its publisher.
 type ServiceAndPublisher<T> = (PubSubFactory<ipc::Service, T, ()>, Publisher<ipc::Service, T, ()>);
 
@@ -154,18 +192,18 @@ fn daemon_publisher<T: std::fmt::Debug + ZeroCopySend>(
     name: &ServiceName,
     buffer_max: usize,
 ) -> Result<ServiceAndPublisher<T>, IpcError> {
-    let svc = node
-        .service_builder(name)
-        .publish_subscribe::<T>()
-        .history_size(HISTORY)
-        .subscriber_max_buffer_size(buffer_max)
-        .subscriber_max_borrowed_samples(4)
-        .max_subscribers(STATE_SUBSCRIBERS_MAX)
-        .max_publishers(2)
-        .max_nodes(NODES_MAX)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| IpcError::ice(format!("creating {name}"), e))?;
+    let svc = create_or_replace(node, name, MessagingPattern::PublishSubscribe, || {
+        node.service_builder(name)
+            .publish_subscribe::<T>()
+            .history_size(HISTORY)
+            .subscriber_max_buffer_size(buffer_max)
+            .subscriber_max_borrowed_samples(4)
+            .max_subscribers(STATE_SUBSCRIBERS_MAX)
+            .max_publishers(2)
+            .max_nodes(NODES_MAX)
+            .enable_safe_overflow(true)
+            .open_or_create()
+    })?;
     let publisher = svc
         .publisher_builder()
         .backpressure_strategy(BackpressureStrategy::DiscardData)
@@ -185,15 +223,15 @@ fn run<S: StateSource>(
     let node = node(&settings.node_name)?;
     let (_state_svc, state_pub) = daemon_publisher::<State>(&node, &names.state(), STATE_BUFFER_MAX)?;
     let (_stats_svc, stats_pub) = daemon_publisher::<Stats>(&node, &names.stats(), 16)?;
-    let fault_svc = node
-        .service_builder(&names.faults())
-        .event()
-        .max_notifiers(2)
-        .max_listeners(STATE_SUBSCRIBERS_MAX)
-        .max_nodes(NODES_MAX)
-        .event_id_max_value(FAULT_EVENT_ID_MAX)
-        .open_or_create()
-        .map_err(|e| IpcError::ice(format!("creating {}", names.faults()), e))?;
+    let fault_svc = create_or_replace(&node, &names.faults(), MessagingPattern::Event, || {
+        node.service_builder(&names.faults())
+            .event()
+            .max_notifiers(2)
+            .max_listeners(STATE_SUBSCRIBERS_MAX)
+            .max_nodes(NODES_MAX)
+            .event_id_max_value(FAULT_EVENT_ID_MAX)
+            .open_or_create()
+    })?;
     let notifier =
         fault_svc.notifier_builder().create().map_err(|e| IpcError::ice("creating the fault notifier", e))?;
     let _ = ready.send(());

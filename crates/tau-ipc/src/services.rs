@@ -7,7 +7,9 @@
 //! | `<instance>/state` | publish-subscribe, history 1 | [`crate::State`] every cycle |
 //! | `<instance>/stats` | publish-subscribe, history 1 | [`crate::Stats`] every `stats_period` |
 //! | `<instance>/faults` | event | id = fault cause code on entering a fault, [`FAULT_CLEARED_EVENT`] on leaving |
-//! | `<instance>/commands` | request-response | [`crate::CommandRequest`] → [`crate::CommandResponse`] |
+//!
+//! Commands are not an iceoryx2 service: a Unix socket in the runtime folder (`root.rs`, `server.rs`), whose
+//! caller's user the kernel names.
 //!
 //! Not here: threads (`publisher.rs`, `server.rs`), reading (`client.rs`).
 
@@ -71,7 +73,7 @@ impl ServiceNames {
     /// [`IpcError::Name`] if iceoryx2 does not accept the resulting names.
     pub fn new(instance: &str) -> Result<ServiceNames, IpcError> {
         let names = ServiceNames { instance: instance.to_string() };
-        for n in ["state", "stats", "faults", "commands"] {
+        for n in ["state", "stats", "faults"] {
             ServiceName::new(&names.full(n))
                 .map_err(|e| IpcError::Name { instance: instance.to_string(), reason: format!("{e:?}") })?;
         }
@@ -106,11 +108,6 @@ impl ServiceNames {
     pub fn faults(&self) -> ServiceName {
         self.name("faults")
     }
-
-    /// `<instance>/commands`.
-    pub fn commands(&self) -> ServiceName {
-        self.name("commands")
-    }
 }
 
 impl Default for ServiceNames {
@@ -127,11 +124,12 @@ impl Default for ServiceNames {
 pub fn node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
     let node_name = NodeName::new(name).map_err(|e| IpcError::ice(format!("node name {name:?}"), e))?;
     NodeBuilder::new()
+        .config(crate::root::config())
         .name(&node_name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| {
-            let root = std::path::PathBuf::from(Config::global_config().global.root_path().as_str());
+            let root = crate::root::IpcRoot::get().root.clone();
             let why = access_problem(&root).map_or_else(String::new, |p| format!(" ({p})"));
             IpcError::ice(format!("creating node {name:?}{why}"), e)
         })
@@ -186,7 +184,7 @@ pub fn access_problem(root: &std::path::Path) -> Option<String> {
 /// [`IpcError::Iceoryx`] if the node list cannot be read.
 pub fn node_census() -> Result<(usize, usize), IpcError> {
     let (mut alive, mut dead) = (0, 0);
-    Node::<ipc::Service>::list(Config::global_config(), |state| {
+    Node::<ipc::Service>::list(crate::root::config(), |state| {
         match state {
             NodeState::Alive(_) => alive += 1,
             NodeState::Dead(_) => dead += 1,

@@ -1,4 +1,4 @@
-//! The command channel over real iceoryx2 services in this process: every command is accepted and reaches the
+//! The command channel over the real command socket in this process: every command is accepted and reaches the
 //! sink in order; every kind of bad request is rejected with a message naming the field and the allowed range,
 //! and changes nothing (the sink gets nothing, the wall count stays).
 
@@ -152,5 +152,50 @@ fn too_many_walls_and_a_full_queue_are_refused_without_changes() {
 fn without_a_daemon_the_client_says_so() {
     let mut client = CommandClient::new(names("absent"), "client-absent").unwrap();
     let e = client.send(CommandRequest::clear_fault(), Duration::from_millis(100)).unwrap_err();
-    assert!(e.to_string().starts_with("no daemon: the command service"), "{e}");
+    assert!(e.to_string().starts_with("no daemon: nothing answers the command socket"), "{e}");
+}
+
+/// Who may command: the daemon's user and root always, a group's members only when the group is configured
+/// (by primary group here; supplementary groups come from the group database, tested with real users in
+/// taud's multi-user test).
+#[test]
+fn only_the_daemons_user_root_and_the_configured_group_may_command() {
+    let own = tau_ipc::CommandAccess { uid: 5000, user: "taud".into(), group: None };
+    assert_eq!(own.check(5000, 5000), Ok(()));
+    assert_eq!(own.check(0, 0), Ok(()));
+    let e = own.check(5001, 5001).unwrap_err();
+    assert!(
+        e.starts_with("not allowed:") && e.contains("only the daemon's user taud") && e.contains("command_group"),
+        "{e}"
+    );
+    let grp = tau_ipc::CommandAccess { group: Some(("haptics".into(), 4242)), ..own };
+    assert_eq!(grp.check(5001, 4242), Ok(()));
+    let e = grp.check(5001, 5001).unwrap_err();
+    assert!(e.contains("nor in group haptics") && e.contains("usermod -aG haptics"), "{e}");
+    let e = tau_ipc::CommandAccess::with_group("tau-no-such-group-xyz").unwrap_err();
+    assert!(e.contains("no such group") && e.contains("groupadd"), "{e}");
+}
+
+/// A stream of requests in one write, and a request cut in two writes, are answered one by one.
+#[test]
+fn requests_split_or_joined_on_the_socket_are_answered_each() {
+    use std::io::{Read, Write};
+    let rig = Rig::new("split", 1, 100);
+    let path = tau_ipc::IpcRoot::get().command_socket(&format!("tau-test-{}-split", std::process::id()));
+    let mut s = std::os::unix::net::UnixStream::connect(&path).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let a = CommandRequest::set_stiffness(0.5);
+    let b = CommandRequest::set_stiffness(2.0);
+    let mut two = tau_ipc::wire::bytes(&a).to_vec();
+    two.extend_from_slice(tau_ipc::wire::bytes(&b));
+    s.write_all(&two[..100]).unwrap();
+    std::thread::sleep(Duration::from_millis(20));
+    s.write_all(&two[100..]).unwrap();
+    let mut buf = [0u8; 264];
+    s.read_exact(&mut buf).unwrap();
+    let r1: tau_ipc::CommandResponse = tau_ipc::wire::from_bytes(&buf).unwrap();
+    s.read_exact(&mut buf).unwrap();
+    let r2: tau_ipc::CommandResponse = tau_ipc::wire::from_bytes(&buf).unwrap();
+    assert_eq!((r1.status, r2.status), (status::ACCEPTED, status::REJECTED), "{}", r2.message());
+    assert_eq!(rig.received(), vec![Command::SetStiffnessScale(0.5)]);
 }

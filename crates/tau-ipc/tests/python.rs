@@ -87,6 +87,7 @@ fn the_python_reader_reads_the_published_state() {
     let out = Command::new(python())
         .arg(&script)
         .args(["--instance", &instance, "--count", "50", "--timeout-s", "20"])
+        .current_dir(iceoryx2_folder())
         .output()
         .expect("python3 runs");
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -107,4 +108,13 @@ fn the_python_reader_reads_the_published_state() {
     assert_eq!(s["penetration_m"].as_f64(), Some(0.002));
     assert_eq!(s["force_n"][2].as_f64(), Some(4.0));
     assert_eq!(s["phase_ns"]["wakeup"].as_u64(), Some(55));
+}
+
+/// A working folder whose `config/iceoryx2.toml` puts the Python bindings (which read iceoryx2's configuration
+/// files, not tau's rule) on this process's IPC root, as docs/ipc.md tells a Python user to do.
+fn iceoryx2_folder() -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("tau-python-cwd-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("config")).unwrap();
+    std::fs::write(dir.join("config/iceoryx2.toml"), tau_ipc::IpcRoot::get().iceoryx2_toml()).unwrap();
+    dir
 }

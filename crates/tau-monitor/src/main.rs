@@ -69,7 +69,12 @@ fn stream<W: Write>(mut reader: Reader<State>, count: Option<u64>, mut sink: out
     loop {
         if !reader.connect()? {
             if waiting_since.is_none() {
-                eprintln!("tau-monitor: waiting for the daemon (its state service does not exist yet)");
+                match reader.waiting_for() {
+                    Some(why) if why != "DoesNotExist" => {
+                        eprintln!("tau-monitor: waiting for the daemon's gateway (its state service: {why})")
+                    }
+                    _ => eprintln!("tau-monitor: waiting for the daemon (its state service does not exist yet)"),
+                }
                 waiting_since = Some(Instant::now());
             }
             std::thread::sleep(Duration::from_millis(100));

@@ -101,20 +101,25 @@ impl StateSource for RingSource {
     }
 
     fn take_phase_summaries(&mut self) -> [PhaseSummary; PHASES] {
-        let ns32 = |v: u64| u32::try_from(v).unwrap_or(u32::MAX);
-        let out = Phase::ALL.map(|p| {
-            let s = self.window.phase(p).summary();
-            PhaseSummary {
-                count: s.count,
-                p50_ns: ns32(s.p50_ns),
-                p99_ns: ns32(s.p99_ns),
-                p999_ns: ns32(s.p999_ns),
-                max_ns: ns32(s.max_ns),
-            }
-        });
-        self.window.clear();
-        out
+        phase_summaries(&mut self.window)
     }
+}
+
+/// The per-phase summaries of `window` (the statistics payload), which then starts anew.
+pub fn phase_summaries(window: &mut Timing) -> [PhaseSummary; PHASES] {
+    let ns32 = |v: u64| u32::try_from(v).unwrap_or(u32::MAX);
+    let out = Phase::ALL.map(|p| {
+        let s = window.phase(p).summary();
+        PhaseSummary {
+            count: s.count,
+            p50_ns: ns32(s.p50_ns),
+            p99_ns: ns32(s.p99_ns),
+            p999_ns: ns32(s.p999_ns),
+            max_ns: ns32(s.max_ns),
+        }
+    });
+    window.clear();
+    out
 }
 
 /// Most commands the loop takes in one cycle (the rest wait for the next cycles).

@@ -19,6 +19,7 @@ use tau_setup::{DaemonConfig, DevicePlan, HapticCycle, Rig, SetupError, SimPlan,
 
 use crate::clock::MonotonicClock;
 use crate::ipc::{self, IpcReport};
+use crate::lock;
 use crate::record::{self, LoopHooks, RecordReport, RecordSetupError, Recorder};
 use crate::rt::{self, RtError, RtReport};
 use crate::supervisor::{self, SupervisorConfig, SupervisorReport, us};
@@ -108,6 +109,9 @@ pub enum RunError {
     /// The recording could not be started.
     #[error(transparent)]
     Record(#[from] RecordSetupError),
+    /// The IPC runtime folder is not private, or another daemon holds this instance or device.
+    #[error("{0}")]
+    Exclusive(String),
 }
 
 struct LoopResult<D> {
@@ -121,6 +125,7 @@ struct LoopResult<D> {
 
 /// Runs the daemon against the configured device until `link` asks it to stop (or `run_seconds` pass).
 pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<RunOutcome, RunError> {
+    let locks = take_locks(cfg)?;
     let Rig { cycle, walls, device } = tau_setup::build(cfg)?;
     match device {
         DevicePlan::Sim(SimPlan { device, scenario }) => {
@@ -133,9 +138,17 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<Run
                 ),
                 None => tracing::info!("device: simulated TAU, no scenario (no hand), {} wall(s)", walls.len()),
             }
-            run_device(cfg, opts, link, device, cycle, move |d| SimPlan::true_penetration_m(d, &walls))
+            let out = run_device(cfg, opts, link, device, cycle, move |d| SimPlan::true_penetration_m(d, &walls));
+            drop(locks);
+            out
         }
         DevicePlan::Can(settings) => {
+            let root = tau_ipc::IpcRoot::get();
+            let can_lock = lock::acquire(
+                &root.dir.join(format!("can-{}.lock", settings.interface)),
+                &format!("CAN interface {}", settings.interface),
+            )
+            .map_err(RunError::Exclusive)?;
             let device = open_can(cfg, &settings)?;
             let load = settings.plan.bus_load();
             tracing::info!(
@@ -146,12 +159,30 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<Run
                 settings.bus_load_budget * 100.0,
                 walls.len()
             );
-            run_device(cfg, opts, link, device, cycle, |d: &tau_can::CanDevice<tau_can::SocketBus>| {
+            let out = run_device(cfg, opts, link, device, cycle, |d: &tau_can::CanDevice<tau_can::SocketBus>| {
                 tracing::info!("CAN device counters: {:?}", d.stats());
                 None
-            })
+            });
+            drop((locks, can_lock));
+            out
         }
     }
+}
+
+/// The IPC runtime folder checked (private to the daemon's user and, on purpose, its group) and this instance's
+/// lock taken: before anything is built, so that a second daemon fails at once.
+fn take_locks(cfg: &DaemonConfig) -> Result<lock::HeldLock, RunError> {
+    let root = tau_ipc::IpcRoot::get();
+    root.check_for_daemon().map_err(|e| RunError::Exclusive(format!("[ipc]: {e}")))?;
+    let instance = &cfg.tau.daemon.ipc.instance;
+    let held =
+        lock::acquire(&root.lock_file(instance), &format!("IPC instance {instance:?}")).map_err(RunError::Exclusive)?;
+    tracing::info!(
+        "ipc: runtime folder {} ({}), instance {instance:?} locked",
+        root.dir.display(),
+        if root.configured { "from iceoryx2's configuration" } else { "private default" }
+    );
+    Ok(held)
 }
 
 /// Opens the configured CAN interface (the one thing `--check` does not do).
@@ -206,8 +237,9 @@ fn run_device<D: Device + Send + 'static>(
     let (ipc, records, cmd_rx) = if s.ipc.enabled {
         let started = ipc::start(cfg, rx, s.rt.ring_capacity, cycle.walls().len())?;
         tracing::info!(
-            "ipc: services {0}/state, {0}/stats, {0}/faults, {0}/commands (iceoryx2 0.10.0)",
-            s.ipc.instance
+            "ipc: gateway process for {0}/state, {0}/stats, {0}/faults (iceoryx2 0.10.0); commands on {1}",
+            s.ipc.instance,
+            tau_ipc::IpcRoot::get().command_socket(&s.ipc.instance).display()
         );
         (Some(started.ipc), started.records, Some(started.commands))
     } else {
@@ -316,6 +348,7 @@ pub fn summary_json(o: &RunOutcome) -> serde_json::Value {
         "cycles": o.cycles,
         "overruns": o.overruns,
         "final_torques_nm": o.final_torques_nm,
+        "torque_nm_abs_max": o.supervisor.torque_nm_abs_max,
         "device_enabled": o.device_enabled,
         "transitions": o.supervisor.transitions.iter().map(|(c, m)| serde_json::json!([c, m.to_string()])).collect::<Vec<_>>(),
         "contact_window": o.supervisor.contact_window.map(|w| serde_json::json!({
@@ -330,14 +363,19 @@ pub fn summary_json(o: &RunOutcome) -> serde_json::Value {
         "dropped": o.supervisor.dropped,
         "real_time_complete": o.report.complete(),
         "ipc": o.ipc.map(|i| serde_json::json!({
-            "published": i.publisher.published,
-            "publish_failed": i.publisher.publish_failed,
-            "ring_dropped": i.publisher.ring_dropped,
-            "fault_events": i.publisher.fault_events,
-            "stats_published": i.publisher.stats_published,
+            "published": i.gateway.publisher.published,
+            "publish_failed": i.gateway.publisher.publish_failed,
+            "ring_dropped": i.ring_dropped,
+            "fault_events": i.gateway.publisher.fault_events,
+            "stats_published": i.gateway.publisher.stats_published,
+            "gateway_sent": i.gateway.sent,
+            "gateway_dropped": i.gateway.dropped,
+            "gateway_starts": i.gateway.starts,
+            "gateway_deaths": i.gateway.deaths,
             "commands_accepted": i.server.accepted,
             "commands_rejected": i.server.rejected,
             "commands_busy": i.server.busy,
+            "command_peers_refused": i.server.refused_peers,
         })),
         "commands_applied": o.commands_applied.0,
         "commands_refused_at_boundary": o.commands_applied.1,

@@ -1,11 +1,13 @@
 //! `taud`, the TAU's real-time daemon, as a library for its binary and its tests: the real-time thread
 //! ([`rt`]), the clock ([`clock`]), signals ([`shutdown`]), logging ([`logging`]), systemd notification
 //! ([`notify`]) and supervision ([`supervisor`]), the run ([`daemon`]) over the device and the cycle that
-//! `tau_setup::build` makes from the configuration, the IPC services ([`ipc`], joined to the loop by [`bridge`]),
+//! `tau_setup::build` makes from the configuration, the IPC ([`ipc`], [`gateway`], joined to the loop by
+//! [`bridge`]; one daemon per instance: [`lock`]),
 //! the recording ([`record`]) and the benchmark ([`mod@bench`]).
 //!
 //! Threads: `taud-rt` (SCHED_FIFO, the loop, never logs, never allocates after set-up), `taud-supervisor`
-//! (drains the loop's telemetry, logs, notifies systemd), `taud-ipc-pub` / `taud-ipc-cmd` (iceoryx2: [`ipc`]),
+//! (drains the loop's telemetry, logs, notifies systemd), `taud-gateway` (feeds and supervises the gateway
+//! process, which publishes over iceoryx2: [`gateway`]), `taud-ipc-cmd` (the command socket: [`ipc`]),
 //! `taud-record` (`--record`: writes the recording), ctrlc's `ctrl-c` (signals), and `main` (waits).
 //!
 //! Not here: building the cycle and the device from the configuration (`tau-setup`), the loop's logic
@@ -15,7 +17,9 @@ pub mod bench;
 pub mod bridge;
 pub mod clock;
 pub mod daemon;
+pub mod gateway;
 pub mod ipc;
+pub mod lock;
 pub mod logging;
 pub mod notify;
 pub mod record;

@@ -70,6 +70,12 @@ struct Args {
     /// FILE --config <this config>` replays it bit for bit.
     #[arg(long, value_name = "FILE")]
     record: Option<PathBuf>,
+    /// The daemon's own: run as its gateway process on this inherited socket (taud::gateway).
+    #[arg(long, hide = true, value_name = "FD", requires = "gateway_parent")]
+    gateway_fd: Option<i32>,
+    /// With --gateway-fd: the daemon's PID.
+    #[arg(long, hide = true, value_name = "PID")]
+    gateway_parent: Option<u32>,
 }
 
 fn code(c: i32) -> ExitCode {
@@ -125,6 +131,10 @@ fn main() -> ExitCode {
         }
     };
     logging::init(logging::Output::detect());
+    if let (Some(fd), Some(parent)) = (args.gateway_fd, args.gateway_parent) {
+        let instance = args.ipc_instance.as_deref().unwrap_or(tau_ipc::services::DEFAULT_INSTANCE);
+        return code(taud::gateway::main(fd, parent, instance));
+    }
     let mut cfg = match DaemonConfig::load(&args.config) {
         Ok(c) => c,
         Err(e) => {

@@ -57,6 +57,8 @@ pub struct SupervisorReport {
     /// Mean penetration (m) and mean force magnitude (N) of the contact cycles of the last full second that
     /// had any; `None` if no second had contact.
     pub contact_window: Option<ContactWindow>,
+    /// The largest |torque| written per joint over the whole run (N·m).
+    pub torque_nm_abs_max: [f64; tau_device::JOINTS],
 }
 
 /// Penetration and force averaged over the contact cycles of one statistics window.
@@ -119,6 +121,7 @@ pub fn spawn(
             compute: Histogram::new(),
             last_applying: None,
             contact_window: None,
+            torque_nm_abs_max: [0.0; tau_device::JOINTS],
         };
         let mut contact = ContactWindow::default();
         let mut window = Timing::new();
@@ -133,6 +136,9 @@ pub fn spawn(
             let snap = link.snapshot();
             while let Some(r) = rx.pop() {
                 report.records += 1;
+                for (m, t) in report.torque_nm_abs_max.iter_mut().zip(r.torque_nm) {
+                    *m = m.max(t.abs());
+                }
                 window.record_cycle(&r.phase_ns, r.cycle_fn_ran);
                 let ns = |p: Phase| u64::from(r.phase_ns[p.index()]);
                 report.compute.record(ns(Phase::Cycle).saturating_sub(ns(Phase::Write)));

@@ -284,7 +284,8 @@ fn a_can_interface_that_cannot_be_opened_is_a_clear_error_before_any_cycle() {
         );
     let path = temp_dir("can-missing").join("can.toml");
     std::fs::write(&path, text).unwrap();
-    let o = taud(&["--config", path.to_str().unwrap(), "--run-seconds", "0.1"]);
+    let inst = crate::instance("can-missing");
+    let o = taud(&["--config", path.to_str().unwrap(), "--run-seconds", "0.1", "--ipc-instance", &inst]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("[device.can] interface `taunocan9`: cannot open it"), "{}", stderr(&o));
 }

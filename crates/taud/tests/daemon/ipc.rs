@@ -119,21 +119,30 @@ fn a_subscriber_receives_every_cycle_for_10_s_with_consecutive_counters() {
     );
     assert!(span >= 9_000, "10 s at 1 kHz: {span} cycles");
     assert!(pct >= 99.9, "received {pct:.3} % of the cycles");
-    assert!(
-        missing <= dropped_seen.saturating_sub(first.ring_dropped) + s["ipc"]["publish_failed"].as_u64().unwrap(),
-        "every missing cycle was counted by the daemon"
-    );
+    let counted = dropped_seen.saturating_sub(first.ring_dropped)
+        + s["ipc"]["publish_failed"].as_u64().unwrap()
+        + s["ipc"]["gateway_dropped"].as_u64().unwrap();
+    assert!(missing <= counted, "every missing cycle was counted by the daemon: {missing} missing, {counted} counted");
 }
 
 pub(crate) fn monitor_exe() -> PathBuf {
-    let dir = std::env::current_exe().unwrap().parent().unwrap().parent().unwrap().to_path_buf();
-    let exe = dir.join("tau-monitor");
-    if !exe.exists() {
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let ok = Command::new(cargo).args(["build", "--release", "--locked", "-p", "tau-monitor"]).status().unwrap();
-        assert!(ok.success(), "building tau-monitor");
-    }
-    exe
+    // Built (or found up to date) by cargo once per test process: a binary left from an older checkout must not
+    // stand in for this one.
+    static BUILT: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    BUILT
+        .get_or_init(|| {
+            let dir = std::env::current_exe().unwrap().parent().unwrap().parent().unwrap().to_path_buf();
+            let release = dir.file_name().is_some_and(|n| n == "release");
+            let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+            let mut c = Command::new(cargo);
+            c.args(["build", "--locked", "-p", "tau-monitor", "--bin", "tau-monitor"]);
+            if release {
+                c.arg("--release");
+            }
+            assert!(c.stderr(Stdio::null()).status().unwrap().success(), "building tau-monitor");
+            dir.join("tau-monitor")
+        })
+        .clone()
 }
 
 /// `target/release/NAME` of package `package`, built (or found up to date) by cargo: timing comparisons run the

@@ -9,6 +9,7 @@ mod bridge_stream;
 mod cli;
 mod faults;
 mod ipc;
+mod isolation;
 mod main_job;
 mod multi_user;
 mod python;
@@ -45,9 +46,21 @@ pub fn model_config_text() -> String {
     text
 }
 
-/// The repository configuration's model sections with the daemon tables `extra`, written to a temp file.
+/// The repository configuration's model sections with the daemon tables `extra`, written to a temp file. Without
+/// an `[ipc]` table in `extra`, the daemon gets an instance of its own (`t<pid>-<name>`): parallel tests must not
+/// meet on the default instance, whose lock lets only one daemon run.
 pub fn config_with(name: &str, extra: &str) -> PathBuf {
     let path = temp_dir(name).join("tau.toml");
-    std::fs::write(&path, format!("{}\n{extra}", model_config_text())).expect("write config");
+    let ipc =
+        if extra.contains("[ipc]") { String::new() } else { format!("\n[ipc]\ninstance = {:?}\n", instance(name)) };
+    std::fs::write(&path, format!("{}\n{extra}{ipc}", model_config_text())).expect("write config");
     path
+}
+
+/// An IPC instance name for test `name` of this process (≤ 32 of the allowed characters).
+pub fn instance(name: &str) -> String {
+    let clean: String = name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '-' }).collect();
+    let mut s = format!("t{}-{clean}", std::process::id());
+    s.truncate(tau_config::ipc::INSTANCE_CHARS_MAX);
+    s
 }

@@ -14,16 +14,16 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-const GROUP: &str = "tau-mu";
-const DAEMON: &str = "tau-mu-daemon";
-const MEMBER: &str = "tau-mu-member";
-const OTHER: &str = "tau-mu-other";
+pub(crate) const GROUP: &str = "tau-mu";
+pub(crate) const DAEMON: &str = "tau-mu-daemon";
+pub(crate) const MEMBER: &str = "tau-mu-member";
+pub(crate) const OTHER: &str = "tau-mu-other";
 
-fn is_root() -> bool {
+pub(crate) fn is_root() -> bool {
     Command::new("id").arg("-u").output().is_ok_and(|o| o.stdout.trim_ascii() == b"0")
 }
 
-fn run(cmd: &mut Command) -> Output {
+pub(crate) fn run(cmd: &mut Command) -> Output {
     let o = cmd.output().unwrap_or_else(|e| panic!("{cmd:?}: {e}"));
     assert!(o.status.success(), "{cmd:?}: {}", String::from_utf8_lossy(&o.stderr));
     o
@@ -34,7 +34,7 @@ fn exists(user_or_group: &str, db: &str) -> bool {
 }
 
 /// The group and the three users (system accounts without a home or a shell), created once per machine.
-fn ensure_accounts() {
+pub(crate) fn ensure_accounts() {
     if !exists(GROUP, "group") {
         run(Command::new("groupadd").args(["--system", GROUP]));
     }
@@ -56,15 +56,15 @@ fn ensure_accounts() {
 }
 
 /// `program args…` as `user` (its groups included) in `dir`, where `./config/iceoryx2.toml` sets the root.
-fn as_user(user: &str, dir: &Path, program: &Path) -> Command {
-    let primary = if user == DAEMON { GROUP } else { user };
+pub(crate) fn as_user(user: &str, dir: &Path, program: &Path) -> Command {
+    let primary = if user.ends_with("-daemon") { GROUP } else { user };
     let mut c = Command::new("setpriv");
     c.args(["--reuid", user, "--regid", primary, "--init-groups", "--"]).arg(program).current_dir(dir);
     c
 }
 
 /// Up to `n` JSON state lines of a monitor, within `timeout`.
-fn lines(child: &mut Child, n: usize, timeout: Duration) -> Vec<serde_json::Value> {
+pub(crate) fn lines(child: &mut Child, n: usize, timeout: Duration) -> Vec<serde_json::Value> {
     let out = child.stdout.take().expect("piped");
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
@@ -86,7 +86,7 @@ fn lines(child: &mut Child, n: usize, timeout: Duration) -> Vec<serde_json::Valu
     got
 }
 
-fn monitor(dir: &Path, user: &str, instance: &str, count: Option<usize>) -> Child {
+pub(crate) fn monitor(dir: &Path, user: &str, instance: &str, count: Option<usize>) -> Child {
     let mut c = as_user(user, dir, &dir.join("bin/tau-monitor"));
     c.args(["--instance", instance, "--json"]);
     if let Some(n) = count {
@@ -95,14 +95,19 @@ fn monitor(dir: &Path, user: &str, instance: &str, count: Option<usize>) -> Chil
     c.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()
 }
 
-fn consecutive(states: &[serde_json::Value]) -> bool {
+pub(crate) fn consecutive(states: &[serde_json::Value]) -> bool {
     let cycles: Vec<u64> = states.iter().filter_map(|s| s["cycle"].as_u64()).collect();
     cycles.len() == states.len() && cycles.windows(2).all(|w| w[1] == w[0] + 1)
 }
 
 /// A folder laid out like the rig: binaries, configuration, and the iceoryx2 root under a 0770 folder of the
 /// daemon's user and group.
-fn rig(name: &str, instance: &str) -> PathBuf {
+pub(crate) fn rig(name: &str, instance: &str) -> PathBuf {
+    rig_for(name, instance, DAEMON)
+}
+
+/// [`rig`] for the daemon user `daemon` (primary group [`GROUP`]).
+pub(crate) fn rig_for(name: &str, instance: &str, daemon: &str) -> PathBuf {
     let dir = crate::temp_dir(name);
     let repo_config = crate::repo_config().parent().unwrap().to_path_buf();
     for d in ["bin", "config", "scenarios"] {
@@ -129,7 +134,7 @@ fn rig(name: &str, instance: &str) -> PathBuf {
     )
     .unwrap();
     std::fs::create_dir_all(dir.join("run")).unwrap();
-    run(Command::new("chown").arg(format!("{DAEMON}:{GROUP}")).arg(dir.join("run")));
+    run(Command::new("chown").arg(format!("{daemon}:{GROUP}")).arg(dir.join("run")));
     run(Command::new("chmod").args(["0770"]).arg(dir.join("run")));
     run(Command::new("chmod").args(["-R", "a+rX"]).arg(&dir));
     run(Command::new("chmod").args(["0770"]).arg(dir.join("run")));

@@ -42,6 +42,7 @@ fn the_python_reader_reads_a_live_daemon() {
     let out = Command::new(&py)
         .arg(&script)
         .args(["--instance", &inst, "--count", "200", "--timeout-s", "20"])
+        .current_dir(iceoryx2_folder())
         .output()
         .unwrap();
     let _ = Command::new("kill").args(["-TERM", &daemon.id().to_string()]).status();
@@ -61,4 +62,13 @@ fn the_python_reader_reads_a_live_daemon() {
         modes.iter().all(|m| ["init", "ready", "free", "contact", "fault", "safe-stop"].contains(m)),
         "the daemon's modes by name: {modes:?}"
     );
+}
+
+/// A working folder whose `config/iceoryx2.toml` puts the Python bindings (which read iceoryx2's configuration
+/// files, not tau's rule) on this process's IPC root, as docs/ipc.md tells a Python user to do.
+fn iceoryx2_folder() -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("tau-python-cwd-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("config")).unwrap();
+    std::fs::write(dir.join("config/iceoryx2.toml"), tau_ipc::IpcRoot::get().iceoryx2_toml()).unwrap();
+    dir
 }
