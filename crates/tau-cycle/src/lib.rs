@@ -286,6 +286,11 @@ impl Cycle {
         &mut self.law
     }
 
+    /// The control law (its stiffness scale, gains and limits).
+    pub fn law(&self) -> &ControlLaw {
+        &self.law
+    }
+
     /// The renderer (walls, thresholds).
     pub fn renderer(&self) -> &Renderer {
         &self.renderer

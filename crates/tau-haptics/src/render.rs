@@ -168,6 +168,30 @@ impl Renderer {
         self.reset();
     }
 
+    /// Replaces the environment keeping the contact states: `states[i]` becomes plane `i`'s state (the caller maps
+    /// them when planes were inserted or removed; planes beyond `states` start free). A wall moved in place keeps
+    /// holding the tool, so a command does not drop the contact torque. No allocation.
+    pub fn set_environment_keeping(&mut self, environment: Environment, states: &[ContactState]) {
+        self.environment = environment;
+        let n = self.environment.planes().len();
+        self.states = [ContactState::Free; MAX_PLANES];
+        for (i, s) in states.iter().take(n).enumerate() {
+            self.states[i] = *s;
+        }
+        if self.contact().is_empty() {
+            self.last = None;
+            self.held_orientation = None;
+        }
+    }
+
+    /// Puts plane `index` into contact now (the tool on its surface: a wall placed through the tool's present
+    /// position holds it from there, with no entry step). Ignored for an index beyond the planes.
+    pub fn hold(&mut self, index: usize) {
+        if index < self.environment.planes().len() {
+            self.states[index] = ContactState::Contact { pulled_cycles: 0 };
+        }
+    }
+
     /// The thresholds.
     pub fn config(&self) -> &ContactConfig {
         &self.config

@@ -248,6 +248,19 @@ impl ControlLaw {
         Ok(())
     }
 
+    /// The joint-angle gain in force, `∂u/∂q_ref` (N·m/rad): the angle columns of `L` at the present stiffness
+    /// scale. A reference moved by `Δq` moves the torque by `L_q Δq` at once (before the plant responds): what
+    /// bounds a commanded wall's speed (`tau-setup`'s command slew).
+    pub fn angle_gain_nm_per_rad(&self) -> Matrix6<f64> {
+        self.l.fixed_view::<JOINTS, JOINTS>(0, JOINTS).into_owned()
+    }
+
+    /// The designed joint-angle gain (N·m/rad, stiffness scale 1): a scale changed by `Δs` at an angle error `e`
+    /// moves the torque by `−Δs L_q e` at once.
+    pub fn designed_angle_gain_nm_per_rad(&self) -> Matrix6<f64> {
+        self.l_designed.fixed_view::<JOINTS, JOINTS>(0, JOINTS).into_owned()
+    }
+
     /// The position stiffness scale in force (1: as designed).
     pub fn stiffness_scale(&self) -> f64 {
         self.stiffness_scale

@@ -11,14 +11,25 @@
 //! [`HapticCycle::apply`] applies a [`CycleCommand`] (move / add / remove a wall, the stiffness scale: an IPC
 //! command the daemon validated, or one a recording holds) at a cycle boundary, in place: the walls live in a
 //! fixed array of `MAX_WALLS`, the renderer gets a new environment built on the stack; nothing allocates.
+//!
+//! **Commands cannot make a step** (docs/rendering.md, "Commands at run time"). The walls commanded and the
+//! walls rendered differ while a command takes effect: a wall that would put the tool inside it, or that holds
+//! the tool, is rendered through the tool's present position (the tool's distance to it unchanged, its contact
+//! kept or begun there) and then slews, along its normal, to the commanded plane; the stiffness scale, in
+//! contact, ramps likewise. Each cycle's slew is bounded so that its direct effect on every joint torque (the
+//! law's angle gain times the reference it moves: `L_q J⁻¹ n Δs`, `Δscale L_q e`) stays within
+//! [`CommandRamp::DIRECT_SHARE`] of the soft-start rate × period ([`CommandRamp`]). A free wall the tool
+//! clears takes effect at once; a free wall still short of its plane follows a withdrawing tool at
+//! `2 × escape_distance_m`.
 //! [`CycleCommand::recorded`] and [`CycleCommand::from_recorded`] are its form in a recording (`tau-record`).
 //!
 //! Not here: the cycle's numerics (`tau-cycle`), building it from the configuration (`rig.rs`), the IPC
 //! command's wire form and validation (`tau-ipc`; the daemon maps it to a [`CycleCommand`]).
 
+use nalgebra::{Matrix6, Vector3, Vector6};
 use tau_cycle::{Cycle, CycleFault, Stage};
 use tau_device::{EncoderSample, JOINTS};
-use tau_haptics::{ContactMode, MAX_WALLS, Wall};
+use tau_haptics::{ContactMode, ContactState, MAX_PLANES, MAX_WALLS, Wall};
 use tau_kinematics::{Joints, Pose};
 use tau_loop::{CycleFn, FkStatus, Lap, Phase, Telemetry};
 use tau_record::{RecordedCommand, command_kind};
@@ -90,29 +101,115 @@ impl CycleCommand {
     }
 }
 
+/// How fast a command may change the torque: the soft start's rate, from the configuration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CommandRamp {
+    /// The soft-start rate per joint (N·m/s): `torque_nm_max / ramp_s`.
+    pub rate_nm_per_s: [f64; JOINTS],
+    /// The ramp (s): `[safety] soft_start_s`, or [`CommandRamp::DEFAULT_RAMP_S`] when that is 0.
+    pub ramp_s: f64,
+    /// The loop period (s).
+    pub period_s: f64,
+}
+
+impl CommandRamp {
+    /// The ramp when `soft_start_s = 0` (a simulated device that starts held): as if the soft start took 1 s,
+    /// the shortest the shipped rig configurations use.
+    pub const DEFAULT_RAMP_S: f64 = 1.0;
+    /// The share of the rate a slew's direct effect may use per cycle; the rest is left to the closed loop's
+    /// response to it (the plant moving, the integrator, the velocity feedback).
+    pub const DIRECT_SHARE: f64 = 0.5;
+    /// A wall never moves more than this per cycle (m), even where no torque depends on it.
+    pub const STEP_M_MAX: f64 = 1e-3;
+
+    /// From the torque limits (N·m), `[safety] soft_start_s` and the period (s).
+    pub fn new(torque_nm_max: &[f64; JOINTS], soft_start_s: f64, period_s: f64) -> CommandRamp {
+        let ramp_s = if soft_start_s > 0.0 { soft_start_s } else { CommandRamp::DEFAULT_RAMP_S };
+        CommandRamp { rate_nm_per_s: torque_nm_max.map(|t| t / ramp_s), ramp_s, period_s }
+    }
+
+    /// The torque change per cycle a slew may cause directly, per joint (N·m), shared by `active` slews.
+    pub fn budget_nm(&self, active: usize) -> [f64; JOINTS] {
+        let share = CommandRamp::DIRECT_SHARE * self.period_s / active.max(1) as f64;
+        self.rate_nm_per_s.map(|r| r * share)
+    }
+}
+
 /// The control cycle as the loop's cycle function.
 pub struct HapticCycle {
     cycle: Cycle,
     pose: Pose,
+    /// The forward Jacobian at `pose` (from the last FK), for the slew's bound.
+    jacobian: Option<Matrix6<f64>>,
+    /// The last contact cycle's `q − q_ref` (rad); `None` in free space.
+    angle_error_rad: Option<Vector6<f64>>,
+    /// The walls as commanded.
+    commanded: [Wall; MAX_WALLS],
+    /// Per wall, how far the rendered plane lies behind the commanded one along its normal (m; negative: in
+    /// front of it). Zero: rendered as commanded.
+    behind_m: [f64; MAX_WALLS],
+    /// The walls rendered now.
     walls: [Wall; MAX_WALLS],
     n_walls: usize,
+    /// The stiffness scale commanded (the law's ramps to it).
+    stiffness_target: f64,
+    ramp: CommandRamp,
     applied: u64,
     refused: u64,
 }
 
 impl HapticCycle {
-    /// Wraps `cycle`, whose last known TCP pose is `pose` (the start pose).
+    /// Wraps `cycle`, whose last known TCP pose is `pose` (the start pose); commands ramp as
+    /// [`CommandRamp::DEFAULT_RAMP_S`] at the law's limits and period until [`HapticCycle::with_ramp`].
     pub fn new(cycle: Cycle, pose: Pose) -> HapticCycle {
         let current = cycle.renderer().environment().virtual_walls();
         let filler = cycle.renderer().environment().planes()[0]; // only a placeholder
         let mut walls = [filler; MAX_WALLS];
         walls[..current.len()].copy_from_slice(current);
-        HapticCycle { n_walls: current.len(), cycle, pose, walls, applied: 0, refused: 0 }
+        let law = cycle.law();
+        let ramp = CommandRamp::new(&law.torque_nm_max().into(), 0.0, law.period_s());
+        HapticCycle {
+            n_walls: current.len(),
+            stiffness_target: law.stiffness_scale(),
+            cycle,
+            pose,
+            jacobian: None,
+            angle_error_rad: None,
+            commanded: walls,
+            behind_m: [0.0; MAX_WALLS],
+            walls,
+            ramp,
+            applied: 0,
+            refused: 0,
+        }
     }
 
-    /// The virtual walls rendered now (world frame).
+    /// The same cycle with commands ramping at `ramp`.
+    #[must_use]
+    pub fn with_ramp(mut self, ramp: CommandRamp) -> HapticCycle {
+        self.ramp = ramp;
+        self
+    }
+
+    /// How fast commands may change the torque.
+    pub fn ramp(&self) -> &CommandRamp {
+        &self.ramp
+    }
+
+    /// The virtual walls as commanded (world frame): what the next command's index refers to.
     pub fn walls(&self) -> &[Wall] {
+        &self.commanded[..self.n_walls]
+    }
+
+    /// The virtual walls rendered now (world frame): the commanded ones, but a wall still slewing to its plane.
+    pub fn rendered_walls(&self) -> &[Wall] {
         &self.walls[..self.n_walls]
+    }
+
+    /// Whether a wall or the stiffness scale is still on its way to the commanded value.
+    pub fn slewing(&self) -> bool {
+        self.behind_m[..self.n_walls].iter().any(|d| *d != 0.0)
+            || self.stiffness_target != self.cycle.law().stiffness_scale()
     }
 
     /// Commands applied, and commands the cycle refused at the boundary (a wall set without free space, an
@@ -121,65 +218,188 @@ impl HapticCycle {
         (self.applied, self.refused)
     }
 
-    /// At a cycle boundary: applies a wall or stiffness command in place. Returns whether it changed anything.
-    /// No allocation, no lock.
+    /// At a cycle boundary: applies a wall or stiffness command in place. Returns whether it was accepted (a
+    /// wall or scale may then still be slewing to it). No allocation, no lock.
     pub fn apply(&mut self, cmd: CycleCommand) -> bool {
-        let before = (self.walls, self.n_walls);
-        let walls_changed = match cmd {
+        let ok = match cmd {
             CycleCommand::MoveWall { index, point_m, normal } if index < self.n_walls => {
-                match Wall::new(point_m.into(), normal.into()) {
-                    Ok(w) => {
-                        self.walls[index] = w;
-                        true
-                    }
-                    Err(_) => false,
-                }
+                Wall::new(point_m.into(), normal.into()).is_ok_and(|w| self.place(index, w, false))
             }
             CycleCommand::AddWall { point_m, normal } if self.n_walls < MAX_WALLS => {
-                match Wall::new(point_m.into(), normal.into()) {
-                    Ok(w) => {
-                        self.walls[self.n_walls] = w;
-                        self.n_walls += 1;
-                        true
-                    }
-                    Err(_) => false,
+                Wall::new(point_m.into(), normal.into()).is_ok_and(|w| self.place(self.n_walls, w, true))
+            }
+            CycleCommand::RemoveWall { index } if index < self.n_walls => self.remove(index),
+            CycleCommand::SetStiffnessScale(s) if s.is_finite() && s > 0.0 && s <= 1.0 => {
+                self.stiffness_target = s;
+                if !self.cycle.law().in_contact() {
+                    // No feedback acts in free space: the scale takes effect at once.
+                    let _ = self.cycle.law_mut().set_stiffness_scale(s);
                 }
-            }
-            CycleCommand::RemoveWall { index } if index < self.n_walls => {
-                self.walls.copy_within(index + 1..self.n_walls, index);
-                self.n_walls -= 1;
                 true
-            }
-            CycleCommand::SetStiffnessScale(s) => {
-                let ok = self.cycle.law_mut().set_stiffness_scale(s).is_ok();
-                self.count(ok);
-                return ok;
             }
             _ => false,
         };
-        if !walls_changed {
-            self.count(false);
-            return false;
-        }
-        match self.cycle.renderer().environment().with_walls(&self.walls[..self.n_walls]) {
-            Ok(env) => {
-                self.cycle.renderer_mut().set_environment(env);
-                self.count(true);
-                true
-            }
-            Err(_) => {
-                (self.walls, self.n_walls) = before;
-                self.count(false);
-                false
-            }
-        }
-    }
-
-    fn count(&mut self, ok: bool) {
         if ok {
             self.applied += 1;
         } else {
             self.refused += 1;
+        }
+        ok
+    }
+
+    /// Wall `index` commanded to `wall` (`added`: appended at `index == n_walls`), rendered from the tool's
+    /// present position: a wall holding the tool keeps the tool's distance to it, a free wall the tool would be
+    /// inside goes through the tool and holds it there; any other takes effect at once.
+    fn place(&mut self, index: usize, wall: Wall, added: bool) -> bool {
+        let x = self.pose.position_m;
+        let d_new = wall.signed_distance_m(&x);
+        let mut states = self.states();
+        let holding = !added && states[index].is_contact();
+        let follow_m = self.follow_m();
+        let behind_m = if holding {
+            self.walls[index].signed_distance_m(&x) - d_new
+        } else if d_new < 0.0 {
+            // The tool would be inside: out of its reach first (beyond the escape distance, so it starts free).
+            (follow_m - d_new).max(0.0)
+        } else {
+            0.0
+        };
+        let before = (self.commanded, self.behind_m, self.walls, self.n_walls);
+        if added {
+            // The boundary planes after the virtual walls move up by one; the new wall starts free.
+            states.copy_within(index..MAX_PLANES - 1, index + 1);
+            states[index] = ContactState::Free;
+            self.n_walls += 1;
+        }
+        self.commanded[index] = wall;
+        self.behind_m[index] = behind_m;
+        self.walls[index] = shifted(&wall, behind_m);
+        if !self.render(&states) {
+            (self.commanded, self.behind_m, self.walls, self.n_walls) = before;
+            return false;
+        }
+        true
+    }
+
+    /// How far a wall with outward `normal` may move this cycle (m) when `active` slews share the rate: the
+    /// largest step whose direct torque change `L_q J⁻¹ (n, 0) Δs` (the law's angle gain at the present
+    /// stiffness scale, the forward Jacobian at the last pose) stays within every joint's budget, at most
+    /// [`CommandRamp::STEP_M_MAX`]; 0 before the first pose or at a singular Jacobian.
+    pub fn wall_step_m(&self, normal: &Vector3<f64>, active: usize) -> f64 {
+        let Some(jacobian) = self.jacobian else { return 0.0 };
+        let budget = self.ramp.budget_nm(active);
+        let gain = self.cycle.law().angle_gain_nm_per_rad();
+        jacobian
+            .lu()
+            .solve(&Vector6::new(normal.x, normal.y, normal.z, 0.0, 0.0, 0.0))
+            .map_or(0.0, |dq_per_m| allowed(&budget, &(gain * dq_per_m)))
+            .min(CommandRamp::STEP_M_MAX)
+    }
+
+    /// How far a free wall still short of its plane stays from the tool (m): twice the contact's escape
+    /// distance, so that it is surely free there.
+    fn follow_m(&self) -> f64 {
+        2.0 * self.cycle.renderer().config().escape_distance_m
+    }
+
+    /// Removes wall `index`; the others keep their contact states (a wall removed while it holds the tool lets
+    /// it go at once).
+    fn remove(&mut self, index: usize) -> bool {
+        let mut states = self.states();
+        states.copy_within(index + 1.., index);
+        let before = (self.commanded, self.behind_m, self.walls, self.n_walls);
+        for a in [&mut self.commanded[..], &mut self.walls[..]] {
+            a.copy_within(index + 1..self.n_walls, index);
+        }
+        self.behind_m.copy_within(index + 1..self.n_walls, index);
+        self.n_walls -= 1;
+        self.behind_m[self.n_walls] = 0.0;
+        if !self.render(&states) {
+            (self.commanded, self.behind_m, self.walls, self.n_walls) = before;
+            return false;
+        }
+        true
+    }
+
+    /// The renderer's contact states, one per plane, padded free.
+    fn states(&self) -> [ContactState; MAX_PLANES] {
+        let mut states = [ContactState::Free; MAX_PLANES];
+        let now = self.cycle.renderer().states();
+        states[..now.len()].copy_from_slice(now);
+        states
+    }
+
+    /// Gives the renderer the walls rendered now, keeping `states`; false if they leave no free space.
+    fn render(&mut self, states: &[ContactState; MAX_PLANES]) -> bool {
+        match self.cycle.renderer().environment().with_walls(&self.walls[..self.n_walls]) {
+            Ok(env) => {
+                self.cycle.renderer_mut().set_environment_keeping(env, states);
+                true
+            }
+            Err(_) => false,
+        }
+    }
+
+    /// One cycle of every slew (walls to their planes, the scale to its target), each bounded by its share of
+    /// the soft-start rate. Bounded: one 6 × 6 solve per slewing wall.
+    fn slew(&mut self) {
+        let walls = self.behind_m[..self.n_walls].iter().filter(|d| **d != 0.0).count();
+        let law = self.cycle.law();
+        let stiffness = self.stiffness_target != law.stiffness_scale();
+        if walls == 0 && !stiffness {
+            return;
+        }
+        let budget = self.ramp.budget_nm(walls + usize::from(stiffness));
+        if stiffness {
+            let now = law.stiffness_scale();
+            let step = match self.angle_error_rad.filter(|_| law.in_contact()) {
+                Some(e) => {
+                    let per_scale = law.designed_angle_gain_nm_per_rad() * e;
+                    allowed(&budget, &per_scale).min(self.ramp.period_s / self.ramp.ramp_s)
+                }
+                None => f64::INFINITY, // free space: no feedback acts on it
+            };
+            let next = now + (self.stiffness_target - now).clamp(-step, step);
+            let _ = self.cycle.law_mut().set_stiffness_scale(next);
+        }
+        if walls == 0 {
+            return;
+        }
+        let active = walls + usize::from(stiffness);
+        let follow_m = self.follow_m();
+        let x = self.pose.position_m;
+        let states = self.states();
+        let mut hold = [false; MAX_WALLS];
+        for i in 0..self.n_walls {
+            let behind = self.behind_m[i];
+            if behind == 0.0 {
+                continue;
+            }
+            let step = self.wall_step_m(&self.commanded[i].normal().into_inner(), active);
+            let d_new = self.commanded[i].signed_distance_m(&x);
+            let next = if states[i].is_contact() {
+                // Holding the tool: push it out (or let it in) at the bounded step.
+                behind - behind.clamp(-step, step)
+            } else if behind < 0.0 {
+                0.0 // a free wall moving away from the tool: at once
+            } else {
+                // Free: approach by the step, or follow a withdrawing tool at `follow_m`; on reaching the tool,
+                // hold it where it is.
+                let next = (behind - step).min(follow_m - d_new).max(0.0);
+                if d_new + next <= 0.0 {
+                    hold[i] = true;
+                    -d_new
+                } else {
+                    next
+                }
+            };
+            self.behind_m[i] = next;
+            self.walls[i] = shifted(&self.commanded[i], next);
+        }
+        if self.render(&states) {
+            for (i, _) in hold.iter().enumerate().filter(|(_, h)| **h) {
+                self.cycle.renderer_mut().hold(i);
+            }
         }
     }
 
@@ -187,6 +407,21 @@ impl HapticCycle {
     pub fn cycle(&self) -> &Cycle {
         &self.cycle
     }
+}
+
+/// `wall` moved `behind_m` along its normal into itself.
+fn shifted(wall: &Wall, behind_m: f64) -> Wall {
+    let normal = wall.normal().into_inner();
+    let point: Vector3<f64> = wall.point_m() - normal * behind_m;
+    Wall::new(point, normal).unwrap_or(*wall)
+}
+
+/// The largest step whose direct torque change `step × per_unit` stays within `budget` on every joint.
+fn allowed(budget: &[f64; JOINTS], per_unit: &Vector6<f64>) -> f64 {
+    (0..JOINTS)
+        .filter(|&j| per_unit[j].abs() > 0.0)
+        .map(|j| budget[j] / per_unit[j].abs())
+        .fold(f64::INFINITY, f64::min)
 }
 
 impl CycleFn for HapticCycle {
@@ -199,6 +434,7 @@ impl CycleFn for HapticCycle {
             }
             self.cycle.reset(&q, &self.pose);
         }
+        self.slew();
         let out = self.cycle.step_marked(&q, rec.torque_scale, &mut |stage| {
             lap.mark(match stage {
                 Stage::Kinematics => Phase::Fk,
@@ -209,6 +445,7 @@ impl CycleFn for HapticCycle {
         match out.fk {
             Some(fk) => {
                 self.pose = fk.tcp;
+                self.jacobian = Some(fk.jacobian);
                 let twist = fk.jacobian * out.qd_rad_per_s;
                 rec.fk_status = FkStatus::Converged;
                 rec.fk_iterations = fk.iterations;
@@ -226,6 +463,7 @@ impl CycleFn for HapticCycle {
             Some(CycleFault::Law(_)) => FAULT_LAW,
             Some(CycleFault::Kinematics(_)) | None => 0,
         };
+        self.angle_error_rad = out.render.and_then(|r| r.reference).map(|r| out.q_law_rad - r.q_rad);
         if let Some(r) = out.render {
             rec.contact = r.mode == ContactMode::Contact;
             rec.penetration_m = out.penetration_m();

@@ -28,7 +28,7 @@ pub mod scenario;
 mod setup;
 
 pub use config::DaemonConfig;
-pub use cycle::{CycleCommand, HapticCycle};
+pub use cycle::{CommandRamp, CycleCommand, HapticCycle};
 pub use dilation::TimeDilation;
 pub use error::SetupError;
 pub use rig::{DevicePlan, Rig, SimPlan, build};

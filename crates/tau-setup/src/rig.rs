@@ -20,7 +20,7 @@ use tau_protocol::CanSettings;
 use tau_sim::{Hand, Plant, PlantSettings, Realism, SimDevice};
 
 use crate::config::DaemonConfig;
-use crate::cycle::HapticCycle;
+use crate::cycle::{CommandRamp, HapticCycle};
 use crate::scenario::{STEP_S_MAX, Scenario, Simulation};
 use crate::{Setup, SetupError};
 
@@ -93,7 +93,7 @@ pub fn build(cfg: &DaemonConfig) -> Result<Rig, SetupError> {
             let cycle = Cycle::build(model, &walls, contact, &gains, sim.estimator_kind(), &q0, &start_tcp)
                 .map_err(SetupError::Cycle)?;
             Ok(Rig {
-                cycle: HapticCycle::new(cycle, start_tcp),
+                cycle: HapticCycle::new(cycle, start_tcp).with_ramp(ramp(cfg)),
                 walls,
                 device: DevicePlan::Sim(SimPlan { device: SimDevice::new(plant), scenario }),
             })
@@ -106,12 +106,18 @@ pub fn build(cfg: &DaemonConfig) -> Result<Rig, SetupError> {
                 Cycle::build(setup.model, &walls, Default::default(), &gains, sim.estimator_kind(), &q0, &origin)
                     .map_err(SetupError::Cycle)?;
             Ok(Rig {
-                cycle: HapticCycle::new(cycle, origin),
+                cycle: HapticCycle::new(cycle, origin).with_ramp(ramp(cfg)),
                 walls,
                 device: DevicePlan::Can(settings.as_ref().clone()),
             })
         }
     }
+}
+
+/// How fast commands may change the torque: the soft start's rate (`[limits]`, `[safety] soft_start_s`, the
+/// period).
+fn ramp(cfg: &DaemonConfig) -> CommandRamp {
+    CommandRamp::new(&cfg.tau.torque_nm_max, cfg.tau.daemon.safety.soft_start_s, cfg.period_ns as f64 * 1e-9)
 }
 
 /// What every device's control cycle is built from.
