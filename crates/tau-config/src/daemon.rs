@@ -8,7 +8,7 @@
 use std::path::PathBuf;
 
 use crate::ConfigError;
-use crate::error::{SourceMap, num};
+use crate::error::{SourceMap, num, num_mm};
 use crate::raw::{RawDevice, RawDeviceKind, RawRt, RawSafety, RawWall};
 
 type Result<T> = std::result::Result<T, ConfigError>;
@@ -96,6 +96,19 @@ impl Default for Safety {
 
 /// The shortest wall normal `tau_haptics::Wall::new` accepts (it normalises it; shorter has no direction).
 const WALL_NORMAL_LENGTH_MIN: f64 = 1e-9;
+
+/// How deep `x_m` lies inside the wall through `point_m` with outward `normal` (m; positive inside, negative in
+/// free space; `normal` of any non-zero length). The one test of "the tool starts inside a wall" for the
+/// configuration's `[[wall]]` and a scenario's walls and start offset alike.
+pub fn depth_inside_wall_m(x_m: [f64; 3], point_m: [f64; 3], normal: [f64; 3]) -> f64 {
+    let length = normal.iter().map(|v| v * v).sum::<f64>().sqrt();
+    (0..3).map(|k| normal[k] * (point_m[k] - x_m[k])).sum::<f64>() / length
+}
+
+/// What to do about a wall the tool would start inside (the configuration's and a scenario's messages).
+pub const START_INSIDE_WALL_FIX: &str = "the first cycles would push the tool out with saturated torque; put the \
+     surface on the far side of the start (normal · (point_offset_m − start) ≤ 0, e.g. point_offset_m = \
+     [-0.01, 0, 0] with normal = [1, 0, 0]: a wall 10 mm in front of it along −x) or reverse the normal";
 
 /// The largest `safety.overruns_max` (the loop keeps a fixed history of this many overruns).
 pub const OVERRUNS_MAX_LIMIT: u32 = 64;
@@ -447,6 +460,18 @@ impl Lower<'_> {
                              above that will do: it is normalised)",
                             num(length),
                             num(WALL_NORMAL_LENGTH_MIN)
+                        ),
+                    ));
+                }
+                // The tool starts at the operating point (offset 0): never inside a wall.
+                let depth_m = depth_inside_wall_m([0.0; 3], w.point_offset_m, w.normal);
+                if depth_m > 0.0 {
+                    return Err(self.map.error(
+                        &at("point_offset_m"),
+                        format!(
+                            "the operating point (geometry.home.tcp_position_m, where the tool starts) is {} mm \
+                             inside this wall: {START_INSIDE_WALL_FIX}",
+                            num_mm(depth_m)
                         ),
                     ));
                 }

@@ -232,3 +232,8 @@ pub fn num(x: f64) -> String {
     let a = x.abs();
     if x.is_finite() && a != 0.0 && !(1e-4..1e6).contains(&a) { format!("{x:e}") } else { format!("{x}") }
 }
+
+/// A length in metres as messages print it in millimetres, to the micrometre (`4.999999999999999` mm is `5`).
+pub fn num_mm(m: f64) -> String {
+    num((m * 1e6).round() / 1e3)
+}

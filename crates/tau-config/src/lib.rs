@@ -15,9 +15,10 @@ pub mod raw;
 use std::path::{Path, PathBuf};
 
 pub use daemon::{
-    DaemonSettings, DeviceSettings, OVERRUNS_MAX_LIMIT, RtSettings, Safety, SimDeviceSettings, WallSettings,
+    DaemonSettings, DeviceSettings, OVERRUNS_MAX_LIMIT, RtSettings, START_INSIDE_WALL_FIX, Safety, SimDeviceSettings,
+    WallSettings, depth_inside_wall_m,
 };
-pub use error::{ConfigError, SourceMap, num};
+pub use error::{ConfigError, SourceMap, num, num_mm};
 pub use gains::{GainFile, OperatingPoint, model_hash};
 pub use ipc::IpcSettings;
 use tau_kinematics::Kinematics;

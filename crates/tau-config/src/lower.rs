@@ -10,7 +10,7 @@ use tau_kinematics::{
 use nalgebra::Matrix3;
 use tau_dynamics::{BodyParams, ChainParams, DynamicsParams, JointParams};
 
-use crate::error::{SourceMap, num};
+use crate::error::{SourceMap, num, num_mm};
 use crate::raw::{RawBody, RawBranch, RawChain, RawConfig, RawControl, RawDynamics, RawKinematics, RawLimits};
 use crate::{ConfigError, ControlSettings};
 
@@ -322,6 +322,9 @@ pub(crate) fn lower_all(map: &SourceMap<'_>, raw: &RawConfig) -> Result<Lowered>
 }
 
 /// Validates a parsed configuration into the kinematic model.
+/// How far the operating point may lie outside the workspace box (m): rounding only.
+const HOME_TOLERANCE_M: f64 = 1e-12;
+
 pub(crate) fn lower(map: &SourceMap<'_>, raw: &RawConfig) -> Result<Kinematics> {
     let l = Lower { map };
     let g = &raw.geometry;
@@ -347,11 +350,30 @@ pub(crate) fn lower(map: &SourceMap<'_>, raw: &RawConfig) -> Result<Kinematics> 
         solver: l.solver(&raw.kinematics)?,
     };
     let hint = g.home_joints_hint_deg.map(|d| Joints::from(d).map(f64::to_radians));
-    Kinematics::with_home_hint(geometry, hint).map_err(|e| {
+    let kinematics = Kinematics::with_home_hint(geometry, hint).map_err(|e| {
         if e.location.starts_with("geometry.home") {
             map.error("geometry.home.tcp_position_m", e.message)
         } else {
             map.error("geometry", format!("{}: {}", e.location, e.message))
         }
-    })
+    })?;
+    let geometry = kinematics.geometry();
+    let (home, box_) = (geometry.home.position_m, &geometry.workspace);
+    if let Some(k) = (0..3).find(|&k| (home[k] - box_.center_m[k]).abs() > box_.half_extent_m[k] + HOME_TOLERANCE_M) {
+        let (lo, hi) = (box_.center_m[k] - box_.half_extent_m[k], box_.center_m[k] + box_.half_extent_m[k]);
+        return Err(map.error(
+            "geometry.home.tcp_position_m",
+            format!(
+                "the operating point (where the tool starts) is outside the [workspace] box: {} = {} mm, the box \
+                 spans {} ..= {} mm (workspace.center_m ± workspace.half_extent_m); the box's faces would push the \
+                 tool in with saturated torque and the loop faults beyond them. Move the point into the box, or \
+                 move or widen the box",
+                ["x", "y", "z"][k],
+                num_mm(home[k]),
+                num_mm(lo),
+                num_mm(hi)
+            ),
+        ));
+    }
+    Ok(kinematics)
 }

@@ -359,7 +359,8 @@ impl HapticCycle {
                 }
                 None => f64::INFINITY, // free space: no feedback acts on it
             };
-            let next = now + (self.stiffness_target - now).clamp(-step, step);
+            let rest = self.stiffness_target - now;
+            let next = if rest.abs() <= step { self.stiffness_target } else { now + step.copysign(rest) };
             let _ = self.cycle.law_mut().set_stiffness_scale(next);
         }
         if walls == 0 {

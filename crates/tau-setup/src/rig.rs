@@ -67,6 +67,9 @@ pub fn build(cfg: &DaemonConfig) -> Result<Rig, SetupError> {
     match &cfg.tau.daemon.device {
         DeviceSettings::Sim(dev) => {
             let scenario = dev.scenario.as_deref().map(Scenario::load).transpose()?;
+            if let (Some(path), Some(s)) = (dev.scenario.as_deref(), scenario.as_ref()) {
+                start_checked(cfg, s, path)?;
+            }
             let Control { setup, gains, walls, origin, sim } = control(cfg, scenario.as_ref())?;
             let period_s = cfg.period_ns as f64 * 1e-9;
             let offset = |o: [f64; 3]| origin.position_m + Vector3::from(o);
@@ -110,6 +113,50 @@ pub fn build(cfg: &DaemonConfig) -> Result<Rig, SetupError> {
                 walls,
                 device: DevicePlan::Can(settings.as_ref().clone()),
             })
+        }
+    }
+}
+
+/// The simulated device's start (the operating point plus the scenario's `start_offset_m`) inside the workspace
+/// box and outside every `[[wall]]` (the operating point itself and a scenario's own walls are checked where they
+/// are read: `tau-config`, the scenario's lowering); an error names the scenario's `start_offset_m`.
+fn start_checked(cfg: &DaemonConfig, scenario: &Scenario, path: &std::path::Path) -> Result<(), SetupError> {
+    let offset_m = scenario.start_offset_m;
+    if offset_m == [0.0; 3] {
+        return Ok(());
+    }
+    let geometry = cfg.tau.kinematics.geometry();
+    let (home, box_) = (geometry.home.position_m, &geometry.workspace);
+    let start = [home.x + offset_m[0], home.y + offset_m[1], home.z + offset_m[2]];
+    let outside = (0..3).find(|&k| (start[k] - box_.center_m[k]).abs() > box_.half_extent_m[k]).map(|k| {
+        format!(
+            "the start is outside the [workspace] box of {}: {} = {} mm, the box spans {} ..= {} mm; the box's \
+             faces would push the tool in with saturated torque. Move the start into the box",
+            cfg.tau.source.display(),
+            ["x", "y", "z"][k],
+            tau_config::num_mm(start[k]),
+            tau_config::num_mm(box_.center_m[k] - box_.half_extent_m[k]),
+            tau_config::num_mm(box_.center_m[k] + box_.half_extent_m[k])
+        )
+    });
+    let inside = cfg.tau.daemon.walls.iter().enumerate().find_map(|(i, w)| {
+        let depth_m = tau_config::depth_inside_wall_m(offset_m, w.point_offset_m, w.normal);
+        (depth_m > 0.0).then(|| {
+            format!(
+                "the start is {} mm inside wall[{}] of {}: {}",
+                tau_config::num_mm(depth_m),
+                i + 1,
+                cfg.tau.source.display(),
+                tau_config::START_INSIDE_WALL_FIX
+            )
+        })
+    });
+    match outside.or(inside) {
+        None => Ok(()),
+        Some(message) => {
+            let text = tau_config::Config::read(path)?;
+            let e = tau_config::Config::error_at(&text, path, "start_offset_m", message);
+            Err(SetupError::Scenario(crate::ScenarioError(e)))
         }
     }
 }

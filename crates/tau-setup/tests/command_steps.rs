@@ -53,13 +53,11 @@ fn run(cfg: &DaemonConfig, commands: &[(usize, CycleCommand)], cycles: usize) ->
     (torques, fault)
 }
 
+/// Every cycle's torques (N·m), the first fault, every cycle's (contact, penetration (m)).
+type Run = (Vec<[f64; JOINTS]>, Option<Mode>, Vec<(bool, f64)>);
+
 /// [`run`] with another command ramp, also returning each cycle's (contact, penetration (m)).
-fn run_with(
-    cfg: &DaemonConfig,
-    commands: &[(usize, CycleCommand)],
-    cycles: usize,
-    ramp: Option<CommandRamp>,
-) -> (Vec<[f64; JOINTS]>, Option<Mode>, Vec<(bool, f64)>) {
+fn run_with(cfg: &DaemonConfig, commands: &[(usize, CycleCommand)], cycles: usize, ramp: Option<CommandRamp>) -> Run {
     let rig = tau_setup::build(cfg).unwrap_or_else(|e| panic!("{e}"));
     let DevicePlan::Sim(plan) = rig.device else { panic!("a simulated device") };
     let (mut dev, mut cycle) = (plan.device, rig.cycle);

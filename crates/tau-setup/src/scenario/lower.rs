@@ -290,6 +290,19 @@ pub(super) fn lower(map: &SourceMap<'_>, raw: RawScenario) -> Result<Scenario> {
     let simulation = l.simulation(&raw.simulation)?;
     let start_offset_m = l.vec3("start_offset_m", raw.start_offset_m)?;
     let wall = raw.wall.iter().enumerate().map(|(i, w)| l.wall(i, w)).collect::<Result<Vec<_>>>()?;
+    for (i, w) in wall.iter().enumerate() {
+        let depth_m = tau_config::depth_inside_wall_m(start_offset_m, w.point_offset_m, w.normal);
+        if depth_m > 0.0 {
+            return Err(l.error(
+                &format!("wall[{}].point_offset_m", i + 1),
+                format!(
+                    "the start (start_offset_m, from the operating point) is {} mm inside this wall: {}",
+                    tau_config::num_mm(depth_m),
+                    tau_config::START_INSIDE_WALL_FIX
+                ),
+            ));
+        }
+    }
     let contact = l.contact(raw.contact.as_ref())?;
     let servo = raw.servo.as_ref().map(|s| l.servo(s, duration_s)).transpose()?;
     let spring_damper = raw.spring_damper.as_ref().map(|s| l.spring_damper(s)).transpose()?;
