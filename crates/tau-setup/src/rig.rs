@@ -20,7 +20,7 @@ use tau_protocol::CanSettings;
 use tau_sim::{Hand, Plant, PlantSettings, Realism, SimDevice};
 
 use crate::config::DaemonConfig;
-use crate::cycle::HapticCycle;
+use crate::cycle::{CommandRamp, HapticCycle};
 use crate::scenario::{STEP_S_MAX, Scenario, Simulation};
 use crate::{Setup, SetupError};
 
@@ -67,6 +67,9 @@ pub fn build(cfg: &DaemonConfig) -> Result<Rig, SetupError> {
     match &cfg.tau.daemon.device {
         DeviceSettings::Sim(dev) => {
             let scenario = dev.scenario.as_deref().map(Scenario::load).transpose()?;
+            if let (Some(path), Some(s)) = (dev.scenario.as_deref(), scenario.as_ref()) {
+                start_checked(cfg, s, path)?;
+            }
             let Control { setup, gains, walls, origin, sim } = control(cfg, scenario.as_ref())?;
             let period_s = cfg.period_ns as f64 * 1e-9;
             let offset = |o: [f64; 3]| origin.position_m + Vector3::from(o);
@@ -93,7 +96,7 @@ pub fn build(cfg: &DaemonConfig) -> Result<Rig, SetupError> {
             let cycle = Cycle::build(model, &walls, contact, &gains, sim.estimator_kind(), &q0, &start_tcp)
                 .map_err(SetupError::Cycle)?;
             Ok(Rig {
-                cycle: HapticCycle::new(cycle, start_tcp),
+                cycle: HapticCycle::new(cycle, start_tcp).with_ramp(ramp(cfg)),
                 walls,
                 device: DevicePlan::Sim(SimPlan { device: SimDevice::new(plant), scenario }),
             })
@@ -106,12 +109,62 @@ pub fn build(cfg: &DaemonConfig) -> Result<Rig, SetupError> {
                 Cycle::build(setup.model, &walls, Default::default(), &gains, sim.estimator_kind(), &q0, &origin)
                     .map_err(SetupError::Cycle)?;
             Ok(Rig {
-                cycle: HapticCycle::new(cycle, origin),
+                cycle: HapticCycle::new(cycle, origin).with_ramp(ramp(cfg)),
                 walls,
                 device: DevicePlan::Can(settings.as_ref().clone()),
             })
         }
     }
+}
+
+/// The simulated device's start (the operating point plus the scenario's `start_offset_m`) inside the workspace
+/// box and outside every `[[wall]]` (the operating point itself and a scenario's own walls are checked where they
+/// are read: `tau-config`, the scenario's lowering); an error names the scenario's `start_offset_m`.
+fn start_checked(cfg: &DaemonConfig, scenario: &Scenario, path: &std::path::Path) -> Result<(), SetupError> {
+    let offset_m = scenario.start_offset_m;
+    if offset_m == [0.0; 3] {
+        return Ok(());
+    }
+    let geometry = cfg.tau.kinematics.geometry();
+    let (home, box_) = (geometry.home.position_m, &geometry.workspace);
+    let start = [home.x + offset_m[0], home.y + offset_m[1], home.z + offset_m[2]];
+    let outside = (0..3).find(|&k| (start[k] - box_.center_m[k]).abs() > box_.half_extent_m[k]).map(|k| {
+        format!(
+            "the start is outside the [workspace] box of {}: {} = {} mm, the box spans {} ..= {} mm; the box's \
+             faces would push the tool in with saturated torque. Move the start into the box",
+            cfg.tau.source.display(),
+            ["x", "y", "z"][k],
+            tau_config::num_mm(start[k]),
+            tau_config::num_mm(box_.center_m[k] - box_.half_extent_m[k]),
+            tau_config::num_mm(box_.center_m[k] + box_.half_extent_m[k])
+        )
+    });
+    let inside = cfg.tau.daemon.walls.iter().enumerate().find_map(|(i, w)| {
+        let depth_m = tau_config::depth_inside_wall_m(offset_m, w.point_offset_m, w.normal);
+        (depth_m > 0.0).then(|| {
+            format!(
+                "the start is {} mm inside wall[{}] of {}: {}",
+                tau_config::num_mm(depth_m),
+                i + 1,
+                cfg.tau.source.display(),
+                tau_config::START_INSIDE_WALL_FIX
+            )
+        })
+    });
+    match outside.or(inside) {
+        None => Ok(()),
+        Some(message) => {
+            let text = tau_config::Config::read(path)?;
+            let e = tau_config::Config::error_at(&text, path, "start_offset_m", message);
+            Err(SetupError::Scenario(crate::ScenarioError(e)))
+        }
+    }
+}
+
+/// How fast commands may change the torque: the soft start's rate (`[limits]`, `[safety] soft_start_s`, the
+/// period).
+fn ramp(cfg: &DaemonConfig) -> CommandRamp {
+    CommandRamp::new(&cfg.tau.torque_nm_max, cfg.tau.daemon.safety.soft_start_s, cfg.period_ns as f64 * 1e-9)
 }
 
 /// What every device's control cycle is built from.
