@@ -179,6 +179,13 @@ fn main() -> ExitCode {
                 return code(exit::CONFIG);
             }
         };
+        // Who may command: a configured group must exist on this machine (the run would refuse to start).
+        if cfg.tau.daemon.ipc.enabled
+            && let Err(e) = taud::ipc::access(&cfg)
+        {
+            eprintln!("taud: {e}");
+            return code(exit::CONFIG);
+        }
         let rt = &cfg.tau.daemon.rt;
         eprintln!(
             "taud: {} is valid (period {} ns, SCHED_FIFO {}, rt.required = {}, auto_arm = {})",

@@ -377,3 +377,17 @@ fn a_summary_path_that_cannot_be_written_is_refused_before_the_run() {
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&good).unwrap()).unwrap();
     assert!(summary.is_object(), "{summary}");
 }
+
+/// `[ipc] command_group` must name a group of this machine: `--check` refuses what the run would refuse, with how
+/// to create it; a malformed name is refused by the file's rule with its line.
+#[test]
+fn check_refuses_a_command_group_that_does_not_exist_or_is_not_a_name() {
+    let path = config_with("no-group", "[ipc]\ninstance = \"x\"\ncommand_group = \"tau-no-such-group-q\"\n");
+    let o = taud(&["--check", "--config", path.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("command_group \"tau-no-such-group-q\": no such group") && stderr(&o).contains("groupadd"), "{}", stderr(&o));
+    let path = config_with("bad-group", "[ipc]\ninstance = \"x\"\ncommand_group = \"9 bad\"\n");
+    let o = taud(&["--check", "--config", path.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("ipc.command_group") && stderr(&o).contains("is not a group name"), "{}", stderr(&o));
+}
