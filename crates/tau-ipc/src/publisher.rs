@@ -212,6 +212,54 @@ fn daemon_publisher<T: std::fmt::Debug + ZeroCopySend>(
     Ok((svc, publisher))
 }
 
+/// The daemon's three services and its ports on them (fields in drop order: each port before its service).
+struct Ports {
+    state_pub: Publisher<ipc::Service, State, ()>,
+    _state_svc: PubSubFactory<ipc::Service, State, ()>,
+    stats_pub: Publisher<ipc::Service, Stats, ()>,
+    _stats_svc: PubSubFactory<ipc::Service, Stats, ()>,
+    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    _fault_svc: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
+}
+
+impl Ports {
+    fn open(node: &Node<ipc::Service>, names: &ServiceNames) -> Result<Ports, IpcError> {
+        let (state_svc, state_pub) = daemon_publisher::<State>(node, &names.state(), STATE_BUFFER_MAX)?;
+        let (stats_svc, stats_pub) = daemon_publisher::<Stats>(node, &names.stats(), 16)?;
+        let fault_svc = create_or_replace(node, &names.faults(), MessagingPattern::Event, || {
+            node.service_builder(&names.faults())
+                .event()
+                .max_notifiers(2)
+                .max_listeners(STATE_SUBSCRIBERS_MAX)
+                .max_nodes(NODES_MAX)
+                .event_id_max_value(FAULT_EVENT_ID_MAX)
+                .open_or_create()
+        })?;
+        let notifier =
+            fault_svc.notifier_builder().create().map_err(|e| IpcError::ice("creating the fault notifier", e))?;
+        Ok(Ports {
+            state_pub,
+            _state_svc: state_svc,
+            stats_pub,
+            _stats_svc: stats_svc,
+            notifier,
+            _fault_svc: fault_svc,
+        })
+    }
+
+    /// Whether all three services can still be found by name. A replaced service loses its files when the last
+    /// client of the old one lets go of it (iceoryx2 removes by name), leaving this publisher unreachable.
+    fn findable(names: &ServiceNames) -> bool {
+        let cfg = crate::root::config();
+        let exists = |name: &ServiceName, p: MessagingPattern| {
+            <ipc::Service as iceoryx2::service::Service>::does_exist(name, cfg, p).unwrap_or(true)
+        };
+        exists(&names.state(), MessagingPattern::PublishSubscribe)
+            && exists(&names.stats(), MessagingPattern::PublishSubscribe)
+            && exists(&names.faults(), MessagingPattern::Event)
+    }
+}
+
 fn run<S: StateSource>(
     mut source: S,
     settings: &PublisherSettings,
@@ -221,19 +269,7 @@ fn run<S: StateSource>(
 ) -> Result<u64, IpcError> {
     let names = &settings.names;
     let node = node(&settings.node_name)?;
-    let (_state_svc, state_pub) = daemon_publisher::<State>(&node, &names.state(), STATE_BUFFER_MAX)?;
-    let (_stats_svc, stats_pub) = daemon_publisher::<Stats>(&node, &names.stats(), 16)?;
-    let fault_svc = create_or_replace(&node, &names.faults(), MessagingPattern::Event, || {
-        node.service_builder(&names.faults())
-            .event()
-            .max_notifiers(2)
-            .max_listeners(STATE_SUBSCRIBERS_MAX)
-            .max_nodes(NODES_MAX)
-            .event_id_max_value(FAULT_EVENT_ID_MAX)
-            .open_or_create()
-    })?;
-    let notifier =
-        fault_svc.notifier_builder().create().map_err(|e| IpcError::ice("creating the fault notifier", e))?;
+    let mut ports = Ports::open(&node, names)?;
     let _ = ready.send(());
 
     let mut last_mode: Option<u8> = None;
@@ -248,7 +284,7 @@ fn run<S: StateSource>(
             drained += 1;
             state.version = STATE_VERSION;
             state.ring_dropped = source.dropped();
-            match state_pub.send_copy(state) {
+            match ports.state_pub.send_copy(state) {
                 Ok(_) => published += 1,
                 Err(e) => {
                     failed += 1;
@@ -265,7 +301,7 @@ fn run<S: StateSource>(
                 _ => None,
             };
             if let Some(id) = event {
-                match notifier.notify_with_custom_event_id(EventId::new(id)) {
+                match ports.notifier.notify_with_custom_event_id(EventId::new(id)) {
                     Ok(_) => {
                         counters.faults.fetch_add(1, Ordering::Relaxed);
                     }
@@ -280,7 +316,7 @@ fn run<S: StateSource>(
         counters.publish_failed.store(failed, Ordering::Relaxed);
         if drained == 0 {
             // Connects late subscribers and hands them the history even while the loop is not publishing.
-            let _ = state_pub.update_connections();
+            let _ = ports.state_pub.update_connections();
         }
         let elapsed = window_start.elapsed();
         if elapsed >= settings.stats_period || stopping {
@@ -297,11 +333,16 @@ fn run<S: StateSource>(
                 phases: source.take_phase_summaries(),
                 ..Stats::default()
             };
-            if stats_pub.send_copy(stats).is_ok() {
+            if ports.stats_pub.send_copy(stats).is_ok() {
                 counters.stats.fetch_add(1, Ordering::Relaxed);
             }
             window_start = Instant::now();
             window_first_cycle = None;
+            if !stopping && !Ports::findable(names) {
+                tracing::warn!("{}: a service of ours is gone by name; creating them again", names.instance());
+                drop(ports);
+                ports = Ports::open(&node, names)?;
+            }
         }
         if stopping {
             // One final drain after the request (a source that never runs dry must not keep us here).

@@ -385,7 +385,11 @@ fn check_refuses_a_command_group_that_does_not_exist_or_is_not_a_name() {
     let path = config_with("no-group", "[ipc]\ninstance = \"x\"\ncommand_group = \"tau-no-such-group-q\"\n");
     let o = taud(&["--check", "--config", path.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("command_group \"tau-no-such-group-q\": no such group") && stderr(&o).contains("groupadd"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("command_group \"tau-no-such-group-q\": no such group") && stderr(&o).contains("groupadd"),
+        "{}",
+        stderr(&o)
+    );
     let path = config_with("bad-group", "[ipc]\ninstance = \"x\"\ncommand_group = \"9 bad\"\n");
     let o = taud(&["--check", "--config", path.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
