@@ -96,6 +96,9 @@ impl Default for Safety {
 
 /// The shortest wall normal `tau_haptics::Wall::new` accepts (it normalises it; shorter has no direction).
 const WALL_NORMAL_LENGTH_MIN: f64 = 1e-9;
+/// The longest wall normal: near the float range a length's square overflows. The command server takes the same
+/// bounds for a command's normal (`tau_ipc::command::NORMAL_LENGTH_MIN`, `NORMAL_LENGTH_MAX`).
+const WALL_NORMAL_LENGTH_MAX: f64 = 1e150;
 
 /// The largest `safety.overruns_max` (the loop keeps a fixed history of this many overruns).
 pub const OVERRUNS_MAX_LIMIT: u32 = 64;
@@ -418,7 +421,7 @@ impl Lower<'_> {
     }
 
     /// The walls, each one `tau_haptics::Wall::new` accepts at `home_m + point_offset_m` (so that the daemon's
-    /// set-up cannot fail on one without a line and a key): a finite point, a normal longer than 1e-9.
+    /// set-up cannot fail on one without a line and a key): a finite point, a normal of length 1e-9 ..= 1e150.
     fn walls(&self, walls: &[RawWall], home_m: [f64; 3]) -> Result<Vec<WallSettings>> {
         walls
             .iter()
@@ -431,22 +434,27 @@ impl Lower<'_> {
                         "all three components must be finite numbers (an offset from the operating point, m)",
                     ));
                 }
-                let n2: f64 = w.normal.iter().map(|x| x * x).sum();
-                if !(n2.is_finite() && n2 > 0.0) {
+                // Scaled by the largest component, so that neither [1e200, 0, 0] nor [1e-200, 0, 0] over- or
+                // underflows (the command server computes it alike).
+                let scale = w.normal.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+                if !(w.normal.iter().all(|x| x.is_finite()) && scale > 0.0) {
                     return Err(self.map.error(
                         &at("normal"),
                         "must be a finite, non-zero vector (the outward normal, pointing into free space)",
                     ));
                 }
-                let length = n2.sqrt();
-                if length <= WALL_NORMAL_LENGTH_MIN {
+                let length = scale * w.normal.iter().map(|x| (x / scale).powi(2)).sum::<f64>().sqrt();
+                if !(WALL_NORMAL_LENGTH_MIN..=WALL_NORMAL_LENGTH_MAX).contains(&length) {
+                    let what =
+                        if length < WALL_NORMAL_LENGTH_MIN { "too short to give a direction" } else { "too long" };
                     return Err(self.map.error(
                         &at("normal"),
                         format!(
-                            "its length {} is too short to give a direction; make it longer than {} (any length \
-                             above that will do: it is normalised)",
+                            "its length {} is {what}; give a length between {} and {} (any length in between will \
+                             do: it is normalised)",
                             num(length),
-                            num(WALL_NORMAL_LENGTH_MIN)
+                            num(WALL_NORMAL_LENGTH_MIN),
+                            num(WALL_NORMAL_LENGTH_MAX)
                         ),
                     ));
                 }

@@ -103,7 +103,17 @@ fn rejections_name_file_line_and_key() {
         (
             "[[wall]]\npoint_offset_m = [0, 0, 0]\nnormal = [0, 1e-10, 0]\n",
             3,
-            "`wall[1].normal`: its length 1e-10 is too short to give a direction; make it longer than 1e-9",
+            "`wall[1].normal`: its length 1e-10 is too short to give a direction; give a length between 1e-9 and 1e150",
+        ),
+        (
+            "[[wall]]\npoint_offset_m = [0, 0, 0]\nnormal = [nan, 1, 0]\n",
+            3,
+            "`wall[1].normal`: must be a finite, non-zero vector",
+        ),
+        (
+            "[[wall]]\npoint_offset_m = [0, 0, 0]\nnormal = [1e200, 0, 0]\n",
+            3,
+            "`wall[1].normal`: its length 1e200 is too long; give a length between 1e-9 and 1e150",
         ),
         (
             "[[wall]]\npoint_offset_m = [0, 0, 0]\nnormal = [0, 0, 1, 0]\n",

@@ -15,8 +15,14 @@ use iceoryx2::prelude::ZeroCopySend;
 pub const COMMAND_VERSION: u32 = 1;
 /// Bytes of text in a [`CommandResponse`] message.
 pub const MESSAGE_BYTES: usize = 240;
-/// Shortest wall normal accepted (it is normalised; any longer length will do).
+/// Shortest wall normal accepted (it is normalised; any longer length will do). The same bound as the
+/// configuration file's `[[wall]] normal` (`tau-config`) and `tau_haptics::Wall::new`.
 pub const NORMAL_LENGTH_MIN: f64 = 1e-9;
+/// Longest wall normal accepted, as in the configuration file: a longer one's squared length comes near the
+/// largest `f64` (1.8e308), and a normal of length 1e200 computed naively overflows to `inf` and normalises to
+/// zero (the cycle would then refuse the command after the server had counted it). Any length in between will
+/// do: the normal is normalised.
+pub const NORMAL_LENGTH_MAX: f64 = 1e150;
 
 /// [`CommandRequest::kind`] codes.
 pub mod kind {
@@ -193,7 +199,7 @@ pub enum CommandError {
         max: usize,
     },
     /// A NaN or infinite number.
-    #[error("{field}[{axis}]: {value} is not a finite number (allowed: finite)")]
+    #[error("{field}[{axis}]: {} is not a finite number (allowed: finite)", num(*.value))]
     NonFinite {
         /// Which field.
         field: &'static str,
@@ -203,7 +209,7 @@ pub enum CommandError {
         value: f64,
     },
     /// A wall point outside the allowed box.
-    #[error("point_m[{axis}]: {value} m is outside the workspace (allowed: {min} ..= {max} m)")]
+    #[error("point_m[{axis}]: {} m is outside the workspace (allowed: {} ..= {} m)", num(*.value), num(*.min), num(*.max))]
     WallPoint {
         /// Which component.
         axis: usize,
@@ -215,13 +221,26 @@ pub enum CommandError {
         max: f64,
     },
     /// A zero (or nearly zero) normal.
-    #[error("normal: length {length:e} has no direction (allowed: length ≥ {NORMAL_LENGTH_MIN:e})")]
+    #[error(
+        "normal: length {} has no direction (allowed: length {} ..= {}; it is normalised)",
+        num(*.length), num(NORMAL_LENGTH_MIN), num(NORMAL_LENGTH_MAX)
+    )]
     ZeroNormal {
         /// Its length.
         length: f64,
     },
+    /// A normal so long that its length is near the float range.
+    #[error(
+        "normal: length {} is too long (allowed: length {} ..= {}; it is normalised, so a shorter vector of the same \
+         direction will do)",
+        num(*.length), num(NORMAL_LENGTH_MIN), num(NORMAL_LENGTH_MAX)
+    )]
+    LongNormal {
+        /// Its length (computed without overflow).
+        length: f64,
+    },
     /// A stiffness scale out of range.
-    #[error("value (stiffness scale): {value} is out of range (allowed: {min} ..= {max})")]
+    #[error("value (stiffness scale): {} is out of range (allowed: {} ..= {})", num(*.value), num(*.min), num(*.max))]
     StiffnessScale {
         /// What the request said.
         value: f64,
@@ -236,6 +255,21 @@ pub enum CommandError {
         /// What the request said.
         given: u32,
     },
+}
+
+/// A number as messages print it: plain for everyday magnitudes, in exponent form from 1e6 up and below 1e-4
+/// (`{}` writes 1e308 as 309 digits, which would cut the response's message before the allowed range). The same
+/// rule as `tau_config::num`, which this layer-0 crate cannot depend on.
+fn num(x: f64) -> String {
+    let a = x.abs();
+    if x.is_finite() && a != 0.0 && !(1e-4..1e6).contains(&a) { format!("{x:e}") } else { format!("{x}") }
+}
+
+/// The Euclidean length of `v` without overflow or underflow: scaled by its largest component first (a naive
+/// `sqrt(x² + y² + z²)` is `inf` for `[1e200, 0, 0]` and 0 for `[1e-200, 0, 0]`).
+fn length(v: &[f64; 3]) -> f64 {
+    let scale = v.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+    if scale == 0.0 { 0.0 } else { scale * v.iter().map(|x| (x / scale).powi(2)).sum::<f64>().sqrt() }
 }
 
 fn index_range(count: usize) -> String {
@@ -330,9 +364,12 @@ impl Validator {
                 return Err(CommandError::WallPoint { axis, value, min, max });
             }
         }
-        let length = req.normal.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let length = length(&req.normal);
         if !(length >= NORMAL_LENGTH_MIN) {
             return Err(CommandError::ZeroNormal { length });
+        }
+        if length > NORMAL_LENGTH_MAX {
+            return Err(CommandError::LongNormal { length });
         }
         Ok(WallSpec { point_m: req.point_m, normal: req.normal.map(|x| x / length) })
     }
@@ -387,5 +424,78 @@ impl fmt::Display for Command {
             Command::SetOutput(false) => f.write_str("disable the output"),
             Command::ClearFault => f.write_str("clear the fault"),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn validator() -> Validator {
+        let limits = CommandLimits {
+            walls_max: 4,
+            wall_point_m_min: [0.1, -0.05, -0.05],
+            wall_point_m_max: [0.2, 0.05, 0.05],
+            stiffness_scale_min: 0.1,
+            stiffness_scale_max: 1.0,
+        };
+        Validator::new(limits, 1)
+    }
+
+    const POINT: [f64; 3] = [0.15, 0.0, 0.0];
+
+    fn refused(req: CommandRequest) -> String {
+        validator().check(&req).expect_err("refused").to_string()
+    }
+
+    #[test]
+    fn a_huge_normal_is_refused_by_the_server_not_normalised_to_zero() {
+        for req in [
+            CommandRequest::add_wall(POINT, [1e200, 0.0, 0.0]),
+            CommandRequest::move_wall(0, POINT, [0.0, -1e300, 1e300]),
+        ] {
+            let shown = refused(req);
+            assert!(shown.starts_with("normal: length 1"), "{shown}");
+            assert!(shown.contains("is too long (allowed: length 1e-9 ..= 1e150; it is normalised"), "{shown}");
+        }
+        let shown = refused(CommandRequest::add_wall(POINT, [1e200, 0.0, 0.0]));
+        assert_eq!(
+            shown,
+            "normal: length 1e200 is too long (allowed: length 1e-9 ..= 1e150; it is normalised, so a shorter vector \
+             of the same direction will do)"
+        );
+    }
+
+    #[test]
+    fn normals_at_the_bounds_are_normalised_exactly() {
+        let v = validator();
+        for (normal, unit) in [
+            ([1e150, 0.0, 0.0], [1.0, 0.0, 0.0]),
+            ([0.0, 3e149, 4e149], [0.0, 0.6, 0.8]),
+            ([0.0, 0.0, -2e-9], [0.0, 0.0, -1.0]),
+            ([3e-9, 4e-9, 0.0], [0.6, 0.8, 0.0]),
+        ] {
+            let Ok(Command::AddWall(wall)) = v.check(&CommandRequest::add_wall(POINT, normal)) else {
+                panic!("{normal:?} is accepted")
+            };
+            let off = wall.normal.iter().zip(unit).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            assert!(off < 1e-15, "{normal:?} → {:?}", wall.normal);
+        }
+        // Below the shortest length: no direction (a naive length underflows to 0 for 1e-200 as well).
+        assert_eq!(
+            refused(CommandRequest::add_wall(POINT, [1e-200, 0.0, 0.0])),
+            "normal: length 1e-200 has no direction (allowed: length 1e-9 ..= 1e150; it is normalised)"
+        );
+    }
+
+    #[test]
+    fn numbers_in_messages_are_readable() {
+        let shown = refused(CommandRequest::add_wall([1e308, 0.0, 0.0], [1.0, 0.0, 0.0]));
+        assert_eq!(shown, "point_m[0]: 1e308 m is outside the workspace (allowed: 0.1 ..= 0.2 m)");
+        assert!(shown.len() < MESSAGE_BYTES, "the whole message fits the response");
+        assert_eq!(
+            refused(CommandRequest::set_stiffness(1e300)),
+            "value (stiffness scale): 1e300 is out of range (allowed: 0.1 ..= 1)"
+        );
     }
 }

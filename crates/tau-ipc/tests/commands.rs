@@ -113,7 +113,10 @@ fn each_kind_of_bad_request_is_rejected_with_its_message_and_changes_nothing() {
             CommandRequest::move_wall(1, ok, [0.0, f64::INFINITY, 0.0]),
             "normal[1]: inf is not a finite number (allowed: finite)",
         ),
-        (CommandRequest::add_wall(ok, [0.0, 0.0, 0.0]), "normal: length 0e0 has no direction (allowed: length ≥ 1e-9)"),
+        (
+            CommandRequest::add_wall(ok, [0.0, 0.0, 0.0]),
+            "normal: length 0 has no direction (allowed: length 1e-9 ..= 1e150; it is normalised)",
+        ),
         (CommandRequest::set_stiffness(1.5), "value (stiffness scale): 1.5 is out of range (allowed: 0.1 ..= 1)"),
         (CommandRequest::set_stiffness(0.05), "value (stiffness scale): 0.05 is out of range (allowed: 0.1 ..= 1)"),
         (CommandRequest::set_stiffness(f64::NAN), "value (stiffness scale): NaN is out of range (allowed: 0.1 ..= 1)"),

@@ -264,7 +264,10 @@ fn every_command_is_accepted_and_applied_and_every_bad_request_rejected_with_its
             CommandRequest::move_wall(0, [p[0], p[1], 0.9], [0.0, 0.0, 1.0]),
             "point_m[2]: 0.9 m is outside the workspace",
         ),
-        (CommandRequest::add_wall(below, [0.0; 3]), "normal: length 0e0 has no direction (allowed: length ≥ 1e-9)"),
+        (
+            CommandRequest::add_wall(below, [0.0; 3]),
+            "normal: length 0 has no direction (allowed: length 1e-9 ..= 1e150; it is normalised)",
+        ),
         (
             CommandRequest { enabled: 2, ..CommandRequest::set_output(true) },
             "enabled: 2 is not a flag (allowed: 0 disable, 1 enable)",
