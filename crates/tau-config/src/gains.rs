@@ -12,6 +12,14 @@ use crate::{Config, ConfigError};
 /// Version of the gain-file format.
 pub const GAIN_FILE_VERSION: u32 = 2;
 
+/// The largest magnitude of an entry of the runtime matrices (`L`, `l_i`, `l_u`, `observer_*`). Above it a gain
+/// turns one encoder count (2π/81 920 ≈ 7.7e-5 rad) into 7.7e4 N·m, thousands of times
+/// [`crate::TORQUE_NM_PHYSICAL_MAX`]: no design for this device comes near (the shipped `config/gains.json`'s
+/// largest entry is 1.3e4, in `l_i`), and entries towards the float range (1e308) overflow the law's products
+/// to infinity. A bound on sense, not on stability: the closed loop's spectral radius is recomputed from the model
+/// when the gains are loaded (`tau_setup::Setup::new`).
+pub const GAIN_ENTRY_MAX: f64 = 1e9;
+
 /// The operating point the gains were designed at.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -104,18 +112,36 @@ pub fn model_hash(config: &Config) -> String {
     format!("fnv1a64:{:016x}", fnv1a(text.as_bytes()))
 }
 
+/// Line and column (1-based) of the JSON key `"key":` in `text`, to position an error; `None` if absent.
+fn key_position(text: &str, key: &str) -> Option<(usize, usize)> {
+    if key.is_empty() {
+        return None;
+    }
+    let quoted = format!("\"{key}\"");
+    let at = text
+        .match_indices(&quoted)
+        .map(|(i, _)| i)
+        .find(|&i| text[i + quoted.len()..].trim_start().starts_with(':'))?;
+    let line = text[..at].matches('\n').count() + 1;
+    let column = at - text[..at].rfind('\n').map_or(0, |n| n + 1) + 1;
+    Some((line, column))
+}
+
 impl GainFile {
     /// Reads a gain file and checks it belongs to `config` (hash, version, shapes, finite numbers).
     pub fn load(path: &Path, config: &Config) -> Result<GainFile, ConfigError> {
-        let err = |key: &str, message: String| ConfigError {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
             file: path.to_path_buf(),
             position: None,
+            key: String::new(),
+            message: format!("cannot read the gain file: {e}; write it with `tau design --out {}`", path.display()),
+        })?;
+        let err = |key: &str, message: String| ConfigError {
+            file: path.to_path_buf(),
+            position: key_position(&text, key),
             key: key.to_string(),
             message,
         };
-        let text = std::fs::read_to_string(path).map_err(|e| {
-            err("", format!("cannot read the gain file: {e}; write it with `tau design --out {}`", path.display()))
-        })?;
         // The version first, so that an old file is told to be regenerated rather than what it lacks.
         #[derive(Deserialize)]
         struct Version {
@@ -163,12 +189,34 @@ impl GainFile {
                 Err(err(key, format!("must be a {rows} x {cols} matrix of finite numbers (array of rows)")))
             }
         };
-        shape("L", &g.l, 6, 12)?;
-        shape("l_i", &g.l_i, 6, 6)?;
-        shape("l_u", &g.l_u, 6, 6)?;
-        shape("observer_phi", &g.observer_phi, 18, 18)?;
-        shape("observer_gamma", &g.observer_gamma, 18, 6)?;
-        shape("observer_k", &g.observer_k, 18, 6)?;
+        let bounded = |key: &str, m: &Vec<Vec<f64>>, rows: usize, cols: usize| {
+            shape(key, m, rows, cols)?;
+            for (i, row) in m.iter().enumerate() {
+                if let Some(j) = row.iter().position(|x| x.abs() > GAIN_ENTRY_MAX) {
+                    return Err(err(
+                        key,
+                        format!(
+                            "row {}, column {} is {}, beyond ±{} (GAIN_ENTRY_MAX: a gain that large turns one \
+                             encoder count into thousands of N·m); the file was edited or broken, regenerate it \
+                             with `tau design --config {} --out {}`",
+                            i + 1,
+                            j + 1,
+                            crate::num(row[j]),
+                            crate::num(GAIN_ENTRY_MAX),
+                            config.source.display(),
+                            path.display()
+                        ),
+                    ));
+                }
+            }
+            Ok(())
+        };
+        bounded("L", &g.l, 6, 12)?;
+        bounded("l_i", &g.l_i, 6, 6)?;
+        bounded("l_u", &g.l_u, 6, 6)?;
+        bounded("observer_phi", &g.observer_phi, 18, 18)?;
+        bounded("observer_gamma", &g.observer_gamma, 18, 6)?;
+        bounded("observer_k", &g.observer_k, 18, 6)?;
         if g.transport_delay_periods != config.control.transport_delay_periods {
             return Err(err(
                 "transport_delay_periods",
@@ -189,11 +237,19 @@ impl GainFile {
         if (g.period_s - config.control.period_s).abs() > 1e-15 {
             return Err(err(
                 "period_s",
-                format!("is {} s, the configuration's period is {} s", g.period_s, config.control.period_s),
+                format!(
+                    "is {} s, the configuration's period is {} s; run `tau design --out {}`",
+                    crate::num(g.period_s),
+                    crate::num(config.control.period_s),
+                    path.display()
+                ),
             ));
         }
         if !(g.spectral_radius < 1.0) {
-            return Err(err("spectral_radius", format!("is {}: the design is not stable", g.spectral_radius)));
+            return Err(err(
+                "spectral_radius",
+                format!("is {}: the design is not stable", crate::num(g.spectral_radius)),
+            ));
         }
         Ok(g)
     }

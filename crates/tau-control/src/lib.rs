@@ -51,6 +51,7 @@ pub use discretize::{Discrete, OUTPUT_MAP_CONDITION_MAX, OutputCoordinates, to_o
 pub use error::ControlError;
 pub use lqr::{
     InputCost, LqiDesign, Lqr, design_lqi, design_lqi_delayed, design_lqi_with, dlqr, dlqr_with, kalman_gain,
+    lqi_spectral_radius,
 };
 pub use pbh::{PBH_RANK_RTOL, check_detectable, check_stabilizable};
 pub use weights::bryson_weights;

@@ -264,6 +264,67 @@ pub fn design_lqi_delayed(
     Ok(design)
 }
 
+/// The spectral radius of the loop closed by given LQR-with-integral-action gains (e.g. a loaded gain file) on
+/// the sampled plant `Φ` (n×n), `Γ` (n×m), tracking `C_q x` (p×n), as [`design_lqi_with`] and
+/// [`design_lqi_delayed`] close it: without delay the state `[x; i]` with `u = −L x − l_i i`,
+///
+/// ```text
+/// [[Φ − Γ L, −Γ l_i], [−h C_q, I]]
+/// ```
+///
+/// and with one period of transport delay (`delayed`) the state `[x; u_{t−1}; i]` with
+/// `u_t = −L x_t − l_u u_{t−1} − l_i i_t`,
+///
+/// ```text
+/// [[Φ, Γ, 0], [−L, −l_u, −l_i], [−h C_q, 0, I]]
+/// ```
+///
+/// (the same for either [`InputCost`]: the rate design's `l_u` is already `K_w − I`). For the gains a design
+/// produced this is its `spectral_radius`.
+///
+/// # Errors
+/// [`ControlError::InvalidPeriod`]; a shape or finiteness error naming the matrix (`L` m×n, `l_i` m×p, `l_u`
+/// m×m); [`ControlError::NumericalBreakdown`] if the eigenvalue iteration does not converge.
+#[allow(clippy::too_many_arguments)]
+pub fn lqi_spectral_radius(
+    phi: &DMatrix<f64>,
+    gamma: &DMatrix<f64>,
+    c_q: &DMatrix<f64>,
+    period_s: f64,
+    l: &DMatrix<f64>,
+    l_i: &DMatrix<f64>,
+    l_u: &DMatrix<f64>,
+    delayed: bool,
+) -> Result<f64, ControlError> {
+    if !(period_s.is_finite() && period_s > 0.0) {
+        return Err(ControlError::InvalidPeriod { period_s });
+    }
+    let (n, m, p) = plant_dimensions(phi, gamma, c_q)?;
+    check::shape(l, "L", m, n, "one row per input, one column per state")?;
+    check::shape(l_i, "l_i", m, p, "one row per input, one column per tracked output")?;
+    check::shape(l_u, "l_u", m, m, "one row and column per input")?;
+    for (mat, name) in [(phi, "Φ"), (gamma, "Γ"), (c_q, "C_q"), (l, "L"), (l_i, "l_i"), (l_u, "l_u")] {
+        check::finite(mat, name)?;
+    }
+    let d = if delayed { m } else { 0 };
+    let mut a = DMatrix::<f64>::zeros(n + d + p, n + d + p);
+    if delayed {
+        a.view_mut((0, 0), (n, n)).copy_from(phi);
+        a.view_mut((0, n), (n, m)).copy_from(gamma);
+        a.view_mut((n, 0), (m, n)).copy_from(&-l);
+        a.view_mut((n, n), (m, m)).copy_from(&-l_u);
+        a.view_mut((n, n + m), (m, p)).copy_from(&-l_i);
+    } else {
+        a.view_mut((0, 0), (n, n)).copy_from(&(phi - gamma * l));
+        a.view_mut((0, n), (n, p)).copy_from(&-(gamma * l_i));
+    }
+    a.view_mut((n + d, 0), (p, n)).copy_from(&(c_q * -period_s));
+    a.view_mut((n + d, n + d), (p, p)).fill_with_identity();
+    let values =
+        check::eigenvalues(&a, "QR eigenvalue iteration on the closed loop of the given gains did not converge")?;
+    Ok(values.iter().map(|z| z.norm()).fold(0.0, f64::max))
+}
+
 /// The steady-state Kalman gain of the current estimator `x̂_k = x̄_k + K (y_k − C x̄_k)`,
 /// `x̄_{k+1} = Φ x̂_k + Γ u_k`, for process noise covariance `w` (n×n, on the state) and measurement noise
 /// covariance `v` (p×p): `K = P Cᵀ (C P Cᵀ + V)⁻¹` with `P` the a-priori covariance, the stabilizing solution of

@@ -204,6 +204,45 @@ pub fn design_from_linear(linear: LinearModel, weights: &Weights) -> Result<Desi
     Ok(Design { linear, discrete, lqi, observer, weights: *weights })
 }
 
+/// The slowest decay a loaded gain set's closed loop may have (s): its spectral radius ρ at period h must satisfy
+/// `ρ ≤ exp(−h / CLOSED_LOOP_DECAY_S_MAX)` ([`spectral_radius_max`]), i.e. every mode of the linearized loop
+/// decays by a factor e within 1 s. A radius at 1 − 1e-9 is "stable" on paper but a disturbance then takes hours
+/// to die out, and the linearization's error at the edge of the workspace is larger than such a margin. The
+/// shipped design's slowest mode decays in 0.1 s (ρ = 0.99005 at 1 kHz).
+pub const CLOSED_LOOP_DECAY_S_MAX: f64 = 1.0;
+
+/// The largest spectral radius accepted for a loaded gain set at `period_s`: `1 − margin` with
+/// `margin = 1 − exp(−period_s / CLOSED_LOOP_DECAY_S_MAX)` (≈ 1e-3 at 1 kHz: 0.9990005).
+pub fn spectral_radius_max(period_s: f64) -> f64 {
+    (-period_s / CLOSED_LOOP_DECAY_S_MAX).exp()
+}
+
+/// The spectral radius of the loop a gain file's `L`, `l_i`, `l_u` close on `linear` (the model's own
+/// linearization at the operating point, not the file's `Phi`/`Gamma`, which the file could get wrong too),
+/// sampled by ZOH at the file's period, with the file's transport delay: what the design reported as
+/// `spectral_radius`, recomputed from the gains as loaded.
+///
+/// # Errors
+/// [`DesignError::Control`]: the ZOH fails, a matrix has the wrong shape, or the eigenvalues do not converge.
+pub fn gain_file_spectral_radius(linear: &LinearModel, file: &GainFile) -> Result<f64, DesignError> {
+    let discrete = tau_control::zoh(&dyn_matrix(&linear.a_tilde), &dyn_matrix(&linear.b_tilde), file.period_s)?;
+    let matrix = |rows: &[Vec<f64>]| {
+        let cols = rows.first().map_or(0, Vec::len);
+        DMatrix::from_fn(rows.len(), cols, |i, j| rows[i].get(j).copied().unwrap_or(f64::NAN))
+    };
+    let c_q = DMatrix::from_fn(6, 12, |i, j| if j == i + 6 { 1.0 } else { 0.0 });
+    Ok(tau_control::lqi_spectral_radius(
+        &discrete.phi,
+        &discrete.gamma,
+        &c_q,
+        file.period_s,
+        &matrix(&file.l),
+        &matrix(&file.l_i),
+        &matrix(&file.l_u),
+        file.transport_delay_periods > 0,
+    )?)
+}
+
 /// Runs the chain at the configuration's operating point with its weights.
 pub fn design(config: &Config) -> Result<Design, DesignError> {
     let model = model(config)?;

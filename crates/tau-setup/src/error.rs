@@ -23,7 +23,40 @@ pub enum SetupError {
         /// Why.
         source: tau_law::GainsError,
     },
-    /// The linearization at the operating point failed (for a redesign).
+    /// The loaded gains' closed loop on the model's linearization is not stable enough.
+    #[error(
+        "{}: `L`, `l_i`, `l_u`: the loop these gains close on the model's linearization at the operating point has \
+         spectral radius {}, above {} (1 − margin: every mode must decay by e within {} s; the file claims {}): \
+         the gains were edited or designed for another model; regenerate them with `tau design --config {} --out {}`",
+        path.display(),
+        tau_config::num(*.radius),
+        tau_config::num(*.max),
+        tau_config::num(tau_design::CLOSED_LOOP_DECAY_S_MAX),
+        tau_config::num(*.claimed),
+        config.display(),
+        path.display()
+    )]
+    Unstable {
+        /// The gain file.
+        path: PathBuf,
+        /// The configuration.
+        config: PathBuf,
+        /// The recomputed spectral radius.
+        radius: f64,
+        /// The largest accepted ([`tau_design::spectral_radius_max`]).
+        max: f64,
+        /// The file's `spectral_radius`.
+        claimed: f64,
+    },
+    /// The loaded gains' closed loop could not be analysed.
+    #[error("{}: `L`, `l_i`, `l_u`: cannot compute the closed loop's spectral radius: {source}", path.display())]
+    Check {
+        /// The gain file.
+        path: PathBuf,
+        /// Why.
+        source: tau_design::DesignError,
+    },
+    /// The linearization at the operating point failed.
     #[error("linearization: {0}")]
     Linearize(tau_dynamics::DynamicsError),
     /// The LQR or observer design failed (for a redesign).

@@ -43,15 +43,37 @@ impl Setup {
 
     /// The model and the hash-checked gain file of an already validated configuration (read once, here).
     ///
+    /// The gains' closed loop is checked on the model's own linearization at the operating point: its spectral
+    /// radius, recomputed from the loaded `L`, `l_i`, `l_u`, must be at most
+    /// [`tau_design::spectral_radius_max`] (the file's own `spectral_radius` is what the design claimed, and a file
+    /// edited under a matching hash would still claim it).
+    ///
     /// # Errors
     /// [`SetupError::Config`] for a rejected gain file, [`SetupError::Model`] for a model that cannot be built,
-    /// [`SetupError::Gains`] for gains the law or the observer refuses.
+    /// [`SetupError::Linearize`] when the operating point cannot be linearized, [`SetupError::Unstable`] for gains
+    /// whose closed loop is not stable enough, [`SetupError::Gains`] for gains the law or the observer refuses.
     pub fn new(config: Config) -> Result<Setup, SetupError> {
-        let file = GainFile::load(&config.gain_file(), &config)?;
+        let path = config.gain_file();
+        let file = GainFile::load(&path, &config)?;
         let model = tau_design::model(&config).map_err(SetupError::Model)?;
-        let gains = tuning_from_file(&file, config.torque_nm_max)
-            .map_err(|source| SetupError::Gains { path: config.gain_file(), source })?;
-        Ok(Setup { config, model, gains, linear: OnceCell::new() })
+        let home = model.platform_pose(&config.kinematics.geometry().home);
+        let linear =
+            tau_dynamics::linearize(&model, &home, &LinearizeOptions::default()).map_err(SetupError::Linearize)?;
+        let radius = tau_design::gain_file_spectral_radius(&linear, &file)
+            .map_err(|source| SetupError::Check { path: path.clone(), source })?;
+        let max = tau_design::spectral_radius_max(file.period_s);
+        if !(radius <= max) {
+            return Err(SetupError::Unstable {
+                path,
+                config: config.source.clone(),
+                radius,
+                max,
+                claimed: file.spectral_radius,
+            });
+        }
+        let gains =
+            tuning_from_file(&file, config.torque_nm_max).map_err(|source| SetupError::Gains { path, source })?;
+        Ok(Setup { config, model, gains, linear: OnceCell::from(linear) })
     }
 
     /// The gains for a period and joint-angle weight: the committed ones when they match the configuration,

@@ -3,7 +3,7 @@
 //! Not here: the delay-free design (`lqi`), DARE properties (`dare`).
 
 use nalgebra::DMatrix;
-use tau_control::{DareOptions, InputCost, design_lqi, design_lqi_delayed, kalman_gain};
+use tau_control::{DareOptions, InputCost, design_lqi, design_lqi_delayed, kalman_gain, lqi_spectral_radius};
 
 use crate::support::{JOINTS, PERIOD_S, block_diag, joint_angle_selector, ok, tau_like_discrete, thesis_weights};
 
@@ -113,4 +113,39 @@ fn weighing_the_torque_rate_keeps_the_previous_command_gain_below_one_and_the_de
     assert!(largest(&by_rate.l_u) < largest(&by_torque.l_u));
     let radius = delayed_loop_radius(&plant.phi, &plant.gamma, &by_rate.l, &by_rate.l_u, &by_rate.l_i);
     assert!(radius < 1.0 && (radius - by_rate.spectral_radius).abs() < 1e-9, "{radius} vs {}", by_rate.spectral_radius);
+}
+
+#[test]
+fn the_spectral_radius_of_given_gains_is_the_designs_and_that_of_the_loop_they_close() {
+    let plant = tau_like_discrete(true);
+    let (q, r) = thesis_weights();
+    let i6 = DMatrix::identity(JOINTS, JOINTS);
+    let c = joint_angle_selector();
+    let q_delayed = block_diag(&[i6.clone(), &i6 * 1e6, &i6 * 0.0, &i6 * 1e8]);
+    let rate_cost = block_diag(&[i6.clone(), &i6 * 1e8, i6.clone(), &i6 * 1e10]);
+    let opts = DareOptions::default();
+    let delayed = |q: &DMatrix<f64>, r: &DMatrix<f64>, cost| {
+        ok(design_lqi_delayed(&plant.phi, &plant.gamma, &c, PERIOD_S, q, r, cost, &opts))
+    };
+    for d in [delayed(&q_delayed, &r, InputCost::Torque), delayed(&rate_cost, &(&i6 * 30.0), InputCost::TorqueRate)] {
+        let given = ok(lqi_spectral_radius(&plant.phi, &plant.gamma, &c, PERIOD_S, &d.l, &d.l_i, &d.l_u, true));
+        assert!((given - d.spectral_radius).abs() < 1e-9, "{given} vs the design's {}", d.spectral_radius);
+        let other = delayed_loop_radius(&plant.phi, &plant.gamma, &d.l, &d.l_u, &d.l_i);
+        assert!((given - other).abs() < 1e-9, "{given} vs the integral-torque form's {other}");
+    }
+    let free = ok(design_lqi(&plant.phi, &plant.gamma, &c, PERIOD_S, &q, &r));
+    let given = ok(lqi_spectral_radius(&plant.phi, &plant.gamma, &c, PERIOD_S, &free.l, &free.l_i, &free.l_u, false));
+    assert!((given - free.spectral_radius).abs() < 1e-9, "{given} vs the design's {}", free.spectral_radius);
+    // The delay-free gains behind the delay lose margin, as the integral-torque form says.
+    let behind = ok(lqi_spectral_radius(&plant.phi, &plant.gamma, &c, PERIOD_S, &free.l, &free.l_i, &free.l_u, true));
+    let other = delayed_loop_radius(&plant.phi, &plant.gamma, &free.l, &free.l_u, &free.l_i);
+    assert!((behind - other).abs() < 1e-9 && behind > free.spectral_radius, "{behind} vs {other}");
+    // The angle feedback with its sign flipped (positive feedback): unstable, and said so by the radius.
+    let mut flipped = free.l.clone();
+    flipped.columns_mut(6, 6).scale_mut(-1.0);
+    let hot = ok(lqi_spectral_radius(&plant.phi, &plant.gamma, &c, PERIOD_S, &flipped, &free.l_i, &free.l_u, false));
+    assert!(hot > 1.0, "{hot}");
+    // A wrong shape is named.
+    let err = lqi_spectral_radius(&plant.phi, &plant.gamma, &c, PERIOD_S, &free.l_i, &free.l_i, &free.l_u, false);
+    assert!(err.unwrap_err().to_string().contains('L'));
 }
