@@ -393,7 +393,7 @@ pub struct RawWall {
 
 /// Deserializers for fixed-length arrays that reject a wrong length both ways ("expected 3 numbers, got 4"):
 /// serde's own `[T; N]` rejects too few elements but with TOML silently drops extra ones (even of another type).
-pub(crate) mod exact {
+pub mod exact {
     use std::fmt;
     use std::marker::PhantomData;
 
@@ -441,27 +441,41 @@ pub(crate) mod exact {
     }
 
     /// `[f64; N]`, exactly `N` numbers.
-    pub(crate) fn array<'de, D: Deserializer<'de>, const N: usize>(d: D) -> Result<[f64; N], D::Error> {
+    ///
+    /// # Errors
+    /// Too many or too few elements ("expected 3 numbers, got 4"), or one that is not a number.
+    pub fn array<'de, D: Deserializer<'de>, const N: usize>(d: D) -> Result<[f64; N], D::Error> {
         numbers(d)
     }
 
     /// An optional `[f64; N]` (use with `#[serde(default)]`).
-    pub(crate) fn option<'de, D: Deserializer<'de>, const N: usize>(d: D) -> Result<Option<[f64; N]>, D::Error> {
+    ///
+    /// # Errors
+    /// As [`array`].
+    pub fn option<'de, D: Deserializer<'de>, const N: usize>(d: D) -> Result<Option<[f64; N]>, D::Error> {
         numbers(d).map(Some)
     }
 
-    /// One row of a 3 × 3 matrix.
-    struct Row([f64; 3]);
+    /// One row of a matrix: exactly `N` numbers.
+    struct Row<const N: usize>([f64; N]);
 
-    impl<'de> Deserialize<'de> for Row {
-        fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Row, D::Error> {
+    impl<'de, const N: usize> Deserialize<'de> for Row<N> {
+        fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Row<N>, D::Error> {
             numbers(d).map(Row)
         }
     }
 
     /// A 3 × 3 matrix as three rows of three numbers.
     pub(crate) fn matrix3<'de, D: Deserializer<'de>>(d: D) -> Result<[[f64; 3]; 3], D::Error> {
-        let rows: [Row; 3] = d.deserialize_seq(Exact::<Row, 3> { noun: "rows", _t: PhantomData })?;
+        let rows: [Row<3>; 3] = d.deserialize_seq(Exact::<Row<3>, 3> { noun: "rows", _t: PhantomData })?;
         Ok(rows.map(|r| r.0))
+    }
+
+    /// Any number of rows of exactly `N` numbers each (`Vec<[f64; N]>`, e.g. waypoints).
+    ///
+    /// # Errors
+    /// As [`array`], for the first row of another length.
+    pub fn rows<'de, D: Deserializer<'de>, const N: usize>(d: D) -> Result<Vec<[f64; N]>, D::Error> {
+        Vec::<Row<N>>::deserialize(d).map(|rows| rows.into_iter().map(|r| r.0).collect())
     }
 }

@@ -22,6 +22,18 @@ use super::{
 
 type Result<T> = std::result::Result<T, ConfigError>;
 
+/// The largest hand force per component of one `[[hand.force]]` profile (N): a person pushes a handle with a
+/// few hundred newtons at most, and the TAU's joints (≤ `TORQUE_NM_PHYSICAL_MAX`) hold a few tens at the tool.
+/// A force of 1e308 N is finite, passes the check for finite numbers and drives the simulated plant to NaN, which
+/// the loop then sees as the device gone; refused here, where the file and key can be named.
+const HAND_FORCE_N_MAX: f64 = 1000.0;
+/// The largest spring-hand stiffness (N/m): a human grip is 1e2 ..= 1e4 N/m.
+const HAND_STIFFNESS_N_PER_M_MAX: f64 = 1e5;
+/// The largest spring-hand damping (N·s/m).
+const HAND_DAMPING_N_S_PER_M_MAX: f64 = 1e3;
+/// The largest waypoint offset from the operating point (m): the TAU's whole reach is a few tenths of a metre.
+const HAND_OFFSET_M_MAX: f64 = 1.0;
+
 struct Lower<'a> {
     map: &'a SourceMap<'a>,
 }
@@ -54,6 +66,49 @@ impl Lower<'_> {
             Ok(v)
         } else {
             Err(self.error(key, format!("must lie in [0, duration_s = {}) s, got {}", num(duration_s), num(v))))
+        }
+    }
+
+    /// [`Lower::vec3`] with every component at most `max` in magnitude; `names` name the components, `why`
+    /// says where the bound comes from.
+    fn bounded3(
+        &self,
+        key: &str,
+        v: [f64; 3],
+        max: f64,
+        (names, unit, why): ([&str; 3], &str, &str),
+    ) -> Result<[f64; 3]> {
+        let v = self.vec3(key, v)?;
+        match v.iter().position(|x| x.abs() > max) {
+            None => Ok(v),
+            Some(i) => Err(self.error(
+                key,
+                format!(
+                    "{} = {} {unit} is beyond ±{} {unit} ({why}); give a smaller value",
+                    names[i],
+                    num(v[i]),
+                    num(max)
+                ),
+            )),
+        }
+    }
+
+    /// A hand force (N).
+    fn force3(&self, key: &str, v: [f64; 3]) -> Result<[f64; 3]> {
+        let why = "HAND_FORCE_N_MAX: no hand pushes that hard, and the simulated plant would overflow to NaN";
+        self.bounded3(key, v, HAND_FORCE_N_MAX, (["x", "y", "z"], "N", why))
+    }
+
+    /// Finite, ≥ 0 and at most `max`.
+    fn at_most(&self, key: &str, v: f64, max: f64, unit: &str, constant: &str) -> Result<f64> {
+        let v = self.non_negative(key, v)?;
+        if v <= max {
+            Ok(v)
+        } else {
+            Err(self.error(
+                key,
+                format!("must be at most {} {unit} ({constant}), got {}; give a smaller value", num(max), num(v)),
+            ))
         }
     }
 
@@ -154,17 +209,17 @@ impl Lower<'_> {
         let at = |k: &str| format!("hand.force[{}].{k}", i + 1);
         Ok(match *f {
             RawForce::Step { force_n, at_s } => ForceProfile::Step {
-                force_n: self.vec3(&at("force_n"), force_n)?,
+                force_n: self.force3(&at("force_n"), force_n)?,
                 at_s: self.finite(&at("at_s"), at_s)?,
             },
             RawForce::Ramp { force_n, start_s, duration_s } => ForceProfile::Ramp {
-                force_n: self.vec3(&at("force_n"), force_n)?,
+                force_n: self.force3(&at("force_n"), force_n)?,
                 start_s: self.finite(&at("start_s"), start_s)?,
                 duration_s: self.non_negative(&at("duration_s"), duration_s)?,
             },
             RawForce::Sinusoid { offset_n, amplitude_n, frequency_hz, start_s } => ForceProfile::Sinusoid {
-                offset_n: self.vec3(&at("offset_n"), offset_n)?,
-                amplitude_n: self.vec3(&at("amplitude_n"), amplitude_n)?,
+                offset_n: self.force3(&at("offset_n"), offset_n)?,
+                amplitude_n: self.force3(&at("amplitude_n"), amplitude_n)?,
                 frequency_hz: self.non_negative(&at("frequency_hz"), frequency_hz)?,
                 start_s: self.finite(&at("start_s"), start_s)?,
             },
@@ -177,7 +232,7 @@ impl Lower<'_> {
                         format!("must not be before from_s = {} s, got {}", num(from_s), num(until_s)),
                     ));
                 }
-                ForceProfile::Window { force_n: self.vec3(&at("force_n"), force_n)?, from_s, until_s }
+                ForceProfile::Window { force_n: self.force3(&at("force_n"), force_n)?, from_s, until_s }
             }
         })
     }
@@ -193,6 +248,8 @@ impl Lower<'_> {
             if !w.iter().all(|x| x.is_finite()) {
                 return Err(self.error(&at, "all four entries [t_s, dx_m, dy_m, dz_m] must be finite numbers"));
             }
+            let why = "HAND_OFFSET_M_MAX, an offset from the operating point: the TAU reaches a few tenths of a metre";
+            self.bounded3(&at, [w[1], w[2], w[3]], HAND_OFFSET_M_MAX, (["dx_m", "dy_m", "dz_m"], "m", why))?;
             if let Some(before) = i.checked_sub(1).map(|j| waypoints[j][0])
                 && w[0] < before
             {
@@ -207,8 +264,20 @@ impl Lower<'_> {
             }
         }
         Ok(SpringHand {
-            stiffness_n_per_m: self.non_negative("hand.spring.stiffness_n_per_m", s.stiffness_n_per_m)?,
-            damping_n_s_per_m: self.non_negative("hand.spring.damping_n_s_per_m", s.damping_n_s_per_m)?,
+            stiffness_n_per_m: self.at_most(
+                "hand.spring.stiffness_n_per_m",
+                s.stiffness_n_per_m,
+                HAND_STIFFNESS_N_PER_M_MAX,
+                "N/m",
+                "HAND_STIFFNESS_N_PER_M_MAX",
+            )?,
+            damping_n_s_per_m: self.at_most(
+                "hand.spring.damping_n_s_per_m",
+                s.damping_n_s_per_m,
+                HAND_DAMPING_N_S_PER_M_MAX,
+                "N·s/m",
+                "HAND_DAMPING_N_S_PER_M_MAX",
+            )?,
             target: Trajectory { waypoints: waypoints.clone() },
         })
     }

@@ -444,7 +444,15 @@ mod tests {
             ),
             (
                 "[[wall]]\npoint_offset_m = [0.0, 0.0]\nnormal = [1.0, 0.0, 0.0]\n",
-                "s.toml:7:18: `wall[1].point_offset_m`: invalid length 2, expected an array of length 3",
+                "s.toml:7:18: `wall[1].point_offset_m`: expected 3 numbers, got 2",
+            ),
+            (
+                "[[wall]]\npoint_offset_m = [0.0, 0.0, 0.0, 0.0]\nnormal = [1.0, 0.0, 0.0]\n",
+                "s.toml:7:18: `wall[1].point_offset_m`: expected 3 numbers, got 4",
+            ),
+            (
+                "start_offset_m = [0.0, 0.0, 0.0, \"junk\"]\n",
+                "s.toml:1:18: `start_offset_m`: expected 3 numbers, got 4",
             ),
             (
                 "[servo]\nstep_m = [0.0005, 0.0, 0.0]\nat_s = 0.1\n[[wall]]\npoint_offset_m = [0.0, 0.0, 0.0]\nnormal = [1.0, 0.0, 0.0]\n",

@@ -2,6 +2,9 @@
 //! the same keys and defaults as ever. Unknown keys are rejected. An absent optional key is `None` here; the
 //! lowering fills in its default ([`super::Simulation::default`], the `[analysis]` defaults).
 //!
+//! Every fixed-length array takes exactly its number of elements, too many as too few ([`exact`], as the
+//! configuration file).
+//!
 //! Not here: checks of values (ranges, finite numbers, keys that need one another) and defaults: see `lower.rs`.
 
 use std::collections::BTreeMap;
@@ -9,6 +12,7 @@ use std::fmt;
 
 use serde::Deserialize;
 use serde::de::{self, Deserializer, MapAccess, Visitor};
+use tau_config::raw::exact;
 
 /// The whole file.
 #[derive(Debug, Deserialize)]
@@ -27,7 +31,7 @@ pub(super) struct RawScenario {
     #[serde(default)]
     pub simulation: RawSimulation,
     /// Start pose: TCP offset from the operating point (m).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "exact::array")]
     pub start_offset_m: [f64; 3],
     /// `[[wall]]`.
     #[serde(default)]
@@ -109,8 +113,10 @@ pub(super) struct RawSimulation {
 #[serde(deny_unknown_fields)]
 pub(super) struct RawWall {
     /// A point on the surface, offset from the operating point (m).
+    #[serde(deserialize_with = "exact::array")]
     pub point_offset_m: [f64; 3],
     /// Outward normal (any length).
+    #[serde(deserialize_with = "exact::array")]
     pub normal: [f64; 3],
 }
 
@@ -133,6 +139,7 @@ pub(super) struct RawContact {
 #[serde(deny_unknown_fields)]
 pub(super) struct RawServo {
     /// The TCP step (m).
+    #[serde(deserialize_with = "exact::array")]
     pub step_m: [f64; 3],
     /// When the reference steps (s).
     pub at_s: f64,
@@ -223,6 +230,7 @@ pub(super) enum RawForce {
     /// `force_n` from `at_s` on.
     Step {
         /// Force (N, world frame).
+        #[serde(deserialize_with = "exact::array")]
         force_n: [f64; 3],
         /// Start time (s).
         at_s: f64,
@@ -230,6 +238,7 @@ pub(super) enum RawForce {
     /// From zero at `start_s` linearly to `force_n` over `duration_s`, then held.
     Ramp {
         /// Final force (N).
+        #[serde(deserialize_with = "exact::array")]
         force_n: [f64; 3],
         /// Start time (s).
         start_s: f64,
@@ -239,8 +248,10 @@ pub(super) enum RawForce {
     /// `offset_n + amplitude_n·sin(2π f (t − start_s))` from `start_s` on.
     Sinusoid {
         /// Constant part (N).
+        #[serde(deserialize_with = "exact::array")]
         offset_n: [f64; 3],
         /// Amplitude (N).
+        #[serde(deserialize_with = "exact::array")]
         amplitude_n: [f64; 3],
         /// Frequency (Hz).
         frequency_hz: f64,
@@ -250,6 +261,7 @@ pub(super) enum RawForce {
     /// `force_n` between `from_s` and `until_s`.
     Window {
         /// Force (N).
+        #[serde(deserialize_with = "exact::array")]
         force_n: [f64; 3],
         /// Start (s).
         from_s: f64,
@@ -275,5 +287,6 @@ pub(super) struct RawSpringHand {
 #[serde(deny_unknown_fields)]
 pub(super) struct RawTrajectory {
     /// Waypoints `[t_s, dx_m, dy_m, dz_m]`, offsets from the operating point.
+    #[serde(deserialize_with = "exact::rows")]
     pub waypoints: Vec<[f64; 4]>,
 }
