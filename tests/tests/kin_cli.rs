@@ -39,7 +39,8 @@ fn ik_of_the_operating_point_gives_table3_back() {
 
 #[test]
 fn unreachable_pose_fails_with_reason_on_stderr() {
-    let out = run("tau", &["kin", "ik", "--position-m", "0.9,0,0"]);
+    // Far outside the workspace band, so solved only with --allow-outside (crates/tau/tests/kin_limits.rs).
+    let out = run("tau", &["kin", "ik", "--position-m", "0.9,0,0", "--allow-outside"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(out.stdout.is_empty());
     let err = String::from_utf8_lossy(&out.stderr);

@@ -9,6 +9,7 @@ use anyhow::Context;
 use clap::Subcommand;
 use nalgebra::Vector3;
 use serde_json::json;
+use tau_config::num;
 use tau_kinematics::{Joints, Kinematics, Pose};
 use tau_plot::HeatMap;
 
@@ -25,7 +26,9 @@ pub enum KinCommand {
         #[command(flatten)]
         config: ConfigArg,
     },
-    /// Inverse kinematics: TCP pose → six joint angles.
+    /// Inverse kinematics: TCP pose → six joint angles. Refuses a position outside the workspace band (the
+    /// `[workspace]` box plus `safety.workspace_margin_m`, where the loop faults) and angles beyond
+    /// `safety.joint_rad_min`/`joint_rad_max`, unless `--allow-outside`.
     Ik {
         /// TCP position x,y,z in metres (world frame).
         #[arg(long, value_delimiter = ',', allow_hyphen_values = true, required = true)]
@@ -33,6 +36,10 @@ pub enum KinCommand {
         /// Roll, pitch, yaw in radians (R = Rz(yaw) Ry(pitch) Rx(roll)).
         #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_value = "0,0,0")]
         rpy_rad: Vec<f64>,
+        /// Solve poses outside the workspace band or beyond the joint limits too (for exploration); the output
+        /// lists what is outside under `outside`.
+        #[arg(long)]
+        allow_outside: bool,
         #[command(flatten)]
         config: ConfigArg,
     },
@@ -157,13 +164,30 @@ pub fn run(cmd: KinCommand) -> Result<(), Failure> {
                 "near_singular": fk.near_singular,
             }))
         }
-        KinCommand::Ik { position_m, rpy_rad, config } => {
+        KinCommand::Ik { position_m, rpy_rad, allow_outside, config } => {
             let pose = Pose::from_rpy(three("position-m", &position_m)?, three("rpy-rad", &rpy_rad)?);
-            let kin = config.load()?.kinematics;
+            let cfg = config.load()?;
+            let (kin, safety) = (&cfg.kinematics, &cfg.daemon.safety);
+            let refuse = |reasons: Vec<String>| {
+                Failure::Input(format!(
+                    "{}; the loop faults there. Give a pose inside, or --allow-outside to solve it anyway",
+                    reasons.join("; ")
+                ))
+            };
+            let mut outside = outside_band(&kin.geometry().workspace, safety.workspace_margin_m, &pose.position_m);
+            if !(outside.is_empty() || allow_outside) {
+                return Err(refuse(outside));
+            }
             let q = kin.inverse(&pose, &kin.home_joints()).map_err(|e| Failure::Input(e.to_string()))?;
+            let beyond = beyond_limits(&q, &safety.joint_rad_min, &safety.joint_rad_max);
+            if !(beyond.is_empty() || allow_outside) {
+                return Err(refuse(beyond));
+            }
+            outside.extend(beyond);
             print_json(&json!({
                 "joints_rad": q.as_slice(),
                 "joints_deg": q.map(f64::to_degrees).as_slice(),
+                "outside": outside,
             }))
         }
         KinCommand::Workspace { step_mm, band_mm, rpy_rad, out, config } => {
@@ -178,6 +202,56 @@ pub fn run(cmd: KinCommand) -> Result<(), Failure> {
             print_json(&report.summary(&out))
         }
     }
+}
+
+/// A length in m as mm to the µm, as messages print it.
+fn mm(x_m: f64) -> String {
+    num((x_m * 1e6).round() / 1e3)
+}
+
+/// Why `p_m` lies outside the workspace band (the box widened by `margin_m` on every side, where the loop's
+/// workspace detector faults): one reason per axis, naming the axis, the value and the band (mm, as `tau kin`
+/// prints positions).
+fn outside_band(ws: &tau_kinematics::Workspace, margin_m: f64, p_m: &Vector3<f64>) -> Vec<String> {
+    (0..3)
+        .filter(|&i| (p_m[i] - ws.center_m[i]).abs() > ws.half_extent_m[i] + margin_m)
+        .map(|i| {
+            let half = ws.half_extent_m[i] + margin_m;
+            format!(
+                "--position-m: {} = {} mm is outside the workspace band {} ..= {} mm ([workspace] centre ± \
+                 half_extent_m, widened by safety.workspace_margin_m {} mm)",
+                ["x", "y", "z"][i],
+                mm(p_m[i]),
+                mm(ws.center_m[i] - half),
+                mm(ws.center_m[i] + half),
+                mm(margin_m)
+            )
+        })
+        .collect()
+}
+
+/// Why the angles `q` lie beyond the joint limits: one reason per joint, naming the joint (1-based, thesis
+/// order), the angle and the limit it passes.
+fn beyond_limits(q: &Joints, min: &[f64; 6], max: &[f64; 6]) -> Vec<String> {
+    (0..6)
+        .filter_map(|j| {
+            let (bound, limit) = if q[j] < min[j] {
+                ("joint_rad_min", min[j])
+            } else if q[j] > max[j] {
+                ("joint_rad_max", max[j])
+            } else {
+                return None;
+            };
+            Some(format!(
+                "joint {} (q{}) = {} rad is beyond its limit safety.{bound}[{}] = {} rad",
+                j + 1,
+                j + 1,
+                num((q[j] * 1e6).round() / 1e6),
+                j + 1,
+                num(limit)
+            ))
+        })
+        .collect()
 }
 
 /// Condition number at a pose, or `None` if unreachable or refused by FK.
