@@ -8,7 +8,11 @@
 //! Layout (all little-endian): header 64 bytes — magic `TAUREC\0\0`, format version u32, frame size u32,
 //! period_ns u64, config_hash u64, flags u8 (bit 0: the loop armed by itself), 3 zero bytes, time dilation u32
 //! (`taud --time-dilation`; 1: none), 24 reserved zero bytes. Frame
-//! [`FRAME_BYTES`] bytes — see [`Frame::encode`].
+//! [`FRAME_BYTES`] bytes — see [`Frame::encode`]. Since format version 3 the file closes with a footer of
+//! [`FOOTER_BYTES`] bytes ([`RecordWriter::finish`]): magic `TAUEND\0\0`, the number of frames u64, 8 zero bytes,
+//! FNV-1a 64 of bytes 0..24. A version-3 file without its footer was cut (the daemon was killed, or a write
+//! failed): at a frame boundary too, and a file that is only a header, which a version-2 file cannot tell from a
+//! complete recording ([`RecordReader::detects_cuts`]).
 //!
 //! The device's side of a cycle is captured by [`RecordingDevice`] (a wrapper the daemon always runs its device
 //! in) and played back by [`ReplayDevice`]: what `read` returned, which call failed with which error, and what
@@ -25,8 +29,14 @@ pub use device::{DeviceCalls, RecordingDevice, ReplayDevice};
 
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"TAUREC\0\0";
-/// Format version written and read.
-pub const FORMAT_VERSION: u32 = 2;
+/// Format version written.
+pub const FORMAT_VERSION: u32 = 3;
+/// The oldest format version read: version 2, the same header and frames without the footer.
+pub const FORMAT_VERSION_MIN: u32 = 2;
+/// Footer magic.
+pub const FOOTER_MAGIC: [u8; 8] = *b"TAUEND\0\0";
+/// Footer size in bytes.
+pub const FOOTER_BYTES: usize = 32;
 /// Header size in bytes.
 pub const HEADER_BYTES: usize = 64;
 /// Frame size in bytes.
@@ -142,7 +152,7 @@ pub enum RecordError {
         found: [u8; 8],
     },
     /// Another format version.
-    #[error("recording: format version {found} is not supported (allowed: {FORMAT_VERSION})")]
+    #[error("recording: format version {found} is not supported (allowed: {FORMAT_VERSION_MIN} ..= {FORMAT_VERSION})")]
     Version {
         /// What the file says.
         found: u32,
@@ -162,6 +172,25 @@ pub enum RecordError {
         bytes: usize,
         /// Byte offset of the frame in the file.
         offset: u64,
+    },
+    /// The file ends at a frame boundary without its footer (format version 3 on).
+    #[error(
+        "recording: ends after {frames} frames (byte offset {offset}) without its footer: the recording was cut \
+         there (the daemon was killed or a write failed), so the rest of the run is missing"
+    )]
+    Cut {
+        /// Frames present.
+        frames: u64,
+        /// Byte offset of the end of the file.
+        offset: u64,
+    },
+    /// The footer is damaged, cut, or says another number of frames than the file holds.
+    #[error("recording: the footer at byte offset {offset} {problem}")]
+    Footer {
+        /// Byte offset of the footer.
+        offset: u64,
+        /// What is wrong with it.
+        problem: String,
     },
     /// A frame's checksum does not match.
     #[error("recording: frame {index} (byte offset {offset}) is corrupt: checksum mismatch")]
@@ -435,20 +464,35 @@ impl<W: Write> RecordWriter<W> {
         self.frames
     }
 
-    /// Flushes and returns the writer.
+    /// Writes the footer (the number of frames: a reader tells a complete recording from a cut one by it),
+    /// flushes and returns the writer.
     ///
     /// # Errors
     /// I/O.
     pub fn finish(mut self) -> Result<W, RecordError> {
+        self.out.write_all(&footer(self.frames))?;
         self.out.flush()?;
         Ok(self.out)
     }
+}
+
+/// The footer's bytes for a file of `frames` frames.
+fn footer(frames: u64) -> [u8; FOOTER_BYTES] {
+    let mut buf = [0u8; FOOTER_BYTES];
+    let mut p = Put { buf: &mut buf, at: 0 };
+    p.bytes(&FOOTER_MAGIC);
+    p.u64(frames);
+    p.u64(0);
+    let sum = fnv1a(&buf[..FOOTER_BYTES - 8]);
+    buf[FOOTER_BYTES - 8..].copy_from_slice(&sum.to_le_bytes());
+    buf
 }
 
 /// Reads a recording frame by frame.
 pub struct RecordReader<R: Read> {
     input: R,
     header: Header,
+    version: u32,
     index: u64,
 }
 
@@ -466,7 +510,7 @@ impl<R: Read> RecordReader<R> {
             return Err(RecordError::Magic { found });
         }
         let version = g.u32();
-        if version != FORMAT_VERSION {
+        if !(FORMAT_VERSION_MIN..=FORMAT_VERSION).contains(&version) {
             return Err(RecordError::Version { found: version });
         }
         let frame = g.u32();
@@ -476,7 +520,7 @@ impl<R: Read> RecordReader<R> {
         let (period_ns, config_hash, flags) = (g.u64(), g.u64(), g.u8());
         let _ = g.take::<3>();
         let header = Header { period_ns, config_hash, auto_arm: flags & 1 != 0, time_dilation: g.u32() };
-        Ok(RecordReader { input, header, index: 0 })
+        Ok(RecordReader { input, header, version, index: 0 })
     }
 
     /// The header.
@@ -484,10 +528,22 @@ impl<R: Read> RecordReader<R> {
         self.header
     }
 
-    /// The next frame; `Ok(None)` at a clean end of file.
+    /// The file's format version.
+    pub fn version(&self) -> u32 {
+        self.version
+    }
+
+    /// Whether the format closes with a footer, so that a file cut at a frame boundary (or holding only its
+    /// header) is told from a complete one; `false` for version 2, whose end of file may be either.
+    pub fn detects_cuts(&self) -> bool {
+        self.version >= 3
+    }
+
+    /// The next frame; `Ok(None)` at the footer (version 3) or at the end of file (version 2).
     ///
     /// # Errors
-    /// [`RecordError::Truncated`], [`RecordError::Checksum`], I/O.
+    /// [`RecordError::Truncated`], [`RecordError::Checksum`], [`RecordError::Cut`] (version 3: the end of file
+    /// without the footer), [`RecordError::Footer`], I/O.
     pub fn next_frame(&mut self) -> Result<Option<Frame>, RecordError> {
         let mut buf = [0u8; FRAME_BYTES];
         let mut filled = 0;
@@ -500,7 +556,26 @@ impl<R: Read> RecordReader<R> {
             }
         }
         let offset = HEADER_BYTES as u64 + self.index * FRAME_BYTES as u64;
+        let footer_at = |problem: String| Err(RecordError::Footer { offset, problem });
+        if self.detects_cuts()
+            && filled <= FOOTER_BYTES
+            && filled > 0
+            && buf[..filled.min(8)] == FOOTER_MAGIC[..filled.min(8)]
+        {
+            if filled < FOOTER_BYTES {
+                return footer_at(format!("is cut off after {filled} of {FOOTER_BYTES} bytes"));
+            }
+            if buf[..FOOTER_BYTES] != footer(u64::from_le_bytes(buf[8..16].try_into().unwrap_or_default())) {
+                return footer_at("is corrupt: checksum mismatch".into());
+            }
+            let said = u64::from_le_bytes(buf[8..16].try_into().unwrap_or_default());
+            if said != self.index {
+                return footer_at(format!("says {said} frames, the file holds {}", self.index));
+            }
+            return Ok(None);
+        }
         match filled {
+            0 if self.detects_cuts() => Err(RecordError::Cut { frames: self.index, offset }),
             0 => Ok(None),
             FRAME_BYTES => {
                 let f = Frame::decode(&buf, self.index, offset)?;

@@ -5,8 +5,8 @@
 use tau_device::{EncoderSample, JOINTS, LoopbackDevice, LoopbackParams};
 use tau_loop::{CycleInput, LoopCore, LoopSettings, ManualClock, SafetyLimits, Telemetry, WorkspaceBox};
 use tau_record::{
-    FRAME_BYTES, Frame, HEADER_BYTES, Header, ReadOutcome, RecordError, RecordReader, RecordWriter, RecordedCommand,
-    RecordingDevice, ReplayDevice, commands_bits, commands_of, first_difference,
+    FOOTER_BYTES, FORMAT_VERSION, FRAME_BYTES, Frame, HEADER_BYTES, Header, ReadOutcome, RecordError, RecordReader,
+    RecordWriter, RecordedCommand, RecordingDevice, ReplayDevice, commands_bits, commands_of, first_difference,
 };
 
 const HEADER: Header =
@@ -51,7 +51,7 @@ fn frames_round_trip_bit_for_bit() {
     }
     assert_eq!(w.frames(), 1000);
     let file = w.finish().unwrap();
-    assert_eq!(file.len(), HEADER_BYTES + 1000 * FRAME_BYTES);
+    assert_eq!(file.len(), HEADER_BYTES + 1000 * FRAME_BYTES + FOOTER_BYTES);
     let mut r = RecordReader::new(file.as_slice()).unwrap();
     assert_eq!(r.header(), HEADER);
     let mut back = Vec::new();
@@ -116,9 +116,78 @@ fn damaged_files_are_refused_saying_where() {
     assert!(msg(&magic).starts_with("recording: not a taud recording"));
     let mut version = good.clone();
     version[8] = 9;
-    assert_eq!(msg(&version), "recording: format version 9 is not supported (allowed: 2)");
+    assert_eq!(msg(&version), "recording: format version 9 is not supported (allowed: 2 ..= 3)");
     assert_eq!(msg(&good), "no error");
     assert!(matches!(RecordReader::new(&good[..10]), Err(RecordError::Io(_))));
+}
+
+/// The file closes with a footer (format 3): a complete file reads to its end; one cut at a frame boundary, or
+/// holding only its header, is reported as cut, saying after how many frames; a damaged footer or one that counts
+/// other frames is named. A version-2 file (no footer) reads to its end as before: a cut cannot be seen there.
+#[test]
+fn a_cut_at_a_frame_boundary_and_a_header_only_file_are_reported() {
+    let read_all = |file: &[u8]| -> Result<u64, String> {
+        let mut r = RecordReader::new(file).map_err(|e| e.to_string())?;
+        let mut n = 0;
+        loop {
+            match r.next_frame() {
+                Ok(Some(_)) => n += 1,
+                Ok(None) => return Ok(n),
+                Err(e) => return Err(e.to_string()),
+            }
+        }
+    };
+    let mut w = RecordWriter::new(Vec::new(), HEADER).unwrap();
+    for i in 1..=3 {
+        w.write(&odd_frame(i)).unwrap();
+    }
+    let good = w.finish().unwrap();
+    assert_eq!(good.len(), HEADER_BYTES + 3 * FRAME_BYTES + FOOTER_BYTES);
+    assert_eq!(&good[8..12], &FORMAT_VERSION.to_le_bytes());
+    assert_eq!(read_all(&good), Ok(3), "complete");
+    let empty = RecordWriter::new(Vec::new(), HEADER).unwrap().finish().unwrap();
+    assert_eq!(read_all(&empty), Ok(0), "a complete recording of no frame");
+
+    let boundary = HEADER_BYTES + 2 * FRAME_BYTES;
+    assert_eq!(
+        read_all(&good[..boundary]),
+        Err(format!(
+            "recording: ends after 2 frames (byte offset {boundary}) without its footer: the recording was cut there (the daemon was killed or a write failed), so the rest of the run is missing"
+        ))
+    );
+    assert_eq!(
+        read_all(&good[..HEADER_BYTES]),
+        Err(format!(
+            "recording: ends after 0 frames (byte offset {HEADER_BYTES}) without its footer: the recording was cut there (the daemon was killed or a write failed), so the rest of the run is missing"
+        ))
+    );
+    let end = HEADER_BYTES + 3 * FRAME_BYTES;
+    assert_eq!(
+        read_all(&good[..end + 10]),
+        Err(format!("recording: the footer at byte offset {end} is cut off after 10 of {FOOTER_BYTES} bytes"))
+    );
+    let mut counted = good.clone();
+    counted[end + 8] = 4; // says 4 frames, checksum fixed up below
+    let sum = tau_record::fnv1a_from(tau_record::FNV_OFFSET, &counted[end..end + FOOTER_BYTES - 8]);
+    counted[end + FOOTER_BYTES - 8..].copy_from_slice(&sum.to_le_bytes());
+    assert_eq!(
+        read_all(&counted),
+        Err(format!("recording: the footer at byte offset {end} says 4 frames, the file holds 3"))
+    );
+    let mut flipped = good.clone();
+    flipped[end + 20] ^= 1;
+    assert_eq!(
+        read_all(&flipped),
+        Err(format!("recording: the footer at byte offset {end} is corrupt: checksum mismatch"))
+    );
+
+    // Version 2: the same header and frames, no footer; its end of file is taken as the end of the run.
+    let mut old = good[..end].to_vec();
+    old[8..12].copy_from_slice(&2u32.to_le_bytes());
+    let reader = RecordReader::new(old.as_slice()).unwrap();
+    assert!(!reader.detects_cuts());
+    assert_eq!(read_all(&old), Ok(3));
+    assert_eq!(read_all(&old[..boundary]), Ok(2), "version 2 cannot tell a cut at a frame boundary");
 }
 
 const PERIOD_NS: u64 = 1_000_000;

@@ -47,8 +47,12 @@ pub struct ReplayReport {
     pub torque_cycles: u64,
     /// The first difference; `None`: bit-identical.
     pub difference: Option<Difference>,
-    /// The recording ends inside a frame (the daemon was killed while writing): the frames before it replayed.
+    /// The recording was cut (the daemon was killed or a write failed): inside a frame, or (format version 3)
+    /// at a frame boundary without the footer. The frames before the cut replayed; the run's end is missing.
     pub truncated: Option<String>,
+    /// The recording's format cannot tell a cut at a frame boundary from a complete file (version 2, no
+    /// footer): what replayed is all the file holds, but maybe not all of the run.
+    pub warning: Option<String>,
 }
 
 /// Why a recording could not be replayed.
@@ -174,14 +178,24 @@ pub fn replay(cfg: &DaemonConfig, path: &Path) -> Result<ReplayReport, ReplayErr
     let mut cycle = build(cfg)?.cycle;
     let mut dev = ReplayDevice::new();
     let clock = ManualClock::new(0); // only the phase timings read the clock
-    let mut report = ReplayReport { cycles: 0, torque_cycles: 0, difference: None, truncated: None };
+    let warning = (!reader.detects_cuts()).then(|| {
+        format!(
+            "{}: format version {} has no footer, so a recording cut at a frame boundary cannot be told from a \
+             complete one: the cycles replayed are all the file holds, maybe not the whole run (recordings of \
+             format {} and later close with a footer)",
+            path.display(),
+            reader.version(),
+            tau_record::FORMAT_VERSION
+        )
+    });
+    let mut report = ReplayReport { cycles: 0, torque_cycles: 0, difference: None, truncated: None, warning };
     loop {
         // No gap so far: the frame's index in the file is the number of cycles replayed.
         let index = core.cycles();
         let frame = match reader.next_frame() {
             Ok(Some(f)) => f,
             Ok(None) => break,
-            Err(e @ RecordError::Truncated { .. }) => {
+            Err(e @ (RecordError::Truncated { .. } | RecordError::Cut { .. })) => {
                 report.truncated = Some(e.to_string());
                 break;
             }

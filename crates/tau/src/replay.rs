@@ -1,7 +1,9 @@
 //! `tau replay FILE [--config C]`: feeds a `taud --record` recording through the daemon's own loop and cycle
 //! code offline (`tau_setup::replay`) and checks that every torque is bit-identical. Prints the outcome as JSON;
 //! exit 0 identical, 1 with the first difference (also on stderr), 2 when the file or the configuration is not
-//! the recording's.
+//! the recording's, when the file was cut (the frames before the cut are replayed and compared first) or holds
+//! no cycle. A recording of format version 2 (no footer) replays with a warning on stderr: a cut at a frame
+//! boundary cannot be detected in it.
 //!
 //! Not here: the replay itself (`tau_setup::replay`), the format (`tau-record`).
 
@@ -33,13 +35,35 @@ pub fn run(args: ReplayArgs) -> Result<(), Failure> {
             "cycle": d.cycle, "field": d.field, "recorded": d.recorded, "replayed": d.replayed,
         })),
         "truncated": report.truncated,
+        "warning": report.warning,
     }))?;
-    match report.difference {
-        None => Ok(()),
-        Some(d) => Err(Failure::Other(anyhow::anyhow!(
+    if let Some(d) = report.difference {
+        return Err(Failure::Other(anyhow::anyhow!(
             "{}: replay differs from the recording at {d} (after {} identical cycles)",
             args.file.display(),
             report.cycles - 1
-        ))),
+        )));
     }
+    if let Some(cut) = report.truncated {
+        return Err(Failure::Input(format!(
+            "{}: {cut}; the {} cycles before the cut replay bit-identical, but the run's end cannot be checked \
+             (record the run again and stop the daemon with SIGTERM or --run-seconds)",
+            args.file.display(),
+            report.cycles
+        )));
+    }
+    if report.cycles == 0 {
+        return Err(Failure::Input(format!(
+            "{}: the recording holds no cycle, so there is nothing to replay (the daemon stopped before its first \
+             cycle); record a run of at least one cycle",
+            args.file.display()
+        )));
+    }
+    if let Some(w) = report.warning {
+        #[allow(clippy::print_stderr)]
+        {
+            eprintln!("tau: warning: {w}");
+        }
+    }
+    Ok(())
 }

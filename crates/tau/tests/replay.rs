@@ -1,13 +1,15 @@
 //! `tau replay` as a user runs it on a recording of the daemon (made in-process with `taud::daemon::run`, the
 //! simulated device pushing against the wall, `--record`): bit-identical → exit 0 and the JSON says so; one
 //! recorded torque changed by one ulp → exit 1 naming the cycle and the joint; a recording with a frame missing
-//! → exit 2 naming where; another configuration → exit 2 naming the hash; a recording cut inside its last frame
-//! (a killed daemon) → the frames before it replay.
+//! → exit 2 naming where; another configuration → exit 2 naming the hash; a recording cut (a killed daemon:
+//! inside its last frame, at a frame boundary without the footer, or after the header) → exit 2 saying so, the
+//! frames before the cut replayed; a recording of the older format without a footer → replays with a warning
+//! that a cut cannot be detected in it.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use tau_record::{FRAME_BYTES, Frame, HEADER_BYTES};
+use tau_record::{FOOTER_BYTES, FRAME_BYTES, Frame, HEADER_BYTES};
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -106,13 +108,50 @@ fn a_recorded_run_replays_bit_identical_and_every_damage_is_named() {
     assert_eq!(out.status.code(), Some(2));
     assert!(stderr(&out).contains("recorded with another configuration"), "{}", stderr(&out));
 
-    // Cut inside the last frame, as a SIGKILLed daemon leaves it.
+    // Complete: no warning, nothing cut.
+    let (out, json) = tau(&[&rec, Path::new("--config"), &cfg_path]);
+    assert!(!stderr(&out).contains("warning"), "{}", stderr(&out));
+    assert_eq!(json["truncated"], serde_json::Value::Null);
+
+    // Cut inside the last frame, as a SIGKILLed daemon leaves it: the frames before it replay, and exit 2.
+    let frames_end = HEADER_BYTES + run.cycles as usize * FRAME_BYTES;
+    assert_eq!(bytes.len(), frames_end + FOOTER_BYTES, "the recording closes with its footer");
     let cut = dir.join("cut.taurec");
-    std::fs::write(&cut, &bytes[..bytes.len() - 100]).unwrap();
+    std::fs::write(&cut, &bytes[..frames_end - 100]).unwrap();
     let (out, json) = tau(&[&cut, Path::new("--config"), &cfg_path]);
-    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
-    assert_eq!(json["cycles"].as_u64(), Some(run.cycles - 1));
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert_eq!((json["cycles"].as_u64(), json["bit_identical"].as_bool()), (Some(run.cycles - 1), Some(true)));
     assert!(json["truncated"].as_str().unwrap().contains("is cut off"), "{json}");
+    assert!(
+        stderr(&out).contains(&format!("the {} cycles before the cut replay bit-identical", run.cycles - 1)),
+        "{}",
+        stderr(&out)
+    );
+
+    // Cut at a frame boundary (every frame whole, no footer): reported, not called complete.
+    let boundary = dir.join("boundary.taurec");
+    let k = run.cycles as usize - 10;
+    std::fs::write(&boundary, &bytes[..HEADER_BYTES + k * FRAME_BYTES]).unwrap();
+    let (out, json) = tau(&[&boundary, Path::new("--config"), &cfg_path]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert_eq!(json["cycles"].as_u64(), Some(k as u64));
+    assert!(
+        stderr(&out).contains(&format!(
+            "boundary.taurec: recording: ends after {k} frames (byte offset {}) without its footer: the recording \
+             was cut there",
+            HEADER_BYTES + k * FRAME_BYTES
+        )),
+        "{}",
+        stderr(&out)
+    );
+
+    // Only the header (the daemon killed before its first cycle was written).
+    let header_only = dir.join("header-only.taurec");
+    std::fs::write(&header_only, &bytes[..HEADER_BYTES]).unwrap();
+    let (out, json) = tau(&[&header_only, Path::new("--config"), &cfg_path]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert_eq!(json["cycles"].as_u64(), Some(0));
+    assert!(stderr(&out).contains("ends after 0 frames"), "{}", stderr(&out));
 
     // Under time dilation (an emulated host): the soft start is N times longer on the wall clock, and the
     // replay, told N by the header, ramps alike.
@@ -143,4 +182,15 @@ fn a_recording_made_before_the_start_up_crate_replays_bit_identical() {
     assert!(out.status.success(), "{}", stderr(&out));
     assert_eq!(json["bit_identical"], true, "{json}");
     assert_eq!((json["cycles"].as_u64(), json["torque_cycles"].as_u64()), (Some(1201), Some(1197)), "{json}");
+    // Format version 2 has no footer: replayed, with the warning that a cut there cannot be detected.
+    let err = stderr(&out);
+    assert!(err.starts_with("tau: warning: "), "{err}");
+    assert!(
+        err.contains(
+            "run.taurec: format version 2 has no footer, so a recording cut at a frame boundary cannot be told from \
+             a complete one"
+        ),
+        "{err}"
+    );
+    assert!(json["warning"].as_str().unwrap().contains("format version 2 has no footer"), "{json}");
 }

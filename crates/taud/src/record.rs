@@ -5,7 +5,9 @@
 //! record, the device calls noted by `tau_record::RecordingDevice`, the loop's requests, the IPC commands applied
 //! at that boundary) and pushes it into an SPSC ring: no allocation, no lock, no system call; a full ring drops
 //! the frame and counts it. The recorder thread drains the ring into a buffered file every few milliseconds.
-//! A recording with a dropped frame cannot be replayed past it (`tau replay` says where).
+//! A recording with a dropped frame cannot be replayed past it (`tau replay` says where). On a clean stop the
+//! recorder closes the file with its footer (`RecordWriter::finish`: the number of frames); after a write error,
+//! or when the daemon is killed, the footer is missing and `tau replay` reports the recording as cut.
 //!
 //! The header's configuration hash (`tau_setup::hash`) covers every file the cycle is built from: the
 //! configuration, the gain file and the simulated device's scenario.
