@@ -1,7 +1,8 @@
 //! [`CanDevice`]: the [`Device`] contract over any [`CanBus`], frame by frame.
 //!
-//! - `sync` sends the latched torque frames (only while enabled) and then the SYNC, both carrying the cycle's
-//!   rolling counter; the drives apply the torques on receipt and answer the SYNC with their encoder frames.
+//! - `sync` sends the torque frames `write_torques` stored (only while enabled) and then the SYNC, both carrying
+//!   the cycle's rolling counter; the drives apply the torques on receipt (not at the SYNC) and answer the SYNC
+//!   with their encoder frames.
 //! - `read` takes at most `frames_per_read_max` frames without blocking; encoder frames carrying the last
 //!   SYNC's counter make up the sample, the rest is counted in [`CanStats`] and ignored: unknown ids, wrong
 //!   lengths or formats, stale (earlier cycle), repeated, ahead. A kernel error frame that is fatal (bus-off,

@@ -49,7 +49,9 @@ pub struct ControlSettings {
     /// LQR weight on each torque: R = r_torque·I₆ (torques in N·m).
     pub r_torque: f64,
     /// Control periods between sampling the encoders and the computed torque acting on the motors (0 or 1).
-    /// 1 for drives that latch the torque at the next SYNC; the design then includes the delay
+    /// 1 for the CAN drives: the sample answering one SYNC is read in the next cycle, whose torque frames the
+    /// drives apply on receipt, just before that cycle's SYNC, one period after the sample; the design then
+    /// includes the delay
     /// (`tau_control::design_lqi_delayed`) and the law feeds back the previous command.
     pub transport_delay_periods: u32,
     /// With a transport delay and `> 0`: the LQR weighs each torque's change per period by this ((N·m)⁻²) and

@@ -249,8 +249,9 @@ impl Lower<'_> {
                     return Err(self.map.error(
                         "control.transport_delay_periods",
                         format!(
-                            "must be 0 (torque acts within the period it is computed in) or 1 (at the next \
-                                 period, as drives that latch at SYNC do), got {d}"
+                            "must be 0 (torque acts within the period it is computed in) or 1 (one period \
+                                 after its sample, as over the CAN bus: the drives apply a torque on receipt, in the \
+                                 cycle after the SYNC whose sample it was computed from), got {d}"
                         ),
                     ));
                 }

@@ -217,7 +217,8 @@ pub enum InputCost {
 }
 
 /// LQR with integral action for a plant whose input acts one sampling period late (the command computed from
-/// the sample at `t` is applied over `[t + h, t + 2h)`: a drive that latches torques at the next SYNC):
+/// the sample at `t` is applied over `[t + h, t + 2h)`: the TAU's CAN drives, which answer the SYNC at `t` with
+/// that sample and apply the torque computed from it on receipt, in the next cycle, just before its SYNC):
 ///
 /// ```text
 /// [x; w; i]_{t+1} = [[Φ, Γ, 0], [0, 0, 0], [−h C_q, 0, I]] [x; w; i]_t + [[0], [I], [0]] u_t,   w_t = u_{t−1}

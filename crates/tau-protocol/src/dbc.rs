@@ -24,8 +24,9 @@ pub fn dbc(plan: &Plan, title: &str) -> String {
     }
     let _ = writeln!(
         s,
-        "CM_ BO_ {} \"SYNC from the daemon, one per {} s cycle; the drives latch the torques received and answer with \
-         their encoder frames carrying this counter.\";",
+        "CM_ BO_ {} \"SYNC from the daemon, one per {} s cycle, sent right after the cycle's torque frames (which the \
+         drives apply on receipt, not at the SYNC); the drives answer with their encoder frames carrying this \
+         counter.\";",
         spec.sync_id, spec.period_s
     );
     for l in plan.torque_frames() {
