@@ -458,6 +458,18 @@ impl Lower<'_> {
                         ),
                     ));
                 }
+                // Home (offset 0) on the wall's inner side: contact, and a saturated torque, from the first cycles.
+                let depth_m = w.point_offset_m.iter().zip(&w.normal).map(|(p, n)| p * n).sum::<f64>() / length;
+                if depth_m > 0.0 {
+                    return Err(self.map.error(
+                        &at("point_offset_m"),
+                        format!(
+                            "puts home {} mm inside the wall (the loop starts at home and would push the tool out \
+                             at full torque); move the wall to the outer side of home (point_offset_m · normal ≤ 0)",
+                            num((depth_m * 1e6).round() / 1e3)
+                        ),
+                    ));
+                }
                 Ok(WallSettings { point_offset_m: w.point_offset_m, normal: w.normal })
             })
             .collect()

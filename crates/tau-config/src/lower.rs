@@ -348,11 +348,28 @@ pub(crate) fn lower(map: &SourceMap<'_>, raw: &RawConfig) -> Result<Kinematics> 
         solver: l.solver(&raw.kinematics)?,
     };
     let hint = g.home_joints_hint_deg.map(|d| Joints::from(d).map(f64::to_radians));
-    Kinematics::with_home_hint(geometry, hint).map_err(|e| {
+    let kin = Kinematics::with_home_hint(geometry, hint).map_err(|e| {
         if e.location.starts_with("geometry.home") {
             map.error("geometry.home.tcp_position_m", e.message)
         } else {
             map.error("geometry", format!("{}: {}", e.location, e.message))
         }
-    })
+    })?;
+    // The loop starts at home: outside the box, the workspace detector (or, within the margin, the first
+    // contact with the box's walls) acts from the first cycles.
+    let (home, ws) = (&kin.geometry().home.position_m, &kin.geometry().workspace);
+    if let Some(i) = (0..3).find(|&i| (home[i] - ws.center_m[i]).abs() > ws.half_extent_m[i]) {
+        let axis = ["x", "y", "z"][i];
+        return Err(map.error(
+            "geometry.home.tcp_position_m",
+            format!(
+                "{axis} = {} m lies outside the workspace box ({} ..= {} m: [workspace] center_m ± half_extent_m); \
+                 the loop starts at home, so move home into the box or the box around it",
+                num(home[i]),
+                num(((ws.center_m[i] - ws.half_extent_m[i]) * 1e6).round() / 1e6),
+                num(((ws.center_m[i] + ws.half_extent_m[i]) * 1e6).round() / 1e6)
+            ),
+        ));
+    }
+    Ok(kin)
 }

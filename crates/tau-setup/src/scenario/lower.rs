@@ -359,6 +359,22 @@ pub(super) fn lower(map: &SourceMap<'_>, raw: RawScenario) -> Result<Scenario> {
     let simulation = l.simulation(&raw.simulation)?;
     let start_offset_m = l.vec3("start_offset_m", raw.start_offset_m)?;
     let wall = raw.wall.iter().enumerate().map(|(i, w)| l.wall(i, w)).collect::<Result<Vec<_>>>()?;
+    // The run starts at the start pose: inside a wall, contact and a saturated torque from the first cycles.
+    for (i, w) in wall.iter().enumerate() {
+        let n = nalgebra::Vector3::from(w.normal);
+        let depth_m =
+            (nalgebra::Vector3::from(w.point_offset_m) - nalgebra::Vector3::from(start_offset_m)).dot(&n) / n.norm();
+        if depth_m > 0.0 {
+            return Err(l.error(
+                &format!("wall[{}].point_offset_m", i + 1),
+                format!(
+                    "puts the start pose (start_offset_m) {} mm inside the wall (the run starts there and would push \
+                     the tool out at full torque); move the wall or the start to its outer side",
+                    num((depth_m * 1e6).round() / 1e3)
+                ),
+            ));
+        }
+    }
     let contact = l.contact(raw.contact.as_ref())?;
     let servo = raw.servo.as_ref().map(|s| l.servo(s, duration_s)).transpose()?;
     let spring_damper = raw.spring_damper.as_ref().map(|s| l.spring_damper(s)).transpose()?;
