@@ -187,6 +187,20 @@ impl<'a> SourceMap<'a> {
                 message: message.to_string(),
             };
         }
+        if let Some(open) = span.as_ref().and_then(|s| self.unclosed_array(s.start)) {
+            // The parser notices an unclosed array only at the next key, lines later: point at the array.
+            let (found_line, _) = span.as_ref().map_or((0, 0), |s| self.line_col(s.start));
+            let key = self.key_of_line(open);
+            return ConfigError {
+                file: self.file.to_path_buf(),
+                position: Some(self.line_col(open)),
+                key,
+                message: format!(
+                    "this array is not closed: add the `]` at its end (the parser stopped at line {found_line}: \
+                     {message})"
+                ),
+            };
+        }
         ConfigError {
             file: self.file.to_path_buf(),
             position: span.as_ref().map(|s| self.line_col(s.start)),
@@ -194,6 +208,76 @@ impl<'a> SourceMap<'a> {
             // the first key of the file.
             key: span.filter(|s| *s != (0..0)).map(|s| self.key_at(s.start)).unwrap_or_default(),
             message: message.to_string(),
+        }
+    }
+
+    /// The byte offset of the value array (`key = [`) that is open at `upto` and never closed up to the end of
+    /// the file, if any (a missing comma inside an array that is closed later is not that).
+    fn unclosed_array(&self, upto: usize) -> Option<usize> {
+        let open = *self.open_brackets(upto)?.first()?;
+        (self.open_brackets(self.text.len())?.first() == Some(&open)).then_some(open)
+    }
+
+    /// The value brackets still open at byte `upto`, outermost first: counted outside strings and comments, table
+    /// headers (`[t]`, `[[t]]` at depth 0, first on their line) left out.
+    fn open_brackets(&self, upto: usize) -> Option<Vec<usize>> {
+        let text = self.text.get(..upto)?;
+        let mut open: Vec<usize> = Vec::new();
+        let mut line_start = true;
+        let mut chars = text.char_indices().peekable();
+        while let Some((i, c)) = chars.next() {
+            match c {
+                '#' => while chars.next_if(|&(_, c)| c != '\n').is_some() {},
+                '"' | '\'' => {
+                    let triple = text[i..].starts_with(if c == '"' { "\"\"\"" } else { "\'\'\'" });
+                    let quote: &str = if triple { &text[i..i + 3] } else { &text[i..i + 1] };
+                    let body = i + quote.len();
+                    let mut end = body;
+                    let mut escaped = false;
+                    for (j, d) in text[body..].char_indices() {
+                        let at = body + j;
+                        if escaped {
+                            escaped = false;
+                        } else if d == '\\' && c == '"' {
+                            escaped = true;
+                        } else if text[at..].starts_with(quote) {
+                            end = at + quote.len();
+                            break;
+                        } else if d == '\n' && !triple {
+                            end = at;
+                            break;
+                        }
+                        end = text.len();
+                    }
+                    while chars.next_if(|&(k, _)| k < end).is_some() {}
+                }
+                '[' if line_start && open.is_empty() => {
+                    // A table header: closed on its line.
+                    while chars.next_if(|&(_, c)| c != '\n').is_some() {}
+                }
+                '[' => open.push(i),
+                ']' => {
+                    open.pop();
+                }
+                _ => {}
+            }
+            if c == '\n' {
+                line_start = true;
+            } else if !c.is_whitespace() {
+                line_start = false;
+            }
+        }
+        Some(open)
+    }
+
+    /// The dotted key set on the line holding byte `at` (`key = …`, under the nearest table header above).
+    fn key_of_line(&self, at: usize) -> String {
+        let line_start = self.text[..at].rfind('\n').map_or(0, |i| i + 1);
+        let name = self.text[line_start..at].split('=').next().unwrap_or("").trim();
+        let header = self.text[..line_start].lines().rev().map(str::trim).find(|l| l.starts_with('['));
+        match header.map(|h| h.split('#').next().unwrap_or(h).trim().trim_matches(['[', ']']).trim()) {
+            Some(table) if !table.is_empty() && !name.is_empty() => format!("{table}.{name}"),
+            _ => name.to_string(),
         }
     }
 

@@ -34,6 +34,22 @@ fn every_invalid_fixture_is_rejected_with_its_message() {
     assert!(checked >= 10, "only {checked} fixtures");
 }
 
+/// An unclosed array is reported at the array, not at the next key the parser trips over; a missing comma inside
+/// an array that is closed later stays where the parser found it.
+#[test]
+fn an_unclosed_array_is_reported_where_it_opens() {
+    let err = |text: &str| Config::parse(text, std::path::Path::new("t.toml")).unwrap_err().to_string();
+    assert_eq!(
+        err("a = 1\n[limits]\ntorque_nm_max = [1.0, 2.0\n\n# c\nb = 2\n[t]\nx = 1\n"),
+        "t.toml:3:17: `limits.torque_nm_max`: this array is not closed: add the `]` at its end (the parser stopped at \
+         line 6: missing comma between array elements, expected `,`)"
+    );
+    assert_eq!(
+        err("a = \"x [\"\nw = [\n  [0, 1]\n  [2, 3]\n]\n"),
+        "t.toml:4:3: missing comma between array elements, expected `,`"
+    );
+}
+
 #[test]
 fn shipped_config_is_g0() {
     let config = Config::load(&repo().join("config/tau.toml")).expect("config/tau.toml is valid");
