@@ -27,8 +27,13 @@ pub struct LoopSettings {
     /// Soft-start duration of the torque limits after each arming (ns), measured on the cycles' deadlines (not the
     /// clock read at the start of the cycle), so a replay of the same inputs ramps bit for bit alike.
     pub soft_start_ns: u64,
-    /// Arm automatically one cycle after `Ready` (otherwise wait for [`Commands::arm`]).
+    /// Arm by itself once the loop is in `Ready` (at start and after a cleared fault) and the device has been
+    /// still for `safety.still_cycles` cycles, the same check a clear needs (otherwise wait for [`Commands::arm`],
+    /// which arms after one `Ready` cycle whatever the motion: an explicit request is the user's decision).
     pub auto_arm: bool,
+    /// Only to replay recordings made before automatic arming waited for the stillness check (their header says
+    /// so): `auto_arm` then arms one `Ready` cycle after `Ready` whatever the motion. `false` everywhere else.
+    pub auto_arm_without_stillness: bool,
     /// Detector thresholds.
     pub safety: SafetyLimits,
 }
@@ -144,6 +149,15 @@ impl LoopCore {
             cycle: 0,
             output_off: false,
         }
+    }
+
+    /// A loop that starts latched in `Fault(cause)` (a fault kept from an earlier run: `taud`'s fault file):
+    /// zero torque and the device disabled from the first cycle on, until an explicit clear with a still device
+    /// (`Fault → Init → Ready`, and with `auto_arm` armed only after the stillness check). Allocates here only.
+    pub fn start_faulted(settings: LoopSettings, cause: FaultCause) -> LoopCore {
+        let mut core = LoopCore::new(settings);
+        core.mode = Mode::Fault(cause);
+        core
     }
 
     /// The current mode.
@@ -266,7 +280,9 @@ impl LoopCore {
         } else if input.commands.arm {
             self.output_off = false;
         }
-        let arm = input.commands.arm || (self.settings.auto_arm && !self.output_off);
+        // Automatic arming only with a still device (the check a clear needs): never into a moving tool.
+        let still_enough = self.settings.auto_arm_without_stillness || self.still.is_still(limits);
+        let arm = input.commands.arm || (self.settings.auto_arm && !self.output_off && still_enough);
         if mode == Mode::Ready && mode_before == Mode::Ready && arm && !input.commands.disarm {
             mode = transition(mode, Event::Arm);
             if mode == Mode::Free {

@@ -20,6 +20,7 @@ fn settings() -> LoopSettings {
         torque_nm_max: [1.0; JOINTS],
         soft_start_ns: 100 * PERIOD_NS,
         auto_arm: true,
+        auto_arm_without_stillness: false,
         safety: SafetyLimits {
             period_s: 1e-3,
             stale_cycles_max: 3,
@@ -186,17 +187,22 @@ fn start_up_goes_init_ready_free_and_ramps_the_limits() {
     let clock = ManualClock::new(0);
     let mut rig = Rig::new(settings());
     let mut law = TestLaw::new(&clock);
-    rig.steps(&mut law, 3);
+    // auto_arm waits in Ready until the device has been still for still_cycles (20) cycles: the loopback device
+    // reads fresh from cycle 1, so the 20th still cycle is cycle 20, and the loop arms in it.
+    rig.steps(&mut law, 22);
     let modes: Vec<u8> = rig.log.iter().map(|r| r.mode).collect();
-    assert_eq!(modes, vec![Mode::Ready.code(), Mode::Free.code(), Mode::Free.code()]);
-    assert!(rig.log[1].rearm && !rig.log[2].rearm, "the cycle function saw one Ready cycle with rearm");
-    assert_eq!(law.rearms, 1);
-    assert_eq!(rig.log[0].torque_nm, [0.0; JOINTS], "no torque before Free");
-    assert_eq!(rig.log[1].torque_scale, 0.0, "the ramp starts at zero: bumpless");
-    rig.steps(&mut law, 200);
-    // Linear over 100 cycles from the arming cycle (2).
-    for r in &rig.log[1..120] {
-        let expected = ((r.cycle - 2) as f64 / 100.0).min(1.0);
+    let mut expected = vec![Mode::Ready.code(); 19];
+    expected.extend([Mode::Free.code(); 3]);
+    assert_eq!(modes, expected);
+    let arm = 20; // the arming cycle
+    assert!(!rig.log[0].rearm && rig.log[1..arm].iter().all(|r| r.rearm) && !rig.log[arm].rearm);
+    assert_eq!(law.rearms, arm as u32 - 1, "the cycle function saw every Ready cycle after Init with rearm");
+    assert!(rig.log[..arm].iter().all(|r| r.torque_nm == [0.0; JOINTS]), "no torque before Free");
+    assert_eq!(rig.log[arm - 1].torque_scale, 0.0, "the ramp starts at zero: bumpless");
+    rig.steps(&mut law, 181);
+    // Linear over 100 cycles from the arming cycle.
+    for r in &rig.log[arm - 1..arm + 120] {
+        let expected = ((r.cycle - arm as u64) as f64 / 100.0).min(1.0);
         assert!((r.torque_scale - expected).abs() < 1e-9, "cycle {}: {}", r.cycle, r.torque_scale);
         for j in 0..JOINTS {
             assert!(r.torque_nm[j].abs() <= expected + 1e-12, "clamped to the ramp");
@@ -380,6 +386,71 @@ fn contact_follows_the_cycle_function() {
 }
 
 #[test]
+fn auto_arm_waits_for_a_still_device_and_an_explicit_arm_does_not() {
+    let clock = ManualClock::new(0);
+    let mut rig = Rig::new(settings());
+    let mut law = TestLaw::new(&clock);
+    // A hand moves the (unpowered) tool: auto_arm does not take it.
+    rig.dev.push_nm([0.05; JOINTS]);
+    rig.steps(&mut law, 200);
+    assert_eq!(rig.core.mode(), Mode::Ready);
+    assert!(rig.log.iter().all(|r| r.torque_nm == [0.0; JOINTS]));
+    // Held still: armed once still_cycles (20) still cycles have passed, not before.
+    rig.dev.push_nm([0.0; JOINTS]);
+    let (q, _) = rig.dev.state();
+    rig.dev.set_state(q, [0.0; JOINTS]);
+    rig.steps(&mut law, 19);
+    assert_eq!(rig.core.mode(), Mode::Ready);
+    rig.steps(&mut law, 2);
+    assert_eq!(rig.core.mode(), Mode::Free);
+    // An explicit arm is the user's decision: after one Ready cycle, moving or not.
+    let mut rig = Rig::new(settings());
+    rig.dev.push_nm([0.05; JOINTS]);
+    rig.steps(&mut law, 50);
+    rig.link.request_arm();
+    rig.steps(&mut law, 1);
+    assert_eq!(rig.core.mode(), Mode::Free);
+    // Replaying a recording from before the stillness rule: arms after one Ready cycle.
+    let mut legacy = settings();
+    legacy.auto_arm_without_stillness = true;
+    let mut rig = Rig::new(legacy);
+    rig.dev.push_nm([0.05; JOINTS]);
+    rig.steps(&mut law, 2);
+    assert_eq!(rig.core.mode(), Mode::Free);
+}
+
+#[test]
+fn a_loop_started_faulted_keeps_zero_torque_until_a_still_clear_then_auto_arms_after_stillness() {
+    let clock = ManualClock::new(0);
+    let cause = FaultCause::JointVelocity { joint: 5 };
+    let mut rig = Rig::new(settings());
+    rig.core = LoopCore::start_faulted(settings(), cause);
+    let mut law = TestLaw::new(&clock);
+    assert_eq!(rig.core.mode(), Mode::Fault(cause));
+    // auto_arm is on: the latched fault holds regardless, the device never enabled.
+    rig.assert_zero_torque_for(&mut law, 300, Mode::Fault(cause));
+    assert!(rig.log.iter().all(|r| (r.mode, r.fault, r.fault_detail) == (4, 6, 5)), "the cause in every record");
+    assert_eq!(law.rearms, 0, "the cycle function never ran");
+    // A clear while moving is refused.
+    rig.dev.push_nm([0.05; JOINTS]);
+    rig.steps(&mut law, 10);
+    rig.link.request_clear();
+    rig.steps(&mut law, 1);
+    assert_eq!(rig.core.mode(), Mode::Fault(cause));
+    // Still: the clear goes Fault → Init → Ready; auto_arm arms in the next cycle (it has been still since).
+    rig.dev.push_nm([0.0; JOINTS]);
+    let (q, _) = rig.dev.state();
+    rig.dev.set_state(q, [0.0; JOINTS]);
+    rig.steps(&mut law, 25);
+    rig.link.request_clear();
+    rig.steps(&mut law, 1);
+    assert_eq!(rig.core.mode(), Mode::Ready);
+    assert!(rig.dev.is_enabled());
+    rig.steps(&mut law, 1);
+    assert_eq!(rig.core.mode(), Mode::Free);
+}
+
+#[test]
 fn without_auto_arm_the_loop_waits_in_ready_with_zero_torque() {
     let clock = ManualClock::new(0);
     let mut s = settings();
@@ -482,11 +553,11 @@ fn a_plain_closure_is_a_cycle_function() {
         rec.penetration_m = 0.001;
         [0.1; JOINTS]
     };
-    for _ in 0..5 {
+    for _ in 0..25 {
         driver.step(&mut core, &mut dev, &mut law, &clock, &link, &mut tx);
     }
     let records: Vec<Telemetry> = std::iter::from_fn(|| rx.pop()).collect();
-    assert_eq!(records.len(), 5);
+    assert_eq!(records.len(), 8, "the ring keeps the first 8");
     assert_eq!(records[4].penetration_m, 0.001);
-    assert!(records[4].torque_nm[0] > 0.0 && records[4].torque_nm[0] < 0.1, "soft start");
+    assert!(core.record().torque_nm[0] > 0.0 && core.record().torque_nm[0] < 0.1, "soft start");
 }

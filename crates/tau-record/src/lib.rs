@@ -6,7 +6,7 @@
 //! same cycle code and compares the torques bit for bit ([`first_difference`]).
 //!
 //! Layout (all little-endian): header 64 bytes — magic `TAUREC\0\0`, format version u32, frame size u32,
-//! period_ns u64, config_hash u64, flags u8 (bit 0: the loop armed by itself), 3 zero bytes, time dilation u32
+//! period_ns u64, config_hash u64, flags u8 (bit 0: the loop armed by itself; bit 1: automatic arming waited for the stillness check, clear in recordings made before it did), 3 zero bytes, time dilation u32
 //! (`taud --time-dilation`; 1: none), 24 reserved zero bytes. Frame
 //! [`FRAME_BYTES`] bytes — see [`Frame::encode`].
 //!
@@ -44,6 +44,9 @@ pub struct Header {
     pub config_hash: u64,
     /// The loop armed by itself (`safety.auto_arm` or `taud --auto-arm`).
     pub auto_arm: bool,
+    /// Automatic arming waited for the stillness check (flag bit 1; `false` in recordings made before it did,
+    /// which replay with the old rule: arm one `Ready` cycle after `Ready`).
+    pub auto_arm_waits_still: bool,
     /// `taud --time-dilation` (1: none; the soft start's wall-clock length depends on it).
     pub time_dilation: u32,
 }
@@ -413,7 +416,7 @@ impl<W: Write> RecordWriter<W> {
         p.u32(FRAME_BYTES as u32);
         p.u64(header.period_ns);
         p.u64(header.config_hash);
-        p.u8(u8::from(header.auto_arm));
+        p.u8(u8::from(header.auto_arm) | (u8::from(header.auto_arm_waits_still) << 1));
         p.bytes(&[0; 3]);
         p.u32(header.time_dilation);
         out.write_all(&buf)?;
@@ -475,7 +478,13 @@ impl<R: Read> RecordReader<R> {
         }
         let (period_ns, config_hash, flags) = (g.u64(), g.u64(), g.u8());
         let _ = g.take::<3>();
-        let header = Header { period_ns, config_hash, auto_arm: flags & 1 != 0, time_dilation: g.u32() };
+        let header = Header {
+            period_ns,
+            config_hash,
+            auto_arm: flags & 1 != 0,
+            auto_arm_waits_still: flags & 2 != 0,
+            time_dilation: g.u32(),
+        };
         Ok(RecordReader { input, header, index: 0 })
     }
 

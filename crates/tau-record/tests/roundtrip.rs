@@ -9,8 +9,13 @@ use tau_record::{
     RecordingDevice, ReplayDevice, commands_bits, commands_of, first_difference,
 };
 
-const HEADER: Header =
-    Header { period_ns: 1_000_000, config_hash: 0x1234_5678_9abc_def0, auto_arm: true, time_dilation: 7 };
+const HEADER: Header = Header {
+    period_ns: 1_000_000,
+    config_hash: 0x1234_5678_9abc_def0,
+    auto_arm: true,
+    auto_arm_waits_still: true,
+    time_dilation: 7,
+};
 
 fn odd_frame(i: u64) -> Frame {
     let mut f = Frame {
@@ -129,6 +134,7 @@ fn settings() -> LoopSettings {
         torque_nm_max: [1.0; JOINTS],
         soft_start_ns: 100 * PERIOD_NS,
         auto_arm: true,
+        auto_arm_without_stillness: false,
         safety: SafetyLimits {
             period_s: 1e-3,
             stale_cycles_max: 3,

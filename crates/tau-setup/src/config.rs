@@ -64,6 +64,7 @@ impl DaemonConfig {
             torque_nm_max: self.tau.torque_nm_max,
             soft_start_ns: (s.soft_start_s * 1e9).round() as u64,
             auto_arm: s.auto_arm,
+            auto_arm_without_stillness: false,
             safety: SafetyLimits {
                 period_s: self.period_ns as f64 * 1e-9,
                 stale_cycles_max: s.stale_cycles_max,

@@ -169,6 +169,8 @@ pub fn replay(cfg: &DaemonConfig, path: &Path) -> Result<ReplayReport, ReplayErr
     }
     let mut settings = TimeDilation::new(header.time_dilation).loop_settings(cfg.loop_settings());
     settings.auto_arm = header.auto_arm;
+    // A recording from before automatic arming waited for the stillness check replays with the rule it ran with.
+    settings.auto_arm_without_stillness = !header.auto_arm_waits_still;
     let mut core = LoopCore::new(settings);
     // The cycle function exactly as the daemon builds it for `cfg`'s device (no device is opened).
     let mut cycle = build(cfg)?.cycle;

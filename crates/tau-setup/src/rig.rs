@@ -61,6 +61,12 @@ impl SimPlan {
 
 /// Builds the rig from a validated configuration (everything before the first cycle except opening a CAN socket).
 ///
+/// Control periods of `safety.soft_start_s` (rounded up).
+fn soft_start_periods(cfg: &DaemonConfig) -> u32 {
+    let periods = (cfg.tau.daemon.safety.soft_start_s / (cfg.period_ns as f64 * 1e-9) - 1e-9).ceil();
+    periods.clamp(0.0, f64::from(u32::MAX)) as u32
+}
+
 /// # Errors
 /// [`SetupError`]: the gain file, the model, a redesign, the scenario, a wall, the simulated start pose, the cycle.
 pub fn build(cfg: &DaemonConfig) -> Result<Rig, SetupError> {
@@ -95,7 +101,11 @@ pub fn build(cfg: &DaemonConfig) -> Result<Rig, SetupError> {
             Ok(Rig {
                 cycle: HapticCycle::new(cycle, start_tcp),
                 walls,
-                device: DevicePlan::Sim(SimPlan { device: SimDevice::new(plant), scenario }),
+                // The simulated user holds the tool until the soft start has brought the motors up to its weight.
+                device: DevicePlan::Sim(SimPlan {
+                    device: SimDevice::new(plant).release_after(soft_start_periods(cfg)),
+                    scenario,
+                }),
             })
         }
         DeviceSettings::Can(settings) => {

@@ -3,6 +3,14 @@
 //! the next `read` returns the encoder angles at the end of that period. What the drives do with the command —
 //! transport delay and saturation — is the plant's [`crate::Realism`].
 //!
+//! **Until the loop has taken the tool, the simulated user holds it still where it started** (as a user holds a
+//! real TAU's handle, or it rests, while the daemon starts and waits to be armed, and keeps holding it while the
+//! soft start brings the motors up to its weight): the plant does not move and its clock, which times the
+//! scenario's hand, does not run; the encoders keep answering with fresh, unchanged samples, so the stillness
+//! check that automatic arming and a clear need passes. The user lets go after [`SimDevice::release_after`]
+//! periods of non-zero torque (0: at the first; `tau-setup` gives the soft start's length); from then on the
+//! plant runs under the torques, gravity and the hand (and a disabled device lets it fall).
+//!
 //! Not here: real time (the daemon's loop paces the calls), sockets (the vcan device wraps the same plant).
 
 use nalgebra::Vector6;
@@ -20,6 +28,9 @@ pub struct SimDevice {
     counter: u32,
     pending: bool,
     failed: bool,
+    taken: bool,
+    torque_periods: u32,
+    release_after: u32,
 }
 
 impl SimDevice {
@@ -33,7 +44,22 @@ impl SimDevice {
             counter: 0,
             pending: false,
             failed: false,
+            taken: false,
+            torque_periods: 0,
+            release_after: 0,
         }
+    }
+
+    /// The simulated user lets go of the tool only after `periods` periods of non-zero torque (the soft start:
+    /// the motors have taken its weight), instead of at the first.
+    pub fn release_after(mut self, periods: u32) -> SimDevice {
+        self.release_after = periods;
+        self
+    }
+
+    /// Whether the simulated user still holds the tool at its start (no torque applied yet; the plant stands).
+    pub fn held(&self) -> bool {
+        !self.taken
     }
 
     /// The simulated plant (true state, hand force, time).
@@ -87,6 +113,17 @@ impl Device for SimDevice {
             return Err(DeviceError::Disconnected);
         }
         self.latched_nm = if self.enabled { self.command_nm } else { [0.0; JOINTS] };
+        if !self.taken {
+            if self.latched_nm.iter().any(|t| *t != 0.0) {
+                self.torque_periods = self.torque_periods.saturating_add(1);
+            }
+            if self.torque_periods == 0 || self.torque_periods <= self.release_after {
+                // Held by the simulated user: a fresh, unchanged sample, no time passes for the plant.
+                self.pending = true;
+                return Ok(());
+            }
+            self.taken = true;
+        }
         // A plant that left its workspace (the model has no pose there) is a device that stopped answering.
         if self.plant.advance(&Vector6::from_column_slice(&self.latched_nm)).is_err() {
             self.failed = true;

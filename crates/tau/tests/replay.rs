@@ -23,7 +23,7 @@ fn config(dir: &Path) -> PathBuf {
         &format!("gain_file = {:?}", config.join("gains.json")),
         1,
     ) + &format!(
-        "[rt]\nrequired = false\n[safety]\nauto_arm = true\nsoft_start_s = 0.1\noverruns_max = 64\noverrun_window_cycles = 64\n\
+        "[rt]\nrequired = false\n[safety]\nauto_arm = true\nstill_cycles = 20\nsoft_start_s = 0.1\noverruns_max = 64\noverrun_window_cycles = 64\n\
              [device]\nkind = \"sim\"\n\
              [device.sim]\nscenario = {:?}\n[ipc]\nenabled = false\n",
         config.join("scenarios/wall-push-10n.toml")

@@ -137,6 +137,7 @@ pub fn header(
         period_ns: cfg.period_ns,
         config_hash: tau_setup::hash::config_hash(cfg)?,
         auto_arm: settings.auto_arm,
+        auto_arm_waits_still: !settings.auto_arm_without_stillness,
         time_dilation: dilation,
     })
 }

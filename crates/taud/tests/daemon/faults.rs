@@ -11,7 +11,8 @@ use tau_loop::{FaultCause, Mode};
 
 use crate::rig::Rig;
 
-/// Cycles run before the injection: the hand has brought the tool to the wall.
+/// Cycles run before the injection, from the loop taking the tool (armed after the stillness check): the hand
+/// has brought the tool to the wall.
 const SETTLE_CYCLES: usize = 700;
 
 fn rig(name: &str, safety: &str) -> Rig {
@@ -24,6 +25,7 @@ fn rig(name: &str, safety: &str) -> Rig {
     );
     std::fs::write(&path, format!("{text}\n{daemon}")).unwrap();
     let mut rig = Rig::new(&path);
+    rig.take();
     rig.steps(SETTLE_CYCLES);
     assert_eq!(rig.core.mode(), Mode::Contact, "{name}: the tool is on the wall before the injection");
     rig

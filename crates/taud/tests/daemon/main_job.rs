@@ -27,13 +27,18 @@ fn the_daemons_loop_matches_the_cosimulation_of_its_scenario() {
     let run = tau_cosim::run(&setup, &scenario, None).expect("cosim runs");
     assert!(run.diverged_at_s.is_none());
     let mut rig = Rig::new(&config);
+    // The simulated user holds the tool until the loop takes it (auto_arm after the stillness check); the
+    // scenario's clock starts with the first torque, as the co-simulation's does at its sample 0.
+    let taken = rig.take();
     let (mut worst, mut sum, mut n, mut contact_at) = (0.0_f64, 0.0, 0, None);
-    for sample in &run.samples {
-        // The daemon's cycle k sees the plant after k periods, as the co-simulation's sample k does.
+    for sample in &run.samples[1..] {
+        // The daemon sees the plant after k periods of torque, as the co-simulation's sample k does.
+        let t_s = rig.dev.sim.plant().time_s();
+        assert!((t_s - sample.t_s).abs() < 1e-9, "plant at {t_s} s, co-simulation sample at {} s", sample.t_s);
         let truth = SimPlan::true_penetration_m(&rig.dev.sim, &rig.walls).unwrap();
         let r = rig.step();
         if contact_at.is_none() && rig.core.mode() == Mode::Contact {
-            contact_at = Some(r.cycle);
+            contact_at = Some(r.cycle - taken);
         }
         // From the contact's settling to the end of the scenario (the push at 0.6 s included).
         if sample.t_s >= 0.4 {
@@ -44,7 +49,7 @@ fn the_daemons_loop_matches_the_cosimulation_of_its_scenario() {
         }
     }
     eprintln!(
-        "contact at cycle {contact_at:?}; penetration daemon vs cosim: max {worst:e} m, mean {:e} m",
+        "taken at cycle {taken}, contact {contact_at:?} cycles later; penetration daemon vs cosim: max {worst:e} m, mean {:e} m",
         sum / n as f64
     );
     assert!(contact_at.is_some_and(|c| c < 500), "reaches Contact: {contact_at:?}");

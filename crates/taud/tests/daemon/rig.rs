@@ -173,6 +173,16 @@ impl Rig {
         *self.log.last().expect("a record")
     }
 
+    /// Steps until the loop has taken the tool from the simulated user's hand (armed by itself after the
+    /// stillness check, the first torque written; the scenario's clock starts then); returns the cycles run.
+    pub fn take(&mut self) -> u64 {
+        while self.dev.sim.held() {
+            self.step();
+            assert!(self.core.cycles() < 2000, "armed within 2000 cycles (mode {})", self.core.mode());
+        }
+        self.core.cycles()
+    }
+
     /// `n` cycles.
     pub fn steps(&mut self, n: usize) {
         for _ in 0..n {
