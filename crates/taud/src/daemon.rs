@@ -36,6 +36,9 @@ pub struct RunOptions {
     pub supervisor: Option<SupervisorConfig>,
     /// Record every cycle to this file (`taud --record`).
     pub record: Option<PathBuf>,
+    /// Keep the latched fault in this file across restarts and start latched in the fault it holds
+    /// (`taud`: `fault::file_for`; `None`: not kept).
+    pub fault_file: Option<PathBuf>,
 }
 
 /// What a run did.
@@ -108,6 +111,9 @@ pub enum RunError {
     /// The recording could not be started.
     #[error(transparent)]
     Record(#[from] RecordSetupError),
+    /// The fault file kept from an earlier run could not be read.
+    #[error("{0}")]
+    FaultFile(String),
 }
 
 struct LoopResult<D> {
@@ -201,6 +207,12 @@ fn run_device<D: Device + Send + 'static>(
             dilation.factor()
         );
     }
+    // A fault latched by an earlier run: the loop starts in it (fault.rs).
+    let restored =
+        opts.fault_file.as_deref().map(crate::fault::load).transpose().map_err(RunError::FaultFile)?.flatten();
+    let start_in = restored.as_ref().and_then(crate::fault::LatchedFault::fault_cause);
+    let mut sup_cfg = opts.supervisor.clone().unwrap_or_default();
+    sup_cfg.faults = crate::fault::Keeper::new(opts.fault_file.clone(), restored);
     let (mut tx, rx) = tau_loop::ring::ring(s.rt.ring_capacity);
     // The publisher (and its shared memory) before the loop's mlockall(MCL_CURRENT | MCL_FUTURE): locked too.
     let (ipc, records, cmd_rx) = if s.ipc.enabled {
@@ -214,7 +226,7 @@ fn run_device<D: Device + Send + 'static>(
         tracing::info!("ipc: off ([ipc] enabled = false)");
         (None, rx, None)
     };
-    let sup = supervisor::spawn(records, Arc::clone(&link), opts.supervisor.clone().unwrap_or_default())
+    let sup = supervisor::spawn(records, Arc::clone(&link), sup_cfg)
         .map_err(|e| RunError::Thread(format!("cannot spawn the supervisor: {e}")))?;
 
     let (record_tx, recorder) = match record_header {
@@ -240,7 +252,10 @@ fn run_device<D: Device + Send + 'static>(
     let rt_link = Arc::clone(&link);
     let started = rt::start(&s.rt, move || {
         let clock = MonotonicClock;
-        let mut core = LoopCore::new(loop_settings);
+        let mut core = match start_in {
+            Some(cause) => LoopCore::start_faulted(loop_settings, cause),
+            None => LoopCore::new(loop_settings),
+        };
         let mut driver = Driver::new(wall_period_ns, clock.now_ns());
         let mut guarded = DisableOnPanic::new(&mut dev);
         // The cycle boundary: queued IPC commands in (at most COMMANDS_PER_CYCLE_MAX), the recorded frame out; no

@@ -2,7 +2,8 @@
 //! ([`rt`]), the clock ([`clock`]), signals ([`shutdown`]), logging ([`logging`]), systemd notification
 //! ([`notify`]) and supervision ([`supervisor`]), the run ([`daemon`]) over the device and the cycle that
 //! `tau_setup::build` makes from the configuration, the IPC services ([`ipc`], joined to the loop by [`bridge`]),
-//! the recording ([`record`]) and the benchmark ([`mod@bench`]).
+//! the recording ([`record`]), the benchmark ([`mod@bench`]), the runtime directory ([`runtime_dir`]) and the
+//! latched fault kept in it across restarts ([`fault`]).
 //!
 //! Threads: `taud-rt` (SCHED_FIFO, the loop, never logs, never allocates after set-up), `taud-supervisor`
 //! (drains the loop's telemetry, logs, notifies systemd), `taud-ipc-pub` / `taud-ipc-cmd` (iceoryx2: [`ipc`]),
@@ -15,11 +16,13 @@ pub mod bench;
 pub mod bridge;
 pub mod clock;
 pub mod daemon;
+pub mod fault;
 pub mod ipc;
 pub mod logging;
 pub mod notify;
 pub mod record;
 pub mod rt;
+pub mod runtime_dir;
 pub mod shutdown;
 pub mod supervisor;
 mod sys;

@@ -214,12 +214,21 @@ fn main() -> ExitCode {
             return code(exit::CONFIG);
         }
     };
+    // The latched fault survives restarts in the runtime directory (taud::fault).
+    let fault_file = match taud::fault::file_for(&cfg.tau.daemon.ipc.instance) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("taud: {e}");
+            return code(exit::FAILURE);
+        }
+    };
     let opts = RunOptions {
         run_seconds: args.run_seconds,
         time_dilation: args.time_dilation,
         auto_arm: args.auto_arm.then_some(true),
         supervisor: None,
         record: args.record.clone(),
+        fault_file: Some(fault_file),
     };
     let outcome = taud::daemon::run(&cfg, &opts, link);
     if outcome.is_err()

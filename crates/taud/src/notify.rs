@@ -1,5 +1,6 @@
 //! systemd integration with sd-notify: `READY=1` once the loop runs, `STATUS=` with mode and rate,
-//! `WATCHDOG=1` only while the loop's heartbeat advances and it is not in a fault, `STOPPING=1` on the way out.
+//! `WATCHDOG=1` while the loop's heartbeat advances (in a fault too: the loop is alive and the torque is off, and
+//! a restart would not clear the fault, `fault.rs`), `STOPPING=1` on the way out.
 //! Each notification builds a string and opens a socket, so this is called from the supervisor thread only.
 //! Without `NOTIFY_SOCKET` (not started by systemd) every call is a silent no-op.
 //!
@@ -10,8 +11,11 @@ use std::time::Duration;
 use sd_notify::NotifyState;
 use tau_loop::{LinkSnapshot, Mode};
 
+use crate::fault::LatchedFault;
+
 /// Decides whether to feed the watchdog: only if the cycle counter advanced since the last decision and the
-/// loop is running and not faulted. A stuck loop or a latched fault therefore lets systemd's watchdog expire.
+/// loop has published a mode. A stuck loop therefore lets systemd's watchdog expire (and `Restart=on-failure`
+/// start the daemon again, latched in the fault it had); a loop in `Fault` is alive, safe and fed.
 #[derive(Clone, Debug, Default)]
 pub struct WatchdogGate {
     last_cycle: u64,
@@ -27,19 +31,32 @@ impl WatchdogGate {
     pub fn should_feed(&mut self, snap: &LinkSnapshot) -> bool {
         let advanced = snap.cycle > self.last_cycle;
         self.last_cycle = snap.cycle;
-        advanced && matches!(snap.mode, Some(m) if !matches!(m, Mode::Fault(_)))
+        advanced && snap.mode.is_some()
     }
 }
 
-/// How often to feed the watchdog: half of `WatchdogSec=` (from `WATCHDOG_USEC`), or `None` if it is off.
+/// How often to feed the watchdog: a quarter of `WatchdogSec=` (from `WATCHDOG_USEC`), or `None` if it is off.
+/// systemd asks for `WatchdogSec/2` or faster; a quarter keeps the supervisor's 10 ms polling and a busy host's
+/// scheduling delays well inside that.
 pub fn watchdog_interval() -> Option<Duration> {
-    sd_notify::watchdog_enabled().map(|d| d / 2)
+    sd_notify::watchdog_enabled().map(|d| d / 4)
 }
 
-/// The `STATUS=` text: mode, rate, cycles, overruns.
-pub fn status_text(snap: &LinkSnapshot, rate_hz: f64) -> String {
+/// The `STATUS=` text: mode, rate, cycles, overruns; in a fault also where it latched (`latched`: the fault and
+/// whether it was kept from an earlier run) and how to clear it.
+pub fn status_text(snap: &LinkSnapshot, rate_hz: f64, latched: Option<(&LatchedFault, bool)>) -> String {
     let mode = snap.mode.map_or_else(|| "starting".to_string(), |m| m.to_string());
-    format!("{mode}, {rate_hz:.1} Hz, cycle {}, {} overruns", snap.cycle, snap.overruns)
+    let fault = match (snap.mode, latched) {
+        (Some(Mode::Fault(_)), Some((f, earlier))) => format!(
+            " latched at cycle {}{} ({}), torque off; to clear: {}",
+            f.cycle,
+            if earlier { " of an earlier run" } else { "" },
+            f.time_utc,
+            crate::fault::HOW_TO_CLEAR
+        ),
+        _ => String::new(),
+    };
+    format!("{mode}{fault}, {rate_hz:.1} Hz, cycle {}, {} overruns", snap.cycle, snap.overruns)
 }
 
 fn send(states: &[NotifyState<'_>]) {
@@ -78,7 +95,7 @@ mod tests {
     }
 
     #[test]
-    fn the_watchdog_is_fed_only_while_the_loop_advances_outside_a_fault() {
+    fn the_watchdog_is_fed_while_the_loop_advances_in_a_fault_too_and_not_when_it_is_stuck() {
         let mut g = WatchdogGate::new();
         for (s, expected) in [
             (snap(0, None), false),
@@ -86,7 +103,8 @@ mod tests {
             (snap(5, Some(Mode::Free)), false), // stuck
             (snap(900, Some(Mode::Free)), true),
             (snap(1900, Some(Mode::Contact)), true),
-            (snap(2900, Some(Mode::Fault(FaultCause::StaleEncoder))), false),
+            (snap(2900, Some(Mode::Fault(FaultCause::StaleEncoder))), true),
+            (snap(2900, Some(Mode::Fault(FaultCause::StaleEncoder))), false), // stuck in a fault
             (snap(3900, Some(Mode::Ready)), true),
             (snap(4900, Some(Mode::SafeStop)), true),
         ] {
@@ -96,11 +114,21 @@ mod tests {
 
     #[test]
     fn status_names_mode_and_rate() {
-        assert_eq!(status_text(&snap(12, Some(Mode::Free)), 999.96), "free, 1000.0 Hz, cycle 12, 0 overruns");
+        assert_eq!(status_text(&snap(12, Some(Mode::Free)), 999.96, None), "free, 1000.0 Hz, cycle 12, 0 overruns");
         assert_eq!(
-            status_text(&snap(1, Some(Mode::Fault(FaultCause::Overruns))), 0.0),
+            status_text(&snap(1, Some(Mode::Fault(FaultCause::Overruns))), 0.0, None),
             "fault (repeated deadline overruns), 0.0 Hz, cycle 1, 0 overruns"
         );
-        assert_eq!(status_text(&snap(0, None), 0.0), "starting, 0.0 Hz, cycle 0, 0 overruns");
+        let mut f = LatchedFault::now(FaultCause::Overruns, 106);
+        f.time_utc = "2026-12-17T16:00:00Z".into();
+        assert_eq!(
+            status_text(&snap(900, Some(Mode::Fault(FaultCause::Overruns))), 1000.0, Some((&f, true))),
+            format!(
+                "fault (repeated deadline overruns) latched at cycle 106 of an earlier run (2026-12-17T16:00:00Z), \
+                 torque off; to clear: {}, 1000.0 Hz, cycle 900, 0 overruns",
+                crate::fault::HOW_TO_CLEAR
+            )
+        );
+        assert_eq!(status_text(&snap(0, None), 0.0, None), "starting, 0.0 Hz, cycle 0, 0 overruns");
     }
 }

@@ -1,8 +1,10 @@
 //! The supervisor thread (non-real-time): drains the loop's [`Telemetry`]s from the SPSC ring, logs mode
 //! changes as they happen, once per second the main job's line (info: mode, penetration, force, loop rate —
 //! until a monitor attaches, this is how the user sees the haptic loop) and the loop's statistics (debug), tells systemd `READY=1` once the
-//! loop runs, keeps `STATUS=` current and feeds the watchdog through the [`WatchdogGate`]. It stops when the
-//! loop has zeroed the torque and the ring is empty, and returns what it saw.
+//! loop runs, keeps `STATUS=` current (at once when a fault latches: its cause and cycle) and feeds the watchdog
+//! through the [`WatchdogGate`] while the loop's heartbeat advances, in a fault too. It keeps the latched fault's
+//! file in step with the mode changes (`fault::Keeper`: written when a fault latches, removed by the clear). It
+//! stops when the loop has zeroed the torque and the ring is empty, and returns what it saw.
 //!
 //! Not here: the loop's own histograms (exact, returned by the loop thread), signals (`shutdown.rs`).
 
@@ -13,6 +15,7 @@ use std::time::{Duration, Instant};
 use tau_loop::ring::Consumer;
 use tau_loop::{Histogram, Link, Mode, Phase, Telemetry, Timing};
 
+use crate::fault::Keeper;
 use crate::notify::{self, WatchdogGate};
 
 /// How the supervisor runs.
@@ -24,6 +27,8 @@ pub struct SupervisorConfig {
     pub stats_every: Duration,
     /// Watchdog feeding interval (`None`: systemd's watchdog is off).
     pub watchdog_every: Option<Duration>,
+    /// Where the latched fault is kept across restarts (default: not kept).
+    pub faults: Keeper,
 }
 
 impl Default for SupervisorConfig {
@@ -32,6 +37,7 @@ impl Default for SupervisorConfig {
             poll: Duration::from_millis(10),
             stats_every: Duration::from_secs(1),
             watchdog_every: notify::watchdog_interval(),
+            faults: Keeper::default(),
         }
     }
 }
@@ -107,7 +113,7 @@ fn log_transition(cycle: u64, from: Option<Mode>, to: Mode) {
 pub fn spawn(
     mut rx: Consumer<Telemetry>,
     link: Arc<Link>,
-    cfg: SupervisorConfig,
+    mut cfg: SupervisorConfig,
 ) -> std::io::Result<JoinHandle<SupervisorReport>> {
     std::thread::Builder::new().name("taud-supervisor".into()).spawn(move || {
         let mut report = SupervisorReport {
@@ -128,9 +134,11 @@ pub fn spawn(
         let (mut last_stats, mut last_feed) = (Instant::now(), Instant::now());
         let mut cycles_at_stats = 0;
         let mut overruns_at_stats = 0;
+        let mut rate_hz = 0.0;
         loop {
             std::thread::sleep(cfg.poll);
             let snap = link.snapshot();
+            let mut latched = false;
             while let Some(r) = rx.pop() {
                 report.records += 1;
                 window.record_cycle(&r.phase_ns, r.cycle_fn_ran);
@@ -146,7 +154,10 @@ pub fn spawn(
                 let m = Mode::from_codes(r.mode, (r.fault, r.fault_detail));
                 if m.is_some() && m != mode {
                     if let Some(m) = m {
-                        log_transition(r.cycle, mode, m);
+                        if !cfg.faults.transition(r.cycle, mode, m) {
+                            log_transition(r.cycle, mode, m);
+                        }
+                        latched |= matches!(m, Mode::Fault(_));
                         report.transitions.push((r.cycle, m));
                     }
                     mode = m;
@@ -154,9 +165,11 @@ pub fn spawn(
             }
             if !ready_sent && snap.cycle > 0 {
                 ready_sent = true;
-                let status = notify::status_text(&snap, 0.0);
+                let status = notify::status_text(&snap, 0.0, cfg.faults.current());
                 notify::ready(&status);
                 tracing::info!("loop running: {status}");
+            } else if latched {
+                notify::status(&notify::status_text(&snap, rate_hz, cfg.faults.current()));
             }
             if let Some(every) = cfg.watchdog_every
                 && last_feed.elapsed() >= every
@@ -169,7 +182,7 @@ pub fn spawn(
             }
             let elapsed = last_stats.elapsed();
             if elapsed >= cfg.stats_every {
-                let rate_hz = (snap.cycle - cycles_at_stats) as f64 / elapsed.as_secs_f64();
+                rate_hz = (snap.cycle - cycles_at_stats) as f64 / elapsed.as_secs_f64();
                 let (c, w) = (window.phase(Phase::Cycle).summary(), window.phase(Phase::Wakeup).summary());
                 let seen = contact.mean();
                 let (pen_mm, force_n) = seen.map_or_else(
@@ -191,7 +204,7 @@ pub fn spawn(
                     us(c.p50_ns), us(c.p99_ns), us(c.max_ns), us(w.p50_ns), us(w.p99_ns), us(w.max_ns),
                     snap.overruns, snap.overruns - overruns_at_stats, rx.dropped(),
                 );
-                notify::status(&notify::status_text(&snap, rate_hz));
+                notify::status(&notify::status_text(&snap, rate_hz, cfg.faults.current()));
                 report.timing.merge(&window);
                 window.clear();
                 (last_stats, cycles_at_stats, overruns_at_stats) = (Instant::now(), snap.cycle, snap.overruns);

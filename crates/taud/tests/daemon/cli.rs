@@ -20,7 +20,13 @@ const TAUD: &str = env!("CARGO_BIN_EXE_taud");
 const RUNNABLE: &str = "[rt]\nrequired = false\n[safety]\nauto_arm = true\n";
 
 fn taud(args: &[&str]) -> Output {
-    Command::new(TAUD).args(args).env_remove("NOTIFY_SOCKET").env("RUST_LOG", "info").output().expect("run taud")
+    Command::new(TAUD)
+        .args(args)
+        .env_remove("NOTIFY_SOCKET")
+        .env("RUST_LOG", "info")
+        .env("RUNTIME_DIRECTORY", crate::private_runtime_dir())
+        .output()
+        .expect("run taud")
 }
 
 fn stderr(o: &Output) -> String {
@@ -113,6 +119,7 @@ fn time_dilation_stretches_the_wall_clock_period_but_not_the_cycle_count() {
 fn start_running(config: &Path, envs: &[(&str, &str)]) -> (Child, String) {
     let mut cmd = Command::new(TAUD);
     cmd.args(["--config", config.to_str().unwrap()]).env("RUST_LOG", "info").stderr(Stdio::piped());
+    cmd.env("RUNTIME_DIRECTORY", crate::private_runtime_dir());
     for (k, v) in envs {
         cmd.env(k, v);
     }
@@ -152,12 +159,12 @@ fn rest_of_stderr() -> String {
     })
 }
 
-fn kill(child: &Child, signal: &str) {
+pub(crate) fn kill(child: &Child, signal: &str) {
     let ok = Command::new("kill").args([&format!("-{signal}"), &child.id().to_string()]).status().unwrap().success();
     assert!(ok, "kill -{signal}");
 }
 
-fn wait(child: &mut Child, bound: Duration) -> Option<i32> {
+pub(crate) fn wait(child: &mut Child, bound: Duration) -> Option<i32> {
     let until = Instant::now() + bound;
     while Instant::now() < until {
         if let Some(s) = child.try_wait().unwrap() {
@@ -230,6 +237,7 @@ fn unprivileged(config: &Path) -> Option<Output> {
         .args([setpriv, "--inh-caps=-sys_nice,-ipc_lock", "--bounding-set=-sys_nice,-ipc_lock", "--"])
         .args([TAUD, "--config", config.to_str().unwrap(), "--run-seconds", "0.2"])
         .env("RUST_LOG", "info")
+        .env("RUNTIME_DIRECTORY", crate::private_runtime_dir())
         .output()
         .ok()?;
     Some(o)

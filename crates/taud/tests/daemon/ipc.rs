@@ -53,6 +53,7 @@ impl Daemon {
             .args(["--run-seconds", &seconds.to_string()])
             .args(args)
             .env_remove("NOTIFY_SOCKET")
+            .env("RUNTIME_DIRECTORY", crate::private_runtime_dir())
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
@@ -67,7 +68,7 @@ impl Daemon {
     }
 }
 
-fn reader(instance: &str, node: &str) -> Reader<State> {
+pub(crate) fn reader(instance: &str, node: &str) -> Reader<State> {
     let mut r = Reader::<State>::new(ServiceNames::new(instance).unwrap(), node, 256).unwrap();
     let t = Instant::now();
     while !r.connect().unwrap() {
@@ -78,7 +79,7 @@ fn reader(instance: &str, node: &str) -> Reader<State> {
 }
 
 /// The next state within 5 s.
-fn next_state(r: &mut Reader<State>) -> State {
+pub(crate) fn next_state(r: &mut Reader<State>) -> State {
     let t = Instant::now();
     loop {
         if let Some(s) = r.receive().unwrap() {

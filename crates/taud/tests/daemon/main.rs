@@ -12,8 +12,10 @@ mod ipc;
 mod main_job;
 mod multi_user;
 mod python;
+mod restart;
 mod rig;
 mod systemd;
+mod watchdog;
 
 use std::path::PathBuf;
 
@@ -27,6 +29,19 @@ pub fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("taud-test-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+/// A fresh private runtime directory (0700) for one run of the binary, given to it as `RUNTIME_DIRECTORY` (as
+/// systemd does), so that a fault one test latches (kept across restarts: `taud::fault`) never reaches another
+/// test or the user's own `taud`.
+pub fn private_runtime_dir() -> PathBuf {
+    use std::os::unix::fs::DirBuilderExt;
+    static N: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+    let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let d = std::env::temp_dir().join(format!("taud-test-{}-run{n}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::DirBuilder::new().mode(0o700).create(&d).expect("runtime dir");
     d
 }
 

@@ -90,6 +90,7 @@ fn the_binary_reaches_contact_and_ends_on_sigterm_with_zero_torque() {
     let mut child = Command::new(env!("CARGO_BIN_EXE_taud"))
         .args(["--config", path.to_str().unwrap(), "--summary-json", summary.to_str().unwrap()])
         .env("RUST_LOG", "info")
+        .env("RUNTIME_DIRECTORY", crate::private_runtime_dir())
         .env_remove("NOTIFY_SOCKET")
         .stderr(std::process::Stdio::null())
         .spawn()

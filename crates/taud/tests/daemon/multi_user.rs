@@ -152,6 +152,8 @@ fn a_group_member_s_monitor_attaches_a_killed_one_is_replaced_and_others_are_ref
     let summary = dir.join("run/summary.json");
     let mut c = as_user(DAEMON, &dir, &dir.join("bin/taud"));
     c.args(["--config", "tau.toml", "--run-seconds", "60", "--summary-json"]).arg(&summary);
+    // The runtime directory as systemd's RuntimeDirectory= makes it: the daemon's, 0770 with its group.
+    c.env("RUNTIME_DIRECTORY", dir.join("run"));
     let daemon =
         c.env_remove("NOTIFY_SOCKET").stdout(Stdio::null()).stderr(Stdio::piped()).spawn().expect("taud as its user");
 

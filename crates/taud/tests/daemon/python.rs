@@ -36,6 +36,7 @@ fn the_python_reader_reads_a_live_daemon() {
     let mut daemon = Command::new(env!("CARGO_BIN_EXE_taud"))
         .args(["--config", path.to_str().unwrap(), "--run-seconds", "30"])
         .env_remove("NOTIFY_SOCKET")
+        .env("RUNTIME_DIRECTORY", crate::private_runtime_dir())
         .stderr(Stdio::null())
         .spawn()
         .unwrap();

@@ -1,6 +1,7 @@
 //! The unit file `systemd/taud.service`: `systemd-analyze verify` accepts it (with the built binary put in
-//! place of `/usr/local/bin/taud`), and `systemd-analyze security --offline=true` rates its exposure at or
-//! below [`EXPOSURE_MAX`] (the value in docs/realtime.md).
+//! place of `/usr/local/bin/taud`), `systemd-analyze security --offline=true` rates its exposure at or
+//! below [`EXPOSURE_MAX`] (the value in docs/realtime.md), iceoryx2's shared memory works under it, and its
+//! watchdog and restart settings keep a latched fault latched without a restart loop.
 //!
 //! Not here: installing the unit (README, docs/realtime.md).
 
@@ -11,6 +12,22 @@ use crate::temp_dir;
 
 /// The exposure reached with RT scheduling, CAN and iceoryx2's shared memory still working (docs/realtime.md).
 const EXPOSURE_MAX: f64 = 1.6;
+
+/// The last value of `key=` in the unit's `[section]` (`None`: not set there).
+fn setting(unit: &str, section: &str, key: &str) -> Option<String> {
+    let mut current = "";
+    let mut found = None;
+    for l in unit.lines().map(str::trim) {
+        if let Some(s) = l.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+            current = s;
+        } else if current == section
+            && let Some(v) = l.strip_prefix(key).and_then(|l| l.strip_prefix('='))
+        {
+            found = Some(v.trim().to_string());
+        }
+    }
+    found
+}
 
 fn unit_text() -> String {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../systemd/taud.service");
@@ -62,13 +79,7 @@ fn the_exposure_stays_at_or_below_the_documented_value() {
 #[test]
 fn the_unit_keeps_iceoryx2_shared_memory_working() {
     let unit = unit_text();
-    let value = |key: &str| {
-        unit.lines()
-            .filter_map(|l| l.trim().strip_prefix(key)?.strip_prefix('='))
-            .next_back()
-            .map(str::trim)
-            .map(str::to_string)
-    };
+    let value = |key: &str| setting(&unit, "Service", key);
     for (key, allowed) in [
         ("PrivateDevices", "no"),
         ("RemoveIPC", "no"),
@@ -91,4 +102,35 @@ fn the_unit_keeps_iceoryx2_shared_memory_working() {
         Some("/run/taud/iceoryx2/"),
         "the root is in RuntimeDirectory=taud"
     );
+}
+
+/// The watchdog and the restart policy (docs/realtime.md, "systemd"): systemd passes `WatchdogSec=` as
+/// `WATCHDOG_USEC` and the daemon feeds every quarter of it (in `Fault` too), a failing daemon is restarted at
+/// most `StartLimitBurst=` times per `StartLimitIntervalSec=`, configuration errors (2) and a refused real-time
+/// set-up (3) not at all, and the runtime directory (with the latched fault's file) outlives a restart.
+#[test]
+fn the_unit_keeps_a_latched_fault_without_a_restart_loop() {
+    let unit = unit_text();
+    for (section, key, expected) in [
+        ("Service", "Type", "notify"),
+        ("Service", "NotifyAccess", "main"),
+        ("Service", "WatchdogSec", "2s"),
+        ("Service", "Restart", "on-failure"),
+        ("Service", "RestartSec", "2s"),
+        ("Service", "RestartPreventExitStatus", "2 3"),
+        ("Service", "RuntimeDirectory", "taud"),
+        ("Service", "RuntimeDirectoryPreserve", "yes"),
+        ("Unit", "StartLimitIntervalSec", "60s"),
+        ("Unit", "StartLimitBurst", "5"),
+    ] {
+        assert_eq!(setting(&unit, section, key).as_deref(), Some(expected), "[{section}] {key}= must be {expected}");
+    }
+    // The exit codes the unit does not retry are the daemon's for configuration and refused real time.
+    assert_eq!((taud::exit::CONFIG, taud::exit::RT_REFUSED), (2, 3));
+    // Restarts within the window: at RestartSec=2s a crash at start uses up the burst in about 10 s, well inside 60 s.
+    let docs =
+        std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../docs/realtime.md")).unwrap();
+    for said in ["StartLimitBurst=5", "StartLimitIntervalSec=60s", "RestartPreventExitStatus=2 3", "WatchdogSec/4"] {
+        assert!(docs.contains(said), "docs/realtime.md explains {said}");
+    }
 }
