@@ -7,7 +7,10 @@
 //!   SYNC's or the next; others are counted as stale and ignored.
 //! - The watchdog: no torque frame for `watchdog_s` → zero torque (like a CiA 402 drive's heartbeat consumer),
 //!   until the next torque frame.
-//! - [`SimDrive::tick`] advances the plant by one period under the held torque.
+//! - [`SimDrive::tick`] advances the plant by one period under the held torque; with
+//!   [`SimDrive::held_until_torque`] (the `tau-simdev` binary) not before the first non-zero torque: until then
+//!   the simulated user holds the tool still where it started, as `tau_sim::SimDevice` does (docs/realtime.md,
+//!   "The simulated device before it is armed").
 //! - The faults of [`crate::fault`] change what is sent.
 //!
 //! Not here: the socket and the real-time pacing (`bin/tau-simdev.rs`).
@@ -79,6 +82,7 @@ pub struct SimDrive {
     plant_stopped: bool,
     stats: DriveStats,
     scratch: [Frame; 6],
+    held_by_user: bool,
 }
 
 impl SimDrive {
@@ -102,7 +106,16 @@ impl SimDrive {
             plant_stopped: false,
             stats: DriveStats::default(),
             scratch: [Frame::empty(0, 0, false); 6],
+            held_by_user: false,
         }
+    }
+
+    /// The simulated user holds the tool still until the first non-zero torque arrives: the plant does not move
+    /// and its clock stands, the answers carry the unchanged angles (so the daemon's stillness check passes and
+    /// `auto_arm` can arm), as with the in-process `tau_sim::SimDevice`.
+    pub fn held_until_torque(mut self) -> SimDrive {
+        self.held_by_user = true;
+        self
     }
 
     /// Counters so far.
@@ -255,6 +268,12 @@ impl SimDrive {
     /// The plant alone: one period under the held torques.
     pub fn advance(&mut self) -> Option<DriveEvent> {
         let mut event = None;
+        if self.held_by_user {
+            if self.held_nm.iter().all(|t| *t == 0.0) {
+                return None;
+            }
+            self.held_by_user = false;
+        }
         if !self.plant_stopped {
             self.stats.ticks += 1;
             if self.plant.advance(&Vector6::from_column_slice(&self.held_nm)).is_err() {

@@ -174,3 +174,20 @@ fn lockstep_puts_each_answer_on_the_bus_before_its_period_and_takes_one_period_p
     assert_eq!(counts, SendCounts { sent: 8, failures: 0 }, "two encoder frames per SYNC");
     assert_ne!(d.plant().encoders().unwrap(), q_start, "the plant moved under the torques");
 }
+
+#[test]
+fn held_until_torque_the_plant_stands_then_runs() {
+    let (d, plan, _) = drive(&[]);
+    let mut d = d.held_until_torque();
+    let first = joint1(&plan, &sync(&mut d, &plan, 0.0, 1))[0].1;
+    for i in 0..50 {
+        d.tick(f64::from(i) * 1e-3);
+    }
+    assert_eq!(joint1(&plan, &sync(&mut d, &plan, 0.05, 2))[0].1, first, "held: no fall without torque");
+    assert_eq!((d.stats().ticks, d.plant().time_s()), (0, 0.0), "its clock stands");
+    torque(&mut d, &plan, 0.051, 3, 0.01);
+    for i in 51..80 {
+        d.tick(f64::from(i) * 1e-3);
+    }
+    assert!(d.stats().ticks > 0 && d.plant().time_s() > 0.0, "taken by the first torque: the plant runs");
+}

@@ -185,7 +185,10 @@ fn run(args: Args) -> Result<()> {
     let scenario = args.scenario.as_deref().map(tau_setup::Scenario::load).transpose()?;
     let plant = tau_simdev::plant(&setup, scenario.as_ref(), &settings.plan)?;
     let period_s = settings.plan.spec().period_s;
-    let drive = SimDrive::new(settings.plan.clone(), plant, settings.drive_watchdog_s, args.faults.clone());
+    // Held by the simulated user until the first torque (as the in-process simulated device): the daemon's
+    // auto_arm needs a still device.
+    let drive =
+        SimDrive::new(settings.plan.clone(), plant, settings.drive_watchdog_s, args.faults.clone()).held_until_torque();
     let trace = args.trace.as_deref().map(|p| Trace::open(p, scenario.as_ref(), &setup)).transpose()?;
     let bus = SocketBus::open(&settings.interface)
         .with_context(|| format!("opening CAN interface `{}`", settings.interface))?;

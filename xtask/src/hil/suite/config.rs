@@ -66,6 +66,10 @@ fn guest_can_config(root: &Path, source: &str, edits: &[(&str, String)]) -> Resu
         // The shipped rigs soft-start for 1 s; the guest's simulated drives start at rest, held, and its tests
         // measure from the first armed cycles, as they did before the rigs' soft start was turned on.
         ("\nsoft_start_s = 1.0 ", "\nsoft_start_s = 0.0 ".to_owned()),
+        // auto_arm waits until the device has been still for still_cycles (the simulated drives hold the tool
+        // until the first torque): 20 cycles, not the rigs' 200, which under time dilation 200 would be 40 s of
+        // wall clock before the first armed cycle.
+        ("\nstill_cycles = 200 ", "\nstill_cycles = 20 ".to_owned()),
     ];
     for (from, to) in common.iter().chain(edits) {
         if !text.contains(from) {
@@ -128,6 +132,7 @@ mod tests {
         let text = guest_can_config(&root, "config/can-fd.toml", &[]).unwrap();
         assert!(text.contains("interface = \"vcan0\"") && text.contains("\nauto_arm = true "));
         assert!(text.contains("\nsoft_start_s = 0.0 "), "the guest's copy starts without a soft start");
+        assert!(text.contains("\nstill_cycles = 20 "), "the guest's copy arms after 20 still cycles");
         assert!(text.contains(&format!("drive_watchdog_s = {GUEST_WATCHDOG_S} ")));
         let e = guest_can_config(&root, "config/can-classic.toml", &[("no such line", String::new())])
             .unwrap_err()
