@@ -135,6 +135,7 @@ pub fn spawn(
         let mut cycles_at_stats = 0;
         let mut overruns_at_stats = 0;
         let mut rate_hz = 0.0;
+        let started = Instant::now();
         loop {
             std::thread::sleep(cfg.poll);
             let snap = link.snapshot();
@@ -169,7 +170,9 @@ pub fn spawn(
                 notify::ready(&status);
                 tracing::info!("loop running: {status}");
             } else if latched {
-                notify::status(&notify::status_text(&snap, rate_hz, cfg.faults.current()));
+                // Before the first per-second rate: the mean since the start.
+                let rate = if rate_hz > 0.0 { rate_hz } else { snap.cycle as f64 / started.elapsed().as_secs_f64() };
+                notify::status(&notify::status_text(&snap, rate, cfg.faults.current()));
             }
             if let Some(every) = cfg.watchdog_every
                 && last_feed.elapsed() >= every
