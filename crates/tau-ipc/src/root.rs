@@ -78,11 +78,6 @@ impl IpcRoot {
         self.dir.join(format!("{instance}.lock"))
     }
 
-    /// The latched-fault file of `instance`.
-    pub fn fault_file(&self, instance: &str) -> PathBuf {
-        self.dir.join(format!("{instance}.fault"))
-    }
-
     /// The lines of an iceoryx2 configuration file that put a client (e.g. the Python bindings, `iox2`) on
     /// this root: `config/iceoryx2.toml` in the client's working folder.
     pub fn iceoryx2_toml(&self) -> String {

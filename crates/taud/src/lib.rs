@@ -2,8 +2,8 @@
 //! ([`rt`]), the clock ([`clock`]), signals ([`shutdown`]), logging ([`logging`]), systemd notification
 //! ([`notify`]) and supervision ([`supervisor`]), the run ([`daemon`]) over the device and the cycle that
 //! `tau_setup::build` makes from the configuration, the IPC ([`ipc`], [`gateway`], joined to the loop by
-//! [`bridge`]; one daemon per instance: [`lock`]),
-//! the recording ([`record`]) and the benchmark ([`mod@bench`]).
+//! [`bridge`]; one daemon per instance: [`lock`]), the recording ([`record`]), the benchmark ([`mod@bench`]), the
+//! runtime directory ([`runtime_dir`]) and the latched fault kept in it across restarts ([`fault`]).
 //!
 //! Threads: `taud-rt` (SCHED_FIFO, the loop, never logs, never allocates after set-up), `taud-supervisor`
 //! (drains the loop's telemetry, logs, notifies systemd), `taud-gateway` (feeds and supervises the gateway
@@ -17,6 +17,7 @@ pub mod bench;
 pub mod bridge;
 pub mod clock;
 pub mod daemon;
+pub mod fault;
 pub mod gateway;
 pub mod ipc;
 pub mod lock;
@@ -24,6 +25,7 @@ pub mod logging;
 pub mod notify;
 pub mod record;
 pub mod rt;
+pub mod runtime_dir;
 pub mod shutdown;
 pub mod supervisor;
 mod sys;
