@@ -149,7 +149,7 @@ pub(crate) fn monitor_exe() -> PathBuf {
 /// `target/release/NAME` of package `package`, built (or found up to date) by cargo: timing comparisons run the
 /// optimised binaries the rig runs, whatever profile the tests were built with (an unoptimised loop with the
 /// in-process plant has no margin left in its 1 ms period, and its overruns measure the build, not the IPC).
-fn release_exe(package: &str, name: &str) -> PathBuf {
+pub(crate) fn release_exe(package: &str, name: &str) -> PathBuf {
     let target = std::env::current_exe().unwrap().parent().unwrap().parent().unwrap().parent().unwrap().to_path_buf();
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let ok = Command::new(cargo)

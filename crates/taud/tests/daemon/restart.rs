@@ -51,7 +51,12 @@ pub(crate) fn config(name: &str, instance: &str, shove: bool) -> PathBuf {
 
 /// Starts taud with `config`, its log in `log`, and `env`.
 pub(crate) fn spawn(config: &Path, args: &[&str], env: &[(&str, &Path)], log: &Path) -> Child {
-    let mut c = Command::new(TAUD);
+    spawn_exe(Path::new(TAUD), config, args, env, log)
+}
+
+/// [`spawn`] of the binary `exe` (e.g. the release build).
+pub(crate) fn spawn_exe(exe: &Path, config: &Path, args: &[&str], env: &[(&str, &Path)], log: &Path) -> Child {
+    let mut c = Command::new(exe);
     c.args(["--config", config.to_str().unwrap()])
         .args(args)
         .env_remove("NOTIFY_SOCKET")

@@ -1,7 +1,7 @@
 //! systemd's notify protocol as the unit runs the daemon (`Type=notify`, `WatchdogSec=2s`): the binary with
 //! `NOTIFY_SOCKET` at a test-owned datagram socket and `WATCHDOG_USEC=2000000`. The shipped `config/tau.toml`
 //! (the simulated device with the wall-push hand, `auto_arm = false`, `rt.required = true`; the IPC instance and
-//! the runtime directory are the test's, and [`shipped_config`] says the one setting that differs) stays healthy
+//! the runtime directory are the test's; the release binary, as the service runs it) stays healthy
 //! for 60 s: `READY=1`, `WATCHDOG=1` at least every `WatchdogSec/2`, no fault in any `STATUS=`. With a provoked fault: `STATUS=` names it (cause, cycle), the watchdog keeps
 //! coming (the loop is alive and safe: no restart), SIGTERM ends it with exit code 0.
 //!
@@ -12,27 +12,22 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use crate::cli::{kill, wait};
-use crate::restart::{config, runtime_dir, spawn};
+use crate::restart::{config, runtime_dir, spawn_exe};
 
 /// `WatchdogSec=` of systemd/taud.service, as systemd passes it.
 const WATCHDOG_USEC: &str = "2000000";
 /// systemd's rule: notify at least every `WatchdogSec/2`.
 const FEED_MAX: Duration = Duration::from_secs(1);
 
-/// `config/tau.toml` as shipped, copied with its gain file and scenario as absolute paths, and one change: the
-/// overrun budget. Shipped, it is 5 overruns in 1000 cycles, a rig's (isolated CPU, PREEMPT_RT); on this shared
-/// 2-core VM, with other daemons' SCHED_FIFO threads of the same priority and compilers beside it, a minute sees
-/// tens of overruns (measured: 5 within 1000 cycles after 21 s), which would be a correct `Overruns` fault of the
-/// host, not of the configuration. So, as the other binary tests do, 64 in 64 cycles: a loop that is late every
-/// cycle still faults.
+/// `config/tau.toml` as shipped, copied with its gain file and scenario as absolute paths. Run by the release
+/// binary (as the service runs it): the debug build's loop has no margin in 1 ms on the shared CI machine and would
+/// fault on overruns (5 in 1000 cycles, the shipped budget), measuring the build, not the configuration.
 fn shipped_config(name: &str) -> std::path::PathBuf {
     let repo = crate::repo_config();
     let folder = repo.parent().unwrap();
     let text = std::fs::read_to_string(&repo).unwrap();
     let mut changed = text.clone();
     for (from, to) in [
-        ("\noverruns_max = 5 ", "\noverruns_max = 64"),
-        ("\noverrun_window_cycles = 1000", "\noverrun_window_cycles = 64  "),
         (
             "\ngain_file = \"gains.json\"",
             &format!("\ngain_file = {:?}", folder.join("gains.json").display().to_string()),
@@ -81,14 +76,21 @@ impl Notifications {
 
 /// Runs taud with `config` under the notify protocol for `seconds`, then SIGTERM; returns what it sent and its
 /// exit code.
-fn under_notify(name: &str, config: &Path, instance: &str, seconds: u64) -> (Notifications, Option<i32>, String) {
+fn under_notify(
+    name: &str,
+    exe: &Path,
+    config: &Path,
+    instance: &str,
+    seconds: u64,
+) -> (Notifications, Option<i32>, String) {
     let run = runtime_dir(name);
     let sock_path = run.parent().unwrap().join("notify.sock");
     let socket = UnixDatagram::bind(&sock_path).unwrap();
     socket.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
     let log = run.parent().unwrap().join("taud.log");
     let start = Instant::now();
-    let mut child = spawn(
+    let mut child = spawn_exe(
+        exe,
         config,
         &["--ipc-instance", instance],
         &[
@@ -125,7 +127,8 @@ fn under_systemds_notify_protocol_the_shipped_configuration_stays_healthy_and_a_
     // The shipped configuration, for a minute.
     let instance = format!("taud-t{}-wd", std::process::id());
     let shipped = shipped_config("watchdog-config");
-    let (n, code, log) = under_notify("watchdog-shipped", &shipped, &instance, 60);
+    let release = crate::ipc::release_exe("taud", "taud");
+    let (n, code, log) = under_notify("watchdog-shipped", &release, &shipped, &instance, 60);
     let ready = n.ready_at().unwrap_or_else(|| panic!("READY=1: {log}"));
     let feeds = n.watchdog_times();
     let gap = n.longest_gap();
@@ -151,7 +154,7 @@ fn under_systemds_notify_protocol_the_shipped_configuration_stays_healthy_and_a_
     // A provoked fault: reported in STATUS= (cause, cycle) and once in the journal, the watchdog still fed.
     let instance = format!("taud-t{}-wdf", std::process::id());
     let shove = config("watchdog-shove", &instance, true);
-    let (n, code, log) = under_notify("watchdog-fault", &shove, &instance, 5);
+    let (n, code, log) = under_notify("watchdog-fault", Path::new(env!("CARGO_BIN_EXE_taud")), &shove, &instance, 5);
     assert_eq!(code, Some(0), "SIGTERM in a fault: exit 0: {log}");
     let statuses = n.statuses();
     let fault = statuses.iter().find(|s| s.starts_with("fault (")).unwrap_or_else(|| panic!("{statuses:?}"));
