@@ -27,6 +27,12 @@ pub struct LoopSettings {
     /// Soft-start duration of the torque limits after each arming (ns), measured on the cycles' deadlines (not the
     /// clock read at the start of the cycle), so a replay of the same inputs ramps bit for bit alike.
     pub soft_start_ns: u64,
+    /// The shortest soft start of every arming but an automatic first one (ns): arming by command
+    /// ([`Commands::arm`], IPC "output on") or automatically after a cleared fault ramps over
+    /// `max(soft_start_ns, rearm_soft_start_ns_min)`, so that no command steps the torque even with
+    /// `soft_start_ns = 0` (docs/rendering.md, "Commands at run time"). The first arming of a run, when automatic,
+    /// ramps over `soft_start_ns` alone (a simulated device that starts at rest, held at once).
+    pub rearm_soft_start_ns_min: u64,
     /// Arm automatically one cycle after `Ready` (otherwise wait for [`Commands::arm`]).
     pub auto_arm: bool,
     /// Detector thresholds.
@@ -120,6 +126,8 @@ pub struct LoopCore {
     timing: Timing,
     cycle: u64,
     output_off: bool,
+    /// The loop has armed before in this run.
+    armed_before: bool,
 }
 
 const ZERO: [f64; JOINTS] = [0.0; JOINTS];
@@ -143,6 +151,7 @@ impl LoopCore {
             timing: Timing::new(),
             cycle: 0,
             output_off: false,
+            armed_before: false,
         }
     }
 
@@ -270,7 +279,11 @@ impl LoopCore {
         if mode == Mode::Ready && mode_before == Mode::Ready && arm && !input.commands.disarm {
             mode = transition(mode, Event::Arm);
             if mode == Mode::Free {
-                self.ramp.restart(input.deadline_ns);
+                // Only the first arming of the run, and only an automatic one, may use a shorter ramp.
+                let first_auto = !self.armed_before && !input.commands.arm;
+                let ramp_ns_min = if first_auto { 0 } else { self.settings.rearm_soft_start_ns_min };
+                self.ramp.restart_over(input.deadline_ns, ramp_ns_min);
+                self.armed_before = true;
             }
         }
         if cycle_fn_ran {

@@ -7,30 +7,43 @@
 use tau_device::JOINTS;
 
 /// A linear ramp of the torque limits from 0 to 1 over `ramp_ns`, restarted at every arming (after start and
-/// after a fault is cleared).
+/// after a fault is cleared); a restart may ask for a longer ramp ([`SoftStart::restart_over`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SoftStart {
     ramp_ns: u64,
+    /// The ramp of the present start (ns): `ramp_ns`, or longer.
+    current_ns: u64,
     start_ns: Option<u64>,
 }
 
 impl SoftStart {
     /// A ramp of `ramp_ns` (0: full limits at once), not started: the scale is 0 until [`SoftStart::restart`].
     pub fn new(ramp_ns: u64) -> SoftStart {
-        SoftStart { ramp_ns, start_ns: None }
+        SoftStart { ramp_ns, current_ns: ramp_ns, start_ns: None }
     }
 
-    /// Starts the ramp at `now_ns`.
+    /// Starts the ramp at `now_ns`, over the configured ramp.
     pub fn restart(&mut self, now_ns: u64) {
+        self.restart_over(now_ns, 0);
+    }
+
+    /// Starts the ramp at `now_ns`, over the configured ramp or `ramp_ns_min`, whichever is longer.
+    pub fn restart_over(&mut self, now_ns: u64, ramp_ns_min: u64) {
+        self.current_ns = self.ramp_ns.max(ramp_ns_min);
         self.start_ns = Some(now_ns);
+    }
+
+    /// The ramp of the present (or last) start (ns).
+    pub fn present_ramp_ns(&self) -> u64 {
+        self.current_ns
     }
 
     /// Scale of the limits at `now_ns`, in [0, 1].
     pub fn scale(&self, now_ns: u64) -> f64 {
         match self.start_ns {
             None => 0.0,
-            Some(_) if self.ramp_ns == 0 => 1.0,
-            Some(start) => (now_ns.saturating_sub(start) as f64 / self.ramp_ns as f64).min(1.0),
+            Some(_) if self.current_ns == 0 => 1.0,
+            Some(start) => (now_ns.saturating_sub(start) as f64 / self.current_ns as f64).min(1.0),
         }
     }
 }
@@ -66,6 +79,16 @@ mod tests {
         let mut instant = SoftStart::new(0);
         instant.restart(7);
         assert_eq!(instant.scale(7), 1.0);
+        // A longer ramp asked for at a restart; the configured one is the floor, and comes back at the next.
+        instant.restart_over(100, 1_000);
+        assert_eq!(
+            (instant.present_ramp_ns(), instant.scale(100), instant.scale(350), instant.scale(1_100)),
+            (1_000, 0.0, 0.25, 1.0)
+        );
+        s.restart_over(0, 10);
+        assert_eq!((s.present_ramp_ns(), s.scale(500)), (1_000, 0.5), "never shorter than configured");
+        instant.restart(2_000);
+        assert_eq!(instant.scale(2_000), 1.0);
     }
 
     #[test]

@@ -19,6 +19,7 @@ fn settings() -> LoopSettings {
         period_ns: PERIOD_NS,
         torque_nm_max: [1.0; JOINTS],
         soft_start_ns: 100 * PERIOD_NS,
+        rearm_soft_start_ns_min: 0,
         auto_arm: true,
         safety: SafetyLimits {
             period_s: 1e-3,
@@ -130,6 +131,24 @@ impl Rig {
 
     fn step(&mut self, law: &mut TestLaw<'_>) -> StepEnd {
         let end = self.driver.step(&mut self.core, &mut self.dev, law, law.clock, &self.link, &mut self.tx);
+        while let Some(r) = self.rx.pop() {
+            self.log.push(r);
+        }
+        end
+    }
+
+    /// One cycle with the output switched off at its boundary.
+    fn disarm(&mut self, law: &mut TestLaw<'_>) -> StepEnd {
+        let mut disarm = true;
+        let end = self.driver.step_with(
+            &mut self.core,
+            &mut self.dev,
+            law,
+            law.clock,
+            &self.link,
+            &mut self.tx,
+            &mut |c: &mut Commands, _: &mut TestLaw<'_>| c.disarm = std::mem::take(&mut disarm),
+        );
         while let Some(r) = self.rx.pop() {
             self.log.push(r);
         }
@@ -399,20 +418,7 @@ fn without_auto_arm_the_loop_waits_in_ready_with_zero_torque() {
 fn disarm_goes_to_ready_with_zero_torque_stays_there_despite_auto_arm_and_rearms_bumplessly() {
     let clock = ManualClock::new(0);
     let (mut rig, mut law) = armed_rig(&clock, settings());
-    let mut disarm = true;
-    let end = rig.driver.step_with(
-        &mut rig.core,
-        &mut rig.dev,
-        &mut law,
-        &clock,
-        &rig.link,
-        &mut rig.tx,
-        &mut |c: &mut Commands, _: &mut TestLaw<'_>| c.disarm = std::mem::take(&mut disarm),
-    );
-    assert_eq!(end, StepEnd::Running);
-    while let Some(r) = rig.rx.pop() {
-        rig.log.push(r);
-    }
+    assert_eq!(rig.disarm(&mut law), StepEnd::Running);
     assert_eq!(rig.core.mode(), Mode::Ready, "Free → Ready in the disarming cycle");
     assert_eq!(rig.last().torque_nm, [0.0; JOINTS], "no torque in the disarming cycle");
     assert!(rig.core.output_off());
@@ -428,6 +434,61 @@ fn disarm_goes_to_ready_with_zero_torque_stays_there_despite_auto_arm_and_rearms
     assert!(!rig.core.output_off());
     assert_eq!(law.rearms, rearms + 1, "the cycle function re-armed from the present pose");
     assert_eq!(rig.log[rig.log.len() - 2].torque_scale, 0.0, "the soft start restarts: bumpless");
+}
+
+/// With `soft_start_ns = 0` the first, automatic arming applies the limits at once; arming again by command
+/// (after output off) or automatically after a cleared fault ramps over `rearm_soft_start_ns_min`, so the torque
+/// rises by at most `torque_nm_max / rearm_soft_start` per cycle beyond the law's own change.
+#[test]
+fn with_no_soft_start_a_rearm_by_command_or_after_a_clear_still_ramps() {
+    const RAMP_CYCLES: u64 = 200;
+    let clock = ManualClock::new(0);
+    let mut s = settings();
+    (s.soft_start_ns, s.rearm_soft_start_ns_min) = (0, RAMP_CYCLES * PERIOD_NS);
+    let max_nm = s.torque_nm_max;
+    let mut rig = Rig::new(s);
+    let mut law = TestLaw::new(&clock);
+    rig.steps(&mut law, 2);
+    assert_eq!((rig.core.mode(), rig.last().torque_scale), (Mode::Free, 1.0), "the first auto-arm: at once");
+    // Output off, the device moves away (the law's reference is re-taken at the re-arm), output on.
+    assert_eq!(rig.disarm(&mut law), StepEnd::Running);
+    rig.steps(&mut law, 5);
+    assert_eq!(rig.core.mode(), Mode::Ready);
+    let worst_step = |rig: &Rig, from: usize| {
+        let log = &rig.log[from..];
+        log.windows(2)
+            .map(|w| (0..JOINTS).map(|j| (w[1].torque_nm[j] - w[0].torque_nm[j]).abs() / max_nm[j]).fold(0.0, f64::max))
+            .fold(0.0, f64::max)
+    };
+    let from = rig.log.len() - 1;
+    rig.link.request_arm();
+    rig.steps(&mut law, RAMP_CYCLES as usize + 20);
+    assert_eq!(rig.core.mode(), Mode::Free);
+    let armed = &rig.log[from + 1..];
+    let scales: Vec<f64> = armed.iter().take(3).map(|r| r.torque_scale).collect();
+    assert_eq!(scales, [0.0, 1.0 / RAMP_CYCLES as f64, 2.0 / RAMP_CYCLES as f64], "re-armed by command: ramps");
+    assert_eq!(rig.last().torque_scale, 1.0);
+    // The law asks for BIAS_NM at once: the torque follows the ramp, 1/200 of the limit per cycle.
+    let step = worst_step(&rig, from);
+    eprintln!("re-arm by command: largest per-cycle |Δτ| {step:.4} × torque_nm_max (ramp 1/{RAMP_CYCLES})");
+    assert!(step <= 1.0 / RAMP_CYCLES as f64 + 1e-12, "re-arm by command steps the torque: {step} × the limit");
+    // The same after a cleared fault (auto_arm on).
+    law.fk = Some(FkStatus::Failed);
+    rig.cycles_until_fault(&mut law, 2);
+    law.fk = Some(FkStatus::Converged);
+    let (q, _) = rig.dev.state();
+    rig.dev.set_state(q, [0.0; JOINTS]);
+    rig.steps(&mut law, 30);
+    let from = rig.log.len() - 1;
+    rig.link.request_clear();
+    rig.steps(&mut law, RAMP_CYCLES as usize + 20);
+    assert_eq!(rig.core.mode(), Mode::Free, "cleared and re-armed by itself");
+    let first = rig.log[from..].iter().position(|r| r.mode == Mode::Free.code()).unwrap() + from;
+    let scales: Vec<f64> = rig.log[first..first + 2].iter().map(|r| r.torque_scale).collect();
+    assert_eq!(scales, [0.0, 1.0 / RAMP_CYCLES as f64], "re-armed after a clear: ramps");
+    let step = worst_step(&rig, from);
+    eprintln!("re-arm after a clear: largest per-cycle |Δτ| {step:.4} × torque_nm_max");
+    assert!(step <= 1.0 / RAMP_CYCLES as f64 + 1e-12, "re-arm after a clear steps the torque: {step} × the limit");
 }
 
 #[test]

@@ -128,6 +128,7 @@ fn settings() -> LoopSettings {
         period_ns: PERIOD_NS,
         torque_nm_max: [1.0; JOINTS],
         soft_start_ns: 100 * PERIOD_NS,
+        rearm_soft_start_ns_min: 0,
         auto_arm: true,
         safety: SafetyLimits {
             period_s: 1e-3,

@@ -63,6 +63,9 @@ impl DaemonConfig {
             period_ns: self.period_ns,
             torque_nm_max: self.tau.torque_nm_max,
             soft_start_ns: (s.soft_start_s * 1e9).round() as u64,
+            // Arming by command (or after a cleared fault) never steps the torque: at least the ramp the
+            // commands' own rate comes from (docs/rendering.md, "Commands at run time").
+            rearm_soft_start_ns_min: (crate::CommandRamp::DEFAULT_RAMP_S * 1e9).round() as u64,
             auto_arm: s.auto_arm,
             safety: SafetyLimits {
                 period_s: self.period_ns as f64 * 1e-9,
@@ -110,6 +113,7 @@ mod tests {
         assert_eq!(l.torque_nm_max, c.tau.torque_nm_max, "torque limits are tau-config's [limits]");
         assert_eq!(l.safety.workspace.half_extent_m, [0.025; 3]);
         assert_eq!(l.soft_start_ns, (c.tau.daemon.safety.soft_start_s * 1e9).round() as u64);
+        assert_eq!(l.rearm_soft_start_ns_min, 1_000_000_000, "a re-arm ramps for 1 s at least");
     }
 
     #[test]

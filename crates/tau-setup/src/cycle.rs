@@ -20,7 +20,9 @@
 //! law's angle gain times the reference it moves: `L_q J⁻¹ n Δs`, `Δscale L_q e`) stays within
 //! [`CommandRamp::DIRECT_SHARE`] of the soft-start rate × period ([`CommandRamp`]). A free wall the tool
 //! clears takes effect at once; a free wall still short of its plane follows a withdrawing tool at
-//! `2 × escape_distance_m`.
+//! `2 × escape_distance_m`. A wall removed while it holds the tool leaves the commanded walls at once (the next
+//! command's indices are as documented) but stays rendered, after the commanded ones, and retreats along its
+//! normal at the same bounded speed until the tool is free of it; then it is dropped.
 //! [`CycleCommand::recorded`] and [`CycleCommand::from_recorded`] are its form in a recording (`tau-record`).
 //!
 //! Not here: the cycle's numerics (`tau-cycle`), building it from the configuration (`rig.rs`), the IPC
@@ -148,9 +150,11 @@ pub struct HapticCycle {
     /// Per wall, how far the rendered plane lies behind the commanded one along its normal (m; negative: in
     /// front of it). Zero: rendered as commanded.
     behind_m: [f64; MAX_WALLS],
-    /// The walls rendered now.
+    /// The walls rendered now: `n_walls` as commanded (the same indices), then `n_retreating` removed while
+    /// they held the tool, retreating until it is free of them.
     walls: [Wall; MAX_WALLS],
     n_walls: usize,
+    n_retreating: usize,
     /// The stiffness scale commanded (the law's ramps to it).
     stiffness_target: f64,
     ramp: CommandRamp,
@@ -170,6 +174,7 @@ impl HapticCycle {
         let ramp = CommandRamp::new(&law.torque_nm_max().into(), 0.0, law.period_s());
         HapticCycle {
             n_walls: current.len(),
+            n_retreating: 0,
             stiffness_target: law.stiffness_scale(),
             cycle,
             pose,
@@ -201,14 +206,22 @@ impl HapticCycle {
         &self.commanded[..self.n_walls]
     }
 
-    /// The virtual walls rendered now (world frame): the commanded ones, but a wall still slewing to its plane.
+    /// The virtual walls rendered now (world frame): the commanded ones (a wall still slewing to its plane where
+    /// it is), then those removed while they held the tool and still retreating from it.
     pub fn rendered_walls(&self) -> &[Wall] {
-        &self.walls[..self.n_walls]
+        &self.walls[..self.n_rendered()]
     }
 
-    /// Whether a wall or the stiffness scale is still on its way to the commanded value.
+    /// Walls rendered: the commanded ones and the retreating ones.
+    fn n_rendered(&self) -> usize {
+        self.n_walls + self.n_retreating
+    }
+
+    /// Whether a wall or the stiffness scale is still on its way to the commanded value, or a removed wall still
+    /// retreating from the tool.
     pub fn slewing(&self) -> bool {
         self.behind_m[..self.n_walls].iter().any(|d| *d != 0.0)
+            || self.n_retreating > 0
             || self.stiffness_target != self.cycle.law().stiffness_scale()
     }
 
@@ -225,7 +238,8 @@ impl HapticCycle {
             CycleCommand::MoveWall { index, point_m, normal } if index < self.n_walls => {
                 Wall::new(point_m.into(), normal.into()).is_ok_and(|w| self.place(index, w, false))
             }
-            CycleCommand::AddWall { point_m, normal } if self.n_walls < MAX_WALLS => {
+            // A retreating wall keeps its slot until the tool is free of it: an addition needs a free slot beside it.
+            CycleCommand::AddWall { point_m, normal } if self.n_rendered() < MAX_WALLS => {
                 Wall::new(point_m.into(), normal.into()).is_ok_and(|w| self.place(self.n_walls, w, true))
             }
             CycleCommand::RemoveWall { index } if index < self.n_walls => self.remove(index),
@@ -264,21 +278,33 @@ impl HapticCycle {
         } else {
             0.0
         };
-        let before = (self.commanded, self.behind_m, self.walls, self.n_walls);
+        let before = self.snapshot();
         if added {
-            // The boundary planes after the virtual walls move up by one; the new wall starts free.
+            // The retreating walls and the boundary planes after the commanded walls move up by one; the new
+            // wall starts free.
             states.copy_within(index..MAX_PLANES - 1, index + 1);
             states[index] = ContactState::Free;
+            let rendered = self.n_rendered();
+            self.walls.copy_within(index..rendered, index + 1);
             self.n_walls += 1;
         }
         self.commanded[index] = wall;
         self.behind_m[index] = behind_m;
         self.walls[index] = shifted(&wall, behind_m);
         if !self.render(&states) {
-            (self.commanded, self.behind_m, self.walls, self.n_walls) = before;
+            self.restore(before);
             return false;
         }
         true
+    }
+
+    /// The walls' state, to restore when the renderer refuses a change.
+    fn snapshot(&self) -> Walls {
+        (self.commanded, self.behind_m, self.walls, self.n_walls, self.n_retreating)
+    }
+
+    fn restore(&mut self, w: Walls) {
+        (self.commanded, self.behind_m, self.walls, self.n_walls, self.n_retreating) = w;
     }
 
     /// How far a wall with outward `normal` may move this cycle (m) when `active` slews share the rate: the
@@ -302,20 +328,29 @@ impl HapticCycle {
         2.0 * self.cycle.renderer().config().escape_distance_m
     }
 
-    /// Removes wall `index`; the others keep their contact states (a wall removed while it holds the tool lets
-    /// it go at once).
+    /// Removes wall `index` from the commanded walls (the later ones move down by one); the others keep their
+    /// contact states. A free wall goes at once; a wall holding the tool moves, rendered and in contact, behind
+    /// the commanded walls and retreats from there ([`HapticCycle::slew`]).
     fn remove(&mut self, index: usize) -> bool {
         let mut states = self.states();
-        states.copy_within(index + 1.., index);
-        let before = (self.commanded, self.behind_m, self.walls, self.n_walls);
-        for a in [&mut self.commanded[..], &mut self.walls[..]] {
-            a.copy_within(index + 1..self.n_walls, index);
-        }
+        let holding = states[index].is_contact();
+        let before = self.snapshot();
+        let rendered = self.n_rendered();
+        self.commanded.copy_within(index + 1..self.n_walls, index);
         self.behind_m.copy_within(index + 1..self.n_walls, index);
+        self.behind_m[self.n_walls - 1] = 0.0;
+        if holding {
+            // Last among the rendered walls, its contact state with it: the plane count stays.
+            self.walls[index..rendered].rotate_left(1);
+            states[index..rendered].rotate_left(1);
+            self.n_retreating += 1;
+        } else {
+            self.walls.copy_within(index + 1..rendered, index);
+            states.copy_within(index + 1.., index);
+        }
         self.n_walls -= 1;
-        self.behind_m[self.n_walls] = 0.0;
         if !self.render(&states) {
-            (self.commanded, self.behind_m, self.walls, self.n_walls) = before;
+            self.restore(before);
             return false;
         }
         true
@@ -331,7 +366,7 @@ impl HapticCycle {
 
     /// Gives the renderer the walls rendered now, keeping `states`; false if they leave no free space.
     fn render(&mut self, states: &[ContactState; MAX_PLANES]) -> bool {
-        match self.cycle.renderer().environment().with_walls(&self.walls[..self.n_walls]) {
+        match self.cycle.renderer().environment().with_walls(&self.walls[..self.n_rendered()]) {
             Ok(env) => {
                 self.cycle.renderer_mut().set_environment_keeping(env, states);
                 true
@@ -340,10 +375,10 @@ impl HapticCycle {
         }
     }
 
-    /// One cycle of every slew (walls to their planes, the scale to its target), each bounded by its share of
-    /// the soft-start rate. Bounded: one 6 × 6 solve per slewing wall.
+    /// One cycle of every slew (walls to their planes, removed walls away from the tool, the scale to its
+    /// target), each bounded by its share of the soft-start rate. Bounded: one 6 × 6 solve per slewing wall.
     fn slew(&mut self) {
-        let walls = self.behind_m[..self.n_walls].iter().filter(|d| **d != 0.0).count();
+        let walls = self.behind_m[..self.n_walls].iter().filter(|d| **d != 0.0).count() + self.n_retreating;
         let law = self.cycle.law();
         let stiffness = self.stiffness_target != law.stiffness_scale();
         if walls == 0 && !stiffness {
@@ -369,7 +404,7 @@ impl HapticCycle {
         let active = walls + usize::from(stiffness);
         let follow_m = self.follow_m();
         let x = self.pose.position_m;
-        let states = self.states();
+        let mut states = self.states();
         let mut hold = [false; MAX_WALLS];
         for i in 0..self.n_walls {
             let behind = self.behind_m[i];
@@ -397,6 +432,7 @@ impl HapticCycle {
             self.behind_m[i] = next;
             self.walls[i] = shifted(&self.commanded[i], next);
         }
+        self.retreat(&mut states, active);
         if self.render(&states) {
             for (i, _) in hold.iter().enumerate().filter(|(_, h)| **h) {
                 self.cycle.renderer_mut().hold(i);
@@ -404,11 +440,34 @@ impl HapticCycle {
         }
     }
 
+    /// One cycle of the removed walls' retreat: each one still holding the tool moves into itself along its
+    /// normal by the bounded step (`active` slews sharing the rate); each one the tool is free of is dropped (the
+    /// later ones and the boundary planes move down in `states`). Bounded: at most `MAX_WALLS` walls.
+    fn retreat(&mut self, states: &mut [ContactState; MAX_PLANES], active: usize) {
+        let (first, end) = (self.n_walls, self.n_rendered());
+        let mut kept = first;
+        for i in first..end {
+            // `i` walls in, `kept` of them are kept: wall `i` and its state sit at `kept` after the drops before it.
+            if !states[kept].is_contact() {
+                states.copy_within(kept + 1.., kept);
+                continue;
+            }
+            let wall = self.walls[i];
+            let step = self.wall_step_m(&wall.normal().into_inner(), active);
+            self.walls[kept] = shifted(&wall, step);
+            kept += 1;
+        }
+        self.n_retreating = kept - first;
+    }
+
     /// The wrapped cycle.
     pub fn cycle(&self) -> &Cycle {
         &self.cycle
     }
 }
+
+/// The walls' state: commanded, how far behind, rendered, counts of commanded and retreating walls.
+type Walls = ([Wall; MAX_WALLS], [f64; MAX_WALLS], [Wall; MAX_WALLS], usize, usize);
 
 /// `wall` moved `behind_m` along its normal into itself.
 fn shifted(wall: &Wall, behind_m: f64) -> Wall {

@@ -40,10 +40,11 @@ impl TimeDilation {
         period_ns * u64::from(self.0)
     }
 
-    /// The loop's settings on the wall clock: the soft-start ramp N times longer (the same number of cycles);
+    /// The loop's settings on the wall clock: the soft-start ramps N times longer (the same number of cycles);
     /// the control period and every count unchanged.
     pub fn loop_settings(self, mut s: tau_loop::LoopSettings) -> tau_loop::LoopSettings {
         s.soft_start_ns *= u64::from(self.0);
+        s.rearm_soft_start_ns_min *= u64::from(self.0);
         s
     }
 }
@@ -65,6 +66,7 @@ mod tests {
         assert_eq!(d.wall_period_ns(1_000_000), 40_000_000);
         let s = d.loop_settings(plain.clone());
         assert_eq!(s.soft_start_ns, 40 * plain.soft_start_ns, "the same number of cycles on the wall clock");
+        assert_eq!(s.rearm_soft_start_ns_min, 40 * plain.rearm_soft_start_ns_min);
         assert_eq!(s.period_ns, plain.period_ns, "the control period stays");
         assert_eq!(s.safety.period_s, plain.safety.period_s, "velocities in control periods");
         assert_eq!(s.safety.stale_cycles_max, plain.safety.stale_cycles_max);
