@@ -10,7 +10,7 @@
 //!   mode 0770).
 //! - If it names iceoryx2's own default, `/tmp/iceoryx2/` (no file, or a file that keeps it), that folder is
 //!   world-writable and shared by every user: the root becomes private instead, `$XDG_RUNTIME_DIR/tau/iceoryx2/`
-//!   or, without `XDG_RUNTIME_DIR`, `/tmp/tau-<uid>/iceoryx2/`; the daemon creates the runtime folder with mode
+//!   or, without `XDG_RUNTIME_DIR`, `$TMPDIR/tau-<uid>/iceoryx2/` (`/tmp/tau-<uid>/…`); the daemon creates the runtime folder with mode
 //!   0700.
 //!
 //! The daemon refuses ([`IpcRoot::check_for_daemon`]) a runtime folder that is not a real folder of its own
@@ -51,7 +51,7 @@ impl IpcRoot {
     pub fn private_default(uid: u32, xdg_runtime_dir: Option<&str>) -> IpcRoot {
         let dir = match xdg_runtime_dir {
             Some(x) if !x.is_empty() && Path::new(x).is_absolute() => Path::new(x).join("tau"),
-            _ => PathBuf::from(format!("/tmp/tau-{uid}")),
+            _ => std::env::temp_dir().join(format!("tau-{uid}")),
         };
         IpcRoot { root: dir.join("iceoryx2"), dir, configured: false }
     }
@@ -189,9 +189,10 @@ mod tests {
         assert_eq!(r.root, PathBuf::from("/run/user/1000/tau/iceoryx2"));
         assert_eq!(r.dir, PathBuf::from("/run/user/1000/tau"));
         assert!(!r.configured);
-        assert_eq!(IpcRoot::from_configured("/tmp/iceoryx2", 7, None).dir, PathBuf::from("/tmp/tau-7"));
-        assert_eq!(IpcRoot::from_configured("/tmp/iceoryx2/", 7, Some("")).dir, PathBuf::from("/tmp/tau-7"));
-        assert_eq!(IpcRoot::from_configured("/tmp/iceoryx2/", 7, Some("rel")).dir, PathBuf::from("/tmp/tau-7"));
+        let tmp7 = std::env::temp_dir().join("tau-7");
+        assert_eq!(IpcRoot::from_configured("/tmp/iceoryx2", 7, None).dir, tmp7);
+        assert_eq!(IpcRoot::from_configured("/tmp/iceoryx2/", 7, Some("")).dir, tmp7);
+        assert_eq!(IpcRoot::from_configured("/tmp/iceoryx2/", 7, Some("rel")).dir, tmp7);
         let s = IpcRoot::from_configured("/run/taud/iceoryx2/", 999, None);
         assert_eq!(
             (s.root.as_path(), s.dir.as_path(), s.configured),

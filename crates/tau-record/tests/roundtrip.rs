@@ -202,6 +202,7 @@ fn settings() -> LoopSettings {
         period_ns: PERIOD_NS,
         torque_nm_max: [1.0; JOINTS],
         soft_start_ns: 100 * PERIOD_NS,
+        rearm_soft_start_ns_min: 0,
         auto_arm: true,
         auto_arm_without_stillness: false,
         safety: SafetyLimits {

@@ -131,7 +131,7 @@ struct LoopResult<D> {
 
 /// Runs the daemon against the configured device until `link` asks it to stop (or `run_seconds` pass).
 pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<RunOutcome, RunError> {
-    let locks = take_locks(cfg)?;
+    let (locks, lock_dir) = take_locks(cfg)?;
     let Rig { cycle, walls, device } = tau_setup::build(cfg)?;
     match device {
         DevicePlan::Sim(SimPlan { device, scenario }) => {
@@ -149,9 +149,8 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<Run
             out
         }
         DevicePlan::Can(settings) => {
-            let root = tau_ipc::IpcRoot::get();
             let can_lock = lock::acquire(
-                &root.dir.join(format!("can-{}.lock", settings.interface)),
+                &lock_dir.join(format!("can-{}.lock", settings.interface)),
                 &format!("CAN interface {}", settings.interface),
             )
             .map_err(RunError::Exclusive)?;
@@ -177,18 +176,21 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions, link: Arc<Link>) -> Result<Run
 
 /// The IPC runtime folder checked (private to the daemon's user and, on purpose, its group) and this instance's
 /// lock taken: before anything is built, so that a second daemon fails at once.
-fn take_locks(cfg: &DaemonConfig) -> Result<lock::HeldLock, RunError> {
-    let root = tau_ipc::IpcRoot::get();
-    root.check_for_daemon().map_err(|e| RunError::Exclusive(format!("[ipc]: {e}")))?;
+fn take_locks(cfg: &DaemonConfig) -> Result<(lock::HeldLock, PathBuf), RunError> {
     let instance = &cfg.tau.daemon.ipc.instance;
-    let held =
-        lock::acquire(&root.lock_file(instance), &format!("IPC instance {instance:?}")).map_err(RunError::Exclusive)?;
-    tracing::info!(
-        "ipc: runtime folder {} ({}), instance {instance:?} locked",
-        root.dir.display(),
-        if root.configured { "from iceoryx2's configuration" } else { "private default" }
-    );
-    Ok(held)
+    // With IPC, the lock sits beside the command socket (the instance's identity for its clients); without, in
+    // the runtime directory (systemd's, or a test's).
+    let dir = if cfg.tau.daemon.ipc.enabled {
+        let root = tau_ipc::IpcRoot::get();
+        root.check_for_daemon().map_err(|e| RunError::Exclusive(format!("[ipc]: {e}")))?;
+        root.dir.clone()
+    } else {
+        crate::runtime_dir::runtime_dir().map_err(RunError::Exclusive)?
+    };
+    let held = lock::acquire(&dir.join(format!("{instance}.lock")), &format!("IPC instance {instance:?}"))
+        .map_err(RunError::Exclusive)?;
+    tracing::info!("runtime folder {}: instance {instance:?} locked", dir.display());
+    Ok((held, dir))
 }
 
 /// Opens the configured CAN interface (the one thing `--check` does not do).

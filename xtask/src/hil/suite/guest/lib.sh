@@ -87,7 +87,8 @@ stop_sim() {
 # No IPC: not under test here, and iceoryx2's /tmp root is read-only in the guest when the repository is under /tmp.
 start_taud() {
     c=$1; shift
-    "$TAUD" --config "$c" --no-ipc --time-dilation "$DILATION" --summary-json "$T/summary.json" "$@" \
+    # A runtime directory of its own (0700): a fault the previous test latched must not carry over.
+    RUNTIME_DIRECTORY="$(mktemp -d)" "$TAUD" --config "$c" --no-ipc --time-dilation "$DILATION" --summary-json "$T/summary.json" "$@" \
         >"$T/taud.log" 2>&1 &
     TD=$!
 }

@@ -66,7 +66,7 @@ test_random_flood() {
 # SYNC. No IPC (as start_taud): the guest's /tmp is the host's, read-only, when the repository lives under /tmp.
 test_taud_stale() {
     start_sim --can "$TAUD_CAN" --fault silent@1 && start_dump || return 1
-    "$TAUD" --config "$TAUD_CAN" --no-ipc --run-seconds "$TAUD_RUN_S" --summary-json "$T/summary.json" \
+    RUNTIME_DIRECTORY="$(mktemp -d)" "$TAUD" --config "$TAUD_CAN" --no-ipc --run-seconds "$TAUD_RUN_S" --summary-json "$T/summary.json" \
         >"$T/taud.log" 2>&1 &
     TD=$!
     wait_taud "$TAUD_LIMIT_S"; rc=$?
