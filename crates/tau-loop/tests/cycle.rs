@@ -519,7 +519,13 @@ fn with_no_soft_start_a_rearm_by_command_or_after_a_clear_still_ramps() {
     let max_nm = s.torque_nm_max;
     let mut rig = Rig::new(s);
     let mut law = TestLaw::new(&clock);
-    rig.steps(&mut law, 2);
+    // The first automatic arming, once the device has been still (`safety.still_cycles`).
+    for _ in 0..10_000 {
+        if rig.core.mode() == Mode::Free {
+            break;
+        }
+        rig.steps(&mut law, 1);
+    }
     assert_eq!((rig.core.mode(), rig.last().torque_scale), (Mode::Free, 1.0), "the first auto-arm: at once");
     // Output off, the device moves away (the law's reference is re-taken at the re-arm), output on.
     assert_eq!(rig.disarm(&mut law), StepEnd::Running);

@@ -29,6 +29,9 @@ fn config(name: &str, scenario: Option<&str>, walls: &str) -> DaemonConfig {
     let text = text
         .replacen("gain_file = \"gains.json\"", &format!("gain_file = {:?}", config.join("gains.json")), 1)
         .replacen("auto_arm = false", "auto_arm = true", 1)
+        // Armed by itself after one still cycle (not 200), so the scenario's times are the cycles' (the hand acts
+        // from the arming on).
+        .replacen("\nstill_cycles = 200 ", "\nstill_cycles = 1   ", 1)
         .replacen("required = true", "required = false", 1)
         .replacen("[ipc]\nenabled = true", "[ipc]\nenabled = false", 1);
     let scenario_line = "scenario = \"scenarios/wall-push-10n.toml\"";
