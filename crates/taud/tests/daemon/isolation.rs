@@ -5,8 +5,9 @@
 //!   their limits, exit 0 on SIGTERM, zero torque last); the gateway process may die, and publishing resumes;
 //! - the gateway killed with SIGKILL, again and again, under load: the same, and each time it comes back;
 //! - a second daemon on the same instance is refused at once and names the first one's PID;
-//! - commands: a member of `[ipc] command_group` may command, a user outside it cannot even reach the socket, and
-//!   with the folder opened by hand the daemon still refuses it by its user id.
+//! - commands: a member of `[ipc] command_group` may command, a user outside it cannot even reach the socket (in the
+//!   private default layout nor in the systemd one), and with the folder opened by hand the daemon still refuses it
+//!   by its user id.
 //!
 //! The daemon runs as its own user (`tau-iso-daemon`, primary group `tau-mu`) in the rig layout of
 //! `multi_user.rs` (the iceoryx2 root under a 0770 folder of that user). Needs root, like `multi_user.rs`.
@@ -261,6 +262,13 @@ fn a_second_daemon_on_the_same_instance_is_refused_at_once_naming_the_first() {
     while !socket.exists() {
         assert!(t.elapsed() < Duration::from_secs(20), "the first daemon started");
         std::thread::sleep(Duration::from_millis(20));
+    }
+    // The private default layout (no iceoryx2 configuration: the runtime folder is this user's, 0700): another user
+    // cannot reach the command socket at all.
+    if root_or_skip("isolation", CMD_DAEMON) {
+        let d = crate::temp_dir("twice-other");
+        run(Command::new("chmod").arg("0755").arg(&d));
+        assert_eq!(command_as(&d, OTHER, &socket, 0.5), "connect-error 13", "the private default keeps others out");
     }
     let t = Instant::now();
     let second = Command::new(env!("CARGO_BIN_EXE_taud"))
