@@ -101,7 +101,10 @@ fn the_python_reader_reads_the_published_state() {
     assert_eq!(s["t_ns"].as_u64(), Some(c * 1_000_000));
     assert_eq!(s["mode"], "contact");
     assert_eq!(s["contact"], true);
-    assert_eq!(s["q_rad"][0].as_f64(), Some(c as f64 * 1e-3));
+    // Within an ulp: Python prints the exact double, but serde_json's default float parser (no `float_roundtrip`)
+    // may land one ulp off (seen: 0.11900000000000001 read back as 0.119).
+    let q0 = s["q_rad"][0].as_f64().unwrap();
+    assert!((q0 - c as f64 * 1e-3).abs() <= 2.0 * f64::EPSILON * q0.abs(), "q_rad[0] = {q0} for cycle {c}");
     assert_eq!(s["q_rad"][5].as_f64(), Some(2.0));
     assert_eq!(s["tcp_position_m"][2].as_f64(), Some(0.15));
     assert_eq!(s["torque_nm"][5].as_f64(), Some(-1.5));
