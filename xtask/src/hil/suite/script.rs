@@ -109,9 +109,11 @@ mod tests {
             let kind = r.split(' ').nth(1).unwrap();
             assert!(TESTS_SH.contains(&format!("\ntest_{kind}() {{\n")), "{r}: no test_{kind} in guest/tests.sh");
         }
-        // Every taud runs without IPC: the guest's /tmp (iceoryx2's root) is read-only when the repository is in /tmp.
-        let tauds: Vec<&str> = text.lines().filter(|l| l.trim_start().starts_with("\"$TAUD\"")).collect();
+        // Every taud runs without IPC (the guest's /tmp, iceoryx2's root, is read-only when the repository is in
+        // /tmp) and with a fresh runtime directory of its own (a fault one test latches must not reach the next).
+        let tauds: Vec<&str> = text.lines().filter(|l| l.contains("\"$TAUD\" --config")).collect();
         assert!(tauds.len() >= 2 && tauds.iter().all(|l| l.contains(" --no-ipc ")), "{tauds:?}");
+        assert!(tauds.iter().all(|l| l.trim_start().starts_with("RUNTIME_DIRECTORY=\"$(mktemp -d)\" ")), "{tauds:?}");
         assert!(LIB_SH.contains("--time-dilation \"$DILATION\" "));
         assert!(TESTS_SH.contains("--scenario \"$WALL_SCENARIO\" --trace "));
         let only = script(&bins(), &select(Some("taud-wall")).unwrap());
