@@ -346,3 +346,61 @@ fn only_the_daemons_user_and_the_command_group_may_command() {
     assert_eq!(s["ipc"]["command_peers_refused"], 1, "{}", s["ipc"]);
     assert!(log.contains("command connection refused"), "logged: {log}");
 }
+
+/// The children of `pid` (any thread's).
+fn children(pid: u32) -> Vec<u32> {
+    let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).into_iter().flatten().flatten();
+    tasks
+        .flat_map(|t| {
+            std::fs::read_to_string(t.path().join("children"))
+                .unwrap_or_default()
+                .split_whitespace()
+                .map(str::to_owned)
+                .collect::<Vec<_>>()
+        })
+        .filter_map(|c| c.parse().ok())
+        .collect()
+}
+
+/// A gateway that is alive but stuck (SIGSTOP: no report, states piling up) is killed and replaced within the
+/// hang bound (3 s) plus its back-off; the loop runs on.
+#[test]
+fn a_stuck_gateway_is_killed_and_replaced() {
+    let inst = crate::instance("stuck-gateway");
+    let path = crate::config_with(
+        "stuck-gateway",
+        &format!(
+            "[rt]\nrequired = false\n[safety]\nauto_arm = true\noverruns_max = 64\noverrun_window_cycles = 64\n[ipc]\ninstance = {inst:?}\n"
+        ),
+    );
+    let summary = path.with_file_name("summary.json");
+    let mut daemon = Command::new(env!("CARGO_BIN_EXE_taud"))
+        .args(["--config", path.to_str().unwrap(), "--run-seconds", "60", "--summary-json", summary.to_str().unwrap()])
+        .env_remove("NOTIFY_SOCKET")
+        .env("RUNTIME_DIRECTORY", crate::private_runtime_dir())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    let first = loop {
+        if let Some(&c) = children(daemon.id()).first() {
+            break c;
+        }
+        assert!(t.elapsed() < Duration::from_secs(20), "a gateway started");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    std::thread::sleep(Duration::from_millis(500));
+    run(Command::new("kill").args(["-STOP", &first.to_string()]));
+    let t = Instant::now();
+    while children(daemon.id()).contains(&first) || children(daemon.id()).is_empty() {
+        assert!(t.elapsed() < Duration::from_secs(15), "the stuck gateway {first} was not replaced");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let replaced_after = t.elapsed();
+    let _ = Command::new("kill").args(["-TERM", &daemon.id().to_string()]).status();
+    assert_eq!(daemon.wait().unwrap().code(), Some(0));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert!(s["ipc"]["gateway_deaths"].as_u64().unwrap() >= 1, "{}", s["ipc"]);
+    assert!(replaced_after >= Duration::from_secs(2), "killed for being stuck, not at once: {replaced_after:?}");
+    eprintln!("stuck gateway {first} replaced after {replaced_after:?}: {}", s["ipc"]);
+}
