@@ -68,6 +68,6 @@ mod wall;
 
 pub use contact::{ContactConfig, ContactConfigError, ContactState, WallEvent};
 pub use environment::{BOUNDARY_WALLS, Collision, Environment, EnvironmentError, MAX_PLANES, MAX_WALLS};
-pub use projection::{PROJECTION_TOLERANCE_M, Projection, ProjectionError, project_onto};
+pub use projection::{MAX_PROJECTION_DISTANCE_M, PROJECTION_TOLERANCE_M, Projection, ProjectionError, project_onto};
 pub use render::{ContactMode, Measurement, Reference, RenderError, RenderOutput, Renderer};
 pub use wall::{Wall, WallError, WallSet};

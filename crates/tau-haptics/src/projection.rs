@@ -17,6 +17,13 @@ use crate::wall::{Wall, WallSet};
 
 /// A half-space counts as violated when the point is more than this inside it (m).
 pub const PROJECTION_TOLERANCE_M: f64 = 1e-12;
+/// The farthest a contact point may lie from the tool (m). The TAU's workspace is a 50 mm cube, so no wall set
+/// that leaves free space near the tool has its closest point a metre away; such an answer comes only from
+/// walls meeting at a nearly degenerate vertex (three normals almost coplanar: a CI case had its vertex 110 m
+/// away). It is refused ([`ProjectionError::TooFar`]) rather than returned, and the renderer holds its last
+/// reference. The dual method's distance from the tool never decreases, so the search stops as soon as it
+/// passes this bound.
+pub const MAX_PROJECTION_DISTANCE_M: f64 = 1.0;
 /// A new normal whose component orthogonal to the active normals has squared length below this is treated as
 /// dependent on them (unit normals: an angle of about 3e-5 rad).
 const DEPENDENT_SQ: f64 = 1e-9;
@@ -35,7 +42,7 @@ pub struct Projection {
 }
 
 /// Why no contact point was found.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ProjectionError {
     /// More planes than a [`WallSet`] can index.
     TooManyPlanes {
@@ -44,6 +51,12 @@ pub enum ProjectionError {
     },
     /// The held surfaces and the other half-spaces have no common point.
     Infeasible,
+    /// The closest admissible point is farther than [`MAX_PROJECTION_DISTANCE_M`] from the tool (walls meeting at
+    /// a nearly degenerate vertex).
+    TooFar {
+        /// Distance from the tool at which the search stopped (m), beyond the bound.
+        distance_m: f64,
+    },
     /// The iteration bound was reached (not expected for non-degenerate planes).
     NotConverged {
         /// Iterations taken.
@@ -60,6 +73,11 @@ impl std::fmt::Display for ProjectionError {
             ProjectionError::Infeasible => {
                 f.write_str("contact projection: the held walls and the other walls have no common admissible point")
             }
+            ProjectionError::TooFar { distance_m } => write!(
+                f,
+                "contact projection: the closest admissible point is at least {distance_m:.3e} m from the tool, beyond \
+                 the {MAX_PROJECTION_DISTANCE_M} m bound (walls meeting at a nearly degenerate vertex)"
+            ),
             ProjectionError::NotConverged { iterations } => {
                 write!(f, "contact projection did not converge in {iterations} iterations")
             }
@@ -168,13 +186,19 @@ impl ActiveSet {
 /// # Errors
 /// [`ProjectionError::TooManyPlanes`] beyond [`WallSet::CAPACITY`]; [`ProjectionError::Infeasible`] when the
 /// constraints have no common point (e.g. two distinct parallel held planes, or held planes inside another wall
-/// everywhere); [`ProjectionError::NotConverged`] at the iteration bound `2 · planes + 4`.
+/// everywhere); [`ProjectionError::TooFar`] when the closest point is farther than [`MAX_PROJECTION_DISTANCE_M`];
+/// [`ProjectionError::NotConverged`] at the iteration bound `2 · planes + 4`.
 pub fn project_onto(planes: &[Wall], held: WallSet, point_m: &Vector3<f64>) -> Result<Projection, ProjectionError> {
     if planes.len() > WallSet::CAPACITY {
         return Err(ProjectionError::TooManyPlanes { count: planes.len() });
     }
     let mut y = *point_m;
     let mut active = ActiveSet::new();
+    let too_far = |y: &Vector3<f64>| {
+        let distance_m = (y - point_m).norm();
+        // NaN (an overflowed step) counts as too far.
+        (distance_m.is_nan() || distance_m > MAX_PROJECTION_DISTANCE_M).then_some(ProjectionError::TooFar { distance_m })
+    };
 
     // Held planes: equality constraints, least-norm moves onto each in turn (exact on the affine flat).
     for p in held.iter().filter(|&p| p < planes.len()) {
@@ -190,6 +214,9 @@ pub fn project_onto(planes: &[Wall], held: WallSet, point_m: &Vector3<f64>) -> R
         }
         let t = -s / zz;
         y += z * t;
+        if let Some(e) = too_far(&y) {
+            return Err(e);
+        }
         active.step_multipliers(t, &r);
         if !active.push(p, n, t, true) {
             return Err(ProjectionError::Infeasible);
@@ -233,6 +260,9 @@ pub fn project_onto(planes: &[Wall], held: WallSet, point_m: &Vector3<f64>) -> R
             let (partial_t, drop) = partial;
             if full <= partial_t && full.is_finite() {
                 y += z * full;
+                if let Some(e) = too_far(&y) {
+                    return Err(e);
+                }
                 active.step_multipliers(full, &r);
                 multiplier += full;
                 if !active.push(p, n, multiplier, false) {
@@ -247,6 +277,9 @@ pub fn project_onto(planes: &[Wall], held: WallSet, point_m: &Vector3<f64>) -> R
             };
             if zz > DEPENDENT_SQ {
                 y += z * partial_t;
+                if let Some(e) = too_far(&y) {
+                    return Err(e);
+                }
             }
             active.step_multipliers(partial_t, &r);
             multiplier += partial_t;

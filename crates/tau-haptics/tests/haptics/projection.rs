@@ -5,7 +5,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 use proptest::prelude::*;
-use tau_haptics::{ProjectionError, Wall, WallSet, project_onto};
+use tau_haptics::{Environment, MAX_PROJECTION_DISTANCE_M, ProjectionError, Wall, WallSet, project_onto};
 
 use crate::support::brute_force_projection;
 
@@ -151,7 +151,13 @@ proptest! {
     #[test]
     fn agrees_with_brute_force_enumeration((planes, held, x) in scene()) {
         let expected = brute_force_projection(&planes, held, &x);
+        let beyond = |y: &Vector3<f64>| (y - x).norm() > 1.01 * MAX_PROJECTION_DISTANCE_M;
         match (project_onto(&planes, held, &x), expected) {
+            // The closest point is beyond the bound: refused, as too far or (a vertex so degenerate that the
+            // method's dependence test drops a normal: within 1 m of a tool 10 mm from planes 5 mm from the origin
+            // every vertex has σ above 5e-3, far from that test's 3e-5) as infeasible.
+            (Err(ProjectionError::TooFar { .. } | ProjectionError::Infeasible), Some(y)) if beyond(&y) => {}
+            (got, Some(y)) if beyond(&y) => prop_assert!(false, "brute force {:?} is beyond the bound, projection {:?}", y, got),
             (Ok(p), Some(y)) => {
                 // Where active planes are nearly parallel the closest point is ill-conditioned: rounding in either
                 // method moves it by about ε·|y|/σ², σ the smallest singular value of the active normals (a 13 m
@@ -179,7 +185,64 @@ proptest! {
                 check_tangent_projector(&planes, &p.active, &p.tangent_projector);
             }
             (Err(ProjectionError::Infeasible), None) => {}
+            // Beyond the bound: refused. The brute force may also have lost such a far vertex to rounding (the
+            // CI case: its KKT check rejected a 110 m vertex), so `None` is accepted with it.
+            (Err(ProjectionError::TooFar { distance_m }), y) => {
+                prop_assert!(distance_m > MAX_PROJECTION_DISTANCE_M, "stopped at {distance_m} m");
+                if let Some(y) = y {
+                    prop_assert!((y - x).norm() > 0.99 * MAX_PROJECTION_DISTANCE_M, "brute force {y:?} is near");
+                }
+            }
             (got, expected) => prop_assert!(false, "projection {:?}, brute force {:?}", got, expected),
+        }
+    }
+}
+
+/// The case a fresh-clone CI run found (normals to four digits): three walls whose normals are nearly coplanar
+/// (smallest singular value 1.8e-5), the tool on two of them and 2.2 mm inside the third. Their only common
+/// vertex is 91 m away; the projection refuses it instead of returning it.
+fn near_degenerate_vertex() -> [Wall; 3] {
+    [
+        plane([0.0; 3], [-0.6656, -0.1628, -0.7283]),
+        plane([0.0; 3], [0.6893, -0.4963, -0.5278]),
+        plane([0.0045, 0.0, 0.0], [0.4957, 0.2683, 0.8260]),
+    ]
+}
+
+#[test]
+fn a_nearly_degenerate_vertex_far_away_is_refused() {
+    let planes = near_degenerate_vertex();
+    let x = Vector3::zeros();
+    let far = brute_force_projection(&planes, WallSet::EMPTY, &x).expect("the brute force finds the far vertex");
+    assert!(far.norm() > 50.0, "the vertex is {} m away", far.norm());
+    match project_onto(&planes, WallSet::EMPTY, &x) {
+        Err(ProjectionError::TooFar { distance_m }) => assert!(distance_m > MAX_PROJECTION_DISTANCE_M),
+        other => panic!("expected TooFar, got {other:?}"),
+    }
+    // Held walls move the tool as far: refused the same way.
+    assert!(matches!(project_onto(&planes, WallSet::of(&[0, 2]), &x), Err(ProjectionError::TooFar { .. })));
+    // The message says what happened.
+    let text = ProjectionError::TooFar { distance_m: 91.0 }.to_string();
+    assert!(text.contains("9.100e1 m") && text.contains("nearly degenerate vertex"), "{text}");
+}
+
+#[test]
+fn placed_in_the_workspace_the_same_walls_are_refused_at_configuration() {
+    // The same walls around the workspace centre leave no free point in the box (their free region is a sliver
+    // that opens only far away): the environment is refused with a message, not built with a far contact point.
+    let ws = crate::support::workspace();
+    let walls = near_degenerate_vertex().map(|w| Wall::new(ws.center_m + w.point_m(), w.normal().into_inner()).unwrap());
+    let err = Environment::new(&walls, &ws).expect_err("no free space in the box");
+    assert!(err.to_string().contains("no free space inside the workspace box"), "{err}");
+    // Confirmed on a 1 mm grid over the box: no point is outside all three walls.
+    let steps = 25;
+    let h = ws.half_extent_m / f64::from(steps);
+    for i in -steps..=steps {
+        for j in -steps..=steps {
+            for k in -steps..=steps {
+                let g = ws.center_m + Vector3::new(h.x * f64::from(i), h.y * f64::from(j), h.z * f64::from(k));
+                assert!(walls.iter().any(|w| w.signed_distance_m(&g) < 0.0), "{g:?} is free");
+            }
         }
     }
 }
