@@ -1,6 +1,12 @@
-//! Metrics of a run: pure functions over recorded series (peak, steady mean, settling, reversal-based oscillation,
-//! overshoot, rise time), unit-tested on synthetic signals, and [`evaluate`], which applies them to a [`Run`] as
-//! its scenario asks and names them with the keys of `metrics.json` (SI units, unit last).
+//! Metrics of a run: pure functions over recorded series (peak, median, peak-to-peak ripple, its dominant
+//! frequency, settling, reversal-based oscillation, contact entries, work, overshoot, rise time), each unit-tested
+//! on a synthetic series that has the defect it detects and one that has not, and [`evaluate`], which applies
+//! them to a [`Run`] as its scenario asks and names them with the keys of `metrics.json` (SI units, unit last).
+//!
+//! The wall metrics judge the whole steady window (the last `[analysis] steady_s` of the run), never its last
+//! samples: a limit cycle anywhere in it is an oscillation. Swings are measured against the sensing resolution,
+//! one encoder count at the tool ([`Run::tool_count_m`]); a static penetration below it cannot be measured, so the
+//! static stiffness is then reported as the lower bound `force / count`.
 //!
 //! Not here: running (`run.rs`), writing files (`output.rs`).
 
@@ -28,9 +34,68 @@ pub enum Value {
 /// The metrics of a run, by key.
 pub type Metrics = BTreeMap<String, Value>;
 
-/// Largest value (−∞ for none).
+/// Largest value (−∞ for none; NaN if any value is NaN, so a missing sample is never read as a small one).
 pub fn peak(xs: &[f64]) -> f64 {
-    xs.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+    xs.iter().copied().fold(f64::NEG_INFINITY, |a, v| if a.is_nan() || v.is_nan() { f64::NAN } else { a.max(v) })
+}
+
+/// Median (NaN for none or if any value is NaN).
+pub fn median(xs: &[f64]) -> f64 {
+    if xs.is_empty() || xs.iter().any(|v| v.is_nan()) {
+        return f64::NAN;
+    }
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+}
+
+/// Largest minus smallest value (0 for none; NaN if any value is NaN).
+pub fn peak_to_peak(xs: &[f64]) -> f64 {
+    if xs.is_empty() {
+        return 0.0;
+    }
+    peak(xs) + peak(&xs.iter().map(|v| -v).collect::<Vec<_>>())
+}
+
+/// The frequency (Hz) of the largest non-constant component of `x` sampled every `h_s` seconds: the peak of
+/// the magnitude of its discrete Fourier transform after removing the mean, over the bins 1 … N/2. `None` for
+/// fewer than four samples or a constant series.
+pub fn dominant_frequency_hz(x: &[f64], h_s: f64) -> Option<f64> {
+    let n = x.len();
+    if n < 4 {
+        return None;
+    }
+    let m = mean(x);
+    let mut best = (0.0, None);
+    for k in 1..=n / 2 {
+        let w = std::f64::consts::TAU * k as f64 / n as f64;
+        let (re, im) = x.iter().enumerate().fold((0.0, 0.0), |(re, im), (i, v)| {
+            let a = w * i as f64;
+            (re + (v - m) * a.cos(), im - (v - m) * a.sin())
+        });
+        let power = re * re + im * im;
+        if power > best.0 {
+            best = (power, Some(k as f64 / (n as f64 * h_s)));
+        }
+    }
+    best.1
+}
+
+/// Free → contact edges of a contact series (a series that starts in contact counts that as one).
+pub fn contact_entries(contact: &[bool]) -> usize {
+    let mut previous = false;
+    contact.iter().filter(|&&c| std::mem::replace(&mut previous, c) != c && c).count()
+}
+
+/// Work (J) done by `force_n[k]` over the displacement `position_m[k+1] − position_m[k]`, summed: positive when
+/// the force pushes along the motion (energy into what it pushes).
+pub fn work_j(force_n: &[[f64; 3]], position_m: &[[f64; 3]]) -> f64 {
+    force_n
+        .iter()
+        .zip(position_m.windows(2))
+        .map(|(f, x)| (0..3).map(|i| f[i] * (x[1][i] - x[0][i])).sum::<f64>())
+        .sum()
 }
 
 /// Arithmetic mean (NaN for none).
@@ -106,9 +171,9 @@ pub fn rise_time_s(t_s: &[f64], x: &[f64], x0: f64, x_final: f64) -> Option<f64>
     Some(t_s[t90] - t_s[t10])
 }
 
-/// Largest absolute value (0 for none).
+/// Largest absolute value (0 for none; NaN if any value is NaN).
 pub fn max_abs(xs: impl IntoIterator<Item = f64>) -> f64 {
-    xs.into_iter().fold(0.0_f64, |a, v| a.max(v.abs()))
+    xs.into_iter().fold(0.0_f64, |a, v| if a.is_nan() || v.is_nan() { f64::NAN } else { a.max(v.abs()) })
 }
 
 fn num(m: &mut Metrics, key: &str, v: f64) {
@@ -148,45 +213,99 @@ pub fn evaluate(scenario: &Scenario, run: &Run, origin_m: &[f64; 3]) -> Metrics 
     m
 }
 
+/// Projector onto the directions the given unit normals leave free (Gram–Schmidt; nearly dependent normals
+/// are skipped).
+fn tangent_projector(normals: &[Vector3<f64>]) -> nalgebra::Matrix3<f64> {
+    let mut basis: Vec<Vector3<f64>> = Vec::new();
+    for n in normals {
+        let q = basis.iter().fold(*n, |q, b| q - b * b.dot(&q));
+        if let Some(q) = q.try_normalize(1e-6) {
+            basis.push(q);
+        }
+    }
+    basis.iter().fold(nalgebra::Matrix3::identity(), |p, q| p - q * q.transpose())
+}
+
+/// A wall touches the tool when the true penetration is above −0.1 mm at the event or at the end.
+const TOUCH_M: f64 = 1e-4;
+
 fn walls(m: &mut Metrics, scenario: &Scenario, run: &Run, pre: &[&Sample], post: &[&Sample], steady: &[&Sample]) {
     let a = &scenario.analysis;
     let pen = |v: &[&Sample]| v.iter().map(|x| x.penetration_m.unwrap_or(f64::NAN)).collect::<Vec<_>>();
+    let count_m = run.tool_count_m.unwrap_or(f64::NAN);
+    if let Some(c) = run.tool_count_m {
+        num(m, "tool_count_m", c);
+    }
+    let tolerance_m = a.oscillation_tolerance_m.unwrap_or(count_m);
     let post_pen = pen(post);
     let peak_m = peak(&post_pen);
     num(m, "penetration_peak_m", peak_m);
     num(m, "penetration_approach_peak_m", peak(&pen(pre)).max(0.0));
-    let steady_pen = mean(&pen(steady));
-    let steady_force = mean(&steady.iter().map(|x| x.force_normal_n.unwrap_or(f64::NAN)).collect::<Vec<_>>());
-    num(m, "penetration_steady_m", steady_pen);
     let tail = pen(steady);
-    num(m, "penetration_ripple_m", peak(&tail) + peak(&tail.iter().map(|p| -p).collect::<Vec<_>>()));
+    let steady_pen = median(&tail);
+    let steady_force = median(&steady.iter().map(|x| x.force_normal_n.unwrap_or(f64::NAN)).collect::<Vec<_>>());
+    num(m, "penetration_steady_m", steady_pen);
     num(m, "force_steady_n", steady_force);
+
+    // Ripple over the whole steady window: penetration, the hand's normal force, every joint's torque.
+    num(m, "penetration_ripple_m", peak_to_peak(&tail));
+    let normal_force: Vec<f64> = steady.iter().map(|x| x.force_normal_n.unwrap_or(f64::NAN)).collect();
+    num(m, "force_ripple_n", peak_to_peak(&normal_force));
+    let torque_ripple = (0..6).map(|j| peak_to_peak(&steady.iter().map(|x| x.applied_nm[j]).collect::<Vec<_>>()));
+    num(m, "torque_ripple_nm", torque_ripple.fold(0.0, f64::max));
+    let steady_reversals = reversals(&tail, tolerance_m);
+    num(m, "penetration_reversals", steady_reversals as f64);
+    if let Some(f) = dominant_frequency_hz(&tail, run.period_s).filter(|_| peak_to_peak(&tail) > 0.0) {
+        num(m, "ripple_frequency_hz", f);
+    }
+    // Sustained: a whole period of swing beyond one count (two reversals) anywhere in the steady window.
+    flag(m, "oscillation", steady_reversals >= 2 || tail.iter().any(|p| !p.is_finite()));
+
     let in_contact_at_end = steady.iter().all(|x| x.contact);
     if in_contact_at_end && steady_force > 0.0 {
-        if steady_pen > 0.0 {
-            num(m, "stiffness_static_n_per_m", steady_force / steady_pen);
-        }
+        // Below one count the penetration is not measured but bounded: the stiffness is at least force / count.
+        let below = !(steady_pen >= count_m);
+        flag(m, "stiffness_static_lower_bound", below);
+        num(m, "stiffness_static_n_per_m", steady_force / if below { count_m } else { steady_pen });
         if peak_m > 0.0 {
             num(m, "stiffness_dynamic_n_per_m", steady_force / peak_m);
         }
     }
     let t: Vec<f64> = post.iter().map(|x| x.t_s).collect();
     let band = a.settle_band_m.max(0.02 * peak_m.abs());
-    let settle = settling_time_s(&t, &post_pen, steady_pen, band);
-    if let Some(ts) = settle {
+    if let Some(ts) = settling_time_s(&t, &post_pen, steady_pen, band) {
         num(m, "settling_time_s", ts);
-        let from = post.iter().position(|x| x.t_s >= a.event_s + ts).unwrap_or(post.len());
-        flag(m, "oscillation", reversals(&post_pen[from..], a.oscillation_tolerance_m) > 0);
-    } else {
-        flag(m, "oscillation", reversals(&post_pen, a.oscillation_tolerance_m) > 2);
     }
     num(m, "contact_fraction", post.iter().filter(|x| x.contact).count() as f64 / post.len().max(1) as f64);
-    // Sliding: the TCP's travel along the first wall between the event and the end.
-    if let (Some(first), Some(last), Some(wall)) = (post.first(), post.last(), run.walls.first()) {
-        let n = wall.normal().into_inner();
-        let d = Vector3::from(last.tcp_m) - Vector3::from(first.tcp_m);
-        num(m, "slide_distance_m", (d - n * n.dot(&d)).norm());
+    let contact: Vec<bool> = run.samples.iter().map(|x| x.contact).collect();
+    num(m, "contact_entries", contact_entries(&contact) as f64);
+
+    // Sliding and sideways force: along the directions the walls touching the tool leave free.
+    if let (Some(first), Some(last)) = (post.first(), post.last()) {
+        let mut normals: Vec<Vector3<f64>> = run
+            .walls
+            .iter()
+            .filter(|w| [first, last].iter().any(|x| w.penetration_m(&Vector3::from(x.tcp_m)) > -TOUCH_M))
+            .map(|w| w.normal().into_inner())
+            .collect();
+        if normals.is_empty() {
+            normals.extend(run.walls.first().map(|w| w.normal().into_inner()));
+        }
+        let free = tangent_projector(&normals);
+        let x0 = Vector3::from(first.tcp_m);
+        num(m, "slide_distance_m", max_abs(post.iter().map(|x| (free * (Vector3::from(x.tcp_m) - x0)).norm())));
+        let sideways = |v: &[&Sample]| v.iter().map(|x| (free * Vector3::from(x.device_force_n)).norm()).collect::<Vec<_>>();
+        num(m, "device_force_tangential_max_n", max_abs(sideways(post)));
+        num(m, "device_force_tangential_steady_n", median(&sideways(steady)));
     }
+    // Energy the device puts into the hand: over the push, and over the steady window (a passive wall does no
+    // net work there; a limit cycle the device sustains does).
+    let work = |v: &[&Sample]| {
+        work_j(&v.iter().map(|x| x.device_force_n).collect::<Vec<_>>(), &v.iter().map(|x| x.tcp_m).collect::<Vec<_>>())
+    };
+    num(m, "device_work_push_j", work(post));
+    num(m, "device_work_steady_j", work(steady));
+
     // Release: the first free cycle after the event, and what happens after it.
     if let Some(i) = post.iter().position(|x| !x.contact) {
         let was_in_contact = post.first().is_some_and(|x| x.contact);
@@ -346,6 +465,103 @@ mod tests {
     }
 
     #[test]
+    fn reductions_propagate_nan_so_a_missing_sample_is_never_read_as_zero() {
+        // f64::max drops NaN: a missing reference (NaN) would read as zero deviation.
+        assert!(max_abs([0.0, f64::NAN, 1e-3]).is_nan());
+        assert!(max_abs([f64::NAN]).is_nan());
+        assert!(peak(&[1.0, f64::NAN]).is_nan() && peak(&[f64::NAN, 1.0]).is_nan());
+        assert!(median(&[1.0, f64::NAN, 2.0]).is_nan());
+        assert!(peak_to_peak(&[1.0, f64::NAN]).is_nan());
+        // A NaN metric misses every range row.
+        let mut m = Metrics::new();
+        m.insert("a".into(), Value::Number(max_abs([f64::NAN])));
+        let mut e = BTreeMap::new();
+        e.insert("a".into(), Expectation::Range { min: None, max: Some(1.0) });
+        assert_eq!(check(&e, &m).len(), 1);
+    }
+
+    #[test]
+    fn median_is_robust_where_the_mean_is_not() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
+        assert!(median(&[]).is_nan());
+        // One outlier moves the mean by 1e3 and the median not at all.
+        let mut x = vec![1.0; 99];
+        x.push(1e5);
+        assert_eq!(median(&x), 1.0);
+        assert!(mean(&x) > 1000.0);
+    }
+
+    /// A one-count limit cycle sampled at 1 kHz: ±`amplitude` at `hz`, with an offset.
+    fn limit_cycle(n: usize, amplitude: f64, hz: f64) -> Vec<f64> {
+        (0..n).map(|k| 1e-6 + amplitude * (std::f64::consts::TAU * hz * k as f64 * 1e-3).sin()).collect()
+    }
+
+    #[test]
+    fn ripple_and_its_frequency_see_a_limit_cycle_and_not_a_settled_signal() {
+        // The defect: ±10 µm at 65 Hz over a 0.2 s window (what wall-push-10n did).
+        let buzz = limit_cycle(200, 1e-5, 65.0);
+        assert!((peak_to_peak(&buzz) - 2e-5).abs() < 1e-6, "{}", peak_to_peak(&buzz));
+        let f = dominant_frequency_hz(&buzz, 1e-3).expect("a frequency");
+        assert!((f - 65.0).abs() <= 5.0, "{f}");
+        // 33 periods in the window: 2 reversals each beyond one count (6.5 µm).
+        let r = reversals(&buzz, 6.5e-6);
+        assert!((25..=27).contains(&r), "{r}");
+        // Without it: a settled signal with sub-count jitter has no ripple beyond the count and no reversal.
+        let settled: Vec<f64> = (0..200).map(|k| 1e-6 + if k % 3 == 0 { 2e-6 } else { 0.0 }).collect();
+        assert!(peak_to_peak(&settled) <= 2e-6 + 1e-18);
+        assert_eq!(reversals(&settled, 6.5e-6), 0);
+        assert_eq!(dominant_frequency_hz(&[1.0; 200], 1e-3), None);
+        assert_eq!(dominant_frequency_hz(&[1.0, 2.0], 1e-3), None);
+    }
+
+    #[test]
+    fn contact_entries_count_chatter() {
+        // The defect: contact, release, contact three times on one touch.
+        let chatter = [false, false, true, true, false, true, false, true, true, true];
+        assert_eq!(contact_entries(&chatter), 3);
+        // A clean touch and a clean release: one entry.
+        assert_eq!(contact_entries(&[false, true, true, true, false, false]), 1);
+        assert_eq!(contact_entries(&[true, true]), 1);
+        assert_eq!(contact_entries(&[false, false]), 0);
+    }
+
+    #[test]
+    fn work_is_positive_when_the_device_pushes_along_the_motion() {
+        // The defect: a force in phase with the velocity (an active device feeding a limit cycle).
+        let n = 1000;
+        let x: Vec<[f64; 3]> = (0..=n).map(|k| [1e-5 * (k as f64 * 0.1).sin(), 0.0, 0.0]).collect();
+        let active: Vec<[f64; 3]> = (0..n).map(|k| [((k as f64 + 0.5) * 0.1).cos(), 0.0, 0.0]).collect();
+        assert!(work_j(&active, &x) > 0.0);
+        // A continuous spring (its force at each step's midpoint) returns what it took: no net work beyond the
+        // energy it stores between the ends. Held over each step from its start (a sampled spring, as a ZOH
+        // torque) it is slightly active: +k/2 Σ Δx², the sampled-data energy leak the metric must show.
+        let k = 1e5;
+        let stored = 0.5 * k * (x[n][0] * x[n][0] - x[0][0] * x[0][0]);
+        let continuous: Vec<[f64; 3]> = x.windows(2).map(|w| [-k * 0.5 * (w[0][0] + w[1][0]), 0.0, 0.0]).collect();
+        assert!((work_j(&continuous, &x) + stored).abs() < 1e-15, "{}", work_j(&continuous, &x) + stored);
+        let sampled: Vec<[f64; 3]> = x[..n].iter().map(|p| [-k * p[0], 0.0, 0.0]).collect();
+        let leak = 0.5 * k * x.windows(2).map(|w| (w[1][0] - w[0][0]).powi(2)).sum::<f64>();
+        assert!((work_j(&sampled, &x) + stored - leak).abs() < 1e-15 && leak > 0.0);
+        let damper: Vec<[f64; 3]> = active.iter().map(|f| [-f[0], 0.0, 0.0]).collect();
+        assert!(work_j(&damper, &x) < 0.0);
+        // Force across the motion does no work.
+        let across: Vec<[f64; 3]> = (0..n).map(|_| [0.0, 5.0, 0.0]).collect();
+        assert_eq!(work_j(&across, &x), 0.0);
+    }
+
+    #[test]
+    fn tangent_projector_removes_the_touching_normals() {
+        let n = Vector3::new(1.0, 0.0, 0.0);
+        let p = tangent_projector(&[n]);
+        assert!((p * Vector3::new(2.0, 3.0, 4.0) - Vector3::new(0.0, 3.0, 4.0)).amax() < 1e-15);
+        // Two walls: only their common edge direction is free; a duplicate normal changes nothing.
+        let p2 = tangent_projector(&[n, Vector3::new(0.0, 1.0, 0.0), n]);
+        assert!((p2 * Vector3::new(2.0, 3.0, 4.0) - Vector3::new(0.0, 0.0, 4.0)).amax() < 1e-15);
+        assert_eq!(tangent_projector(&[]), nalgebra::Matrix3::identity());
+    }
+
+    #[test]
     fn check_reports_every_miss() {
         let mut m = Metrics::new();
         m.insert("a".into(), Value::Number(1.0));
@@ -357,5 +573,136 @@ mod tests {
         let misses = check(&e, &m);
         assert_eq!(misses.len(), 2, "{misses:?}");
         assert!(misses[0].starts_with("a:") && misses[1].starts_with("c:"));
+    }
+
+    /// A synthetic wall run: a wall through the origin with normal +x, the tool pressed into it with 10 N from
+    /// 0.3 s, the event at 0.6 s, the steady window the last 0.2 s; `defect` alters it.
+    fn synthetic(defect: impl Fn(usize, &mut Sample)) -> (Scenario, Run) {
+        let text = "name = \"x\"\ndescription = \"d\"\nduration_s = 1.2\n[analysis]\nevent_s = 0.6\nsteady_s = 0.2\n";
+        let scenario = Scenario::parse(text, std::path::Path::new("s.toml")).expect("scenario");
+        let samples = (0..1200)
+            .map(|k| {
+                let pressed = k >= 300;
+                let pen = if pressed { 1e-6 } else { -1e-3 };
+                let mut x = Sample {
+                    t_s: k as f64 * 1e-3,
+                    q_rad: [0.0; 6],
+                    tcp_m: [-pen, 0.0, 0.0],
+                    rpy_rad: [0.0; 3],
+                    reference_q_rad: None,
+                    reference_tcp_m: None,
+                    command_nm: [0.0; 6],
+                    gravity_nm: [0.0; 6],
+                    applied_nm: [0.5; 6],
+                    contact: pressed,
+                    penetration_m: Some(pen),
+                    force_n: [if pressed { -10.0 } else { 0.0 }, 0.0, 0.0],
+                    force_normal_n: Some(if pressed { 10.0 } else { 0.0 }),
+                    device_force_n: [if pressed { 10.0 } else { 0.0 }, 0.0, 0.0],
+                    fault: false,
+                };
+                defect(k, &mut x);
+                x.penetration_m = Some(-x.tcp_m[0]);
+                x
+            })
+            .collect();
+        let wall = tau_haptics::Wall::new(Vector3::zeros(), Vector3::x()).expect("wall");
+        let run = Run {
+            samples,
+            period_s: 1e-3,
+            diverged_at_s: None,
+            wall_clock_s: 0.1,
+            walls: vec![wall],
+            first_fault: None,
+            tool_count_m: Some(6.5e-6),
+        };
+        (scenario, run)
+    }
+
+    fn metrics_of(defect: impl Fn(usize, &mut Sample)) -> Metrics {
+        let (scenario, run) = synthetic(defect);
+        evaluate(&scenario, &run, &[0.0; 3])
+    }
+
+    fn number(m: &Metrics, key: &str) -> f64 {
+        match m.get(key) {
+            Some(Value::Number(v)) => *v,
+            other => panic!("{key}: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_clean_wall_run_has_no_defect() {
+        let m = metrics_of(|_, _| {});
+        assert_eq!(m.get("oscillation"), Some(&Value::Flag(false)));
+        assert_eq!(number(&m, "penetration_reversals"), 0.0);
+        assert_eq!(number(&m, "penetration_ripple_m"), 0.0);
+        assert_eq!(number(&m, "contact_entries"), 1.0);
+        assert_eq!(number(&m, "slide_distance_m"), 0.0);
+        assert_eq!(number(&m, "device_force_tangential_max_n"), 0.0);
+        assert_eq!(number(&m, "device_work_steady_j"), 0.0);
+        // 1 µm is below the 6.5 µm count: the stiffness is reported as the lower bound 10 N / 6.5 µm.
+        assert_eq!(m.get("stiffness_static_lower_bound"), Some(&Value::Flag(true)));
+        assert!((number(&m, "stiffness_static_n_per_m") - 10.0 / 6.5e-6).abs() < 1e-3);
+        assert!(!m.contains_key("ripple_frequency_hz"));
+    }
+
+    #[test]
+    fn a_buzz_anywhere_in_the_steady_window_is_an_oscillation() {
+        // ±10 µm at 65 Hz over the window (but not at its last two samples: the old verdict's blind spot).
+        let m = metrics_of(|k, x| {
+            if (1000..1190).contains(&k) {
+                x.tcp_m[0] = -1e-6 - 1e-5 * (std::f64::consts::TAU * 65.0 * k as f64 * 1e-3).sin();
+            }
+        });
+        assert_eq!(m.get("oscillation"), Some(&Value::Flag(true)));
+        assert!(number(&m, "penetration_reversals") >= 20.0);
+        assert!((number(&m, "penetration_ripple_m") - 2e-5).abs() < 1e-6);
+        assert!((number(&m, "ripple_frequency_hz") - 65.0).abs() <= 5.0);
+        // Within one count (±3 µm) it is not.
+        let calm = metrics_of(|k, x| {
+            if k >= 1000 {
+                x.tcp_m[0] = -1e-6 - 3e-6 * (std::f64::consts::TAU * 65.0 * k as f64 * 1e-3).sin();
+            }
+        });
+        assert_eq!(calm.get("oscillation"), Some(&Value::Flag(false)));
+    }
+
+    #[test]
+    fn a_measurable_static_penetration_gives_the_stiffness_itself() {
+        let m = metrics_of(|k, x| {
+            if k >= 300 {
+                x.tcp_m[0] = -1e-5;
+            }
+        });
+        assert_eq!(m.get("stiffness_static_lower_bound"), Some(&Value::Flag(false)));
+        assert!((number(&m, "stiffness_static_n_per_m") - 1e6).abs() < 1e-3);
+    }
+
+    #[test]
+    fn a_sideways_push_shows_as_tangential_force_and_slide() {
+        // After the push the device pushes 2 N along +y and the tool climbs 13 mm.
+        let m = metrics_of(|k, x| {
+            if k >= 600 {
+                let s = ((k - 600) as f64 / 200.0).min(1.0);
+                x.tcp_m[1] = 0.013 * s;
+                x.device_force_n[1] = 2.0;
+            }
+        });
+        assert!((number(&m, "slide_distance_m") - 0.013).abs() < 1e-12);
+        assert!((number(&m, "device_force_tangential_max_n") - 2.0).abs() < 1e-12);
+        assert!((number(&m, "device_force_tangential_steady_n") - 2.0).abs() < 1e-12);
+        // Pushing the tool along its motion: energy into the hand.
+        assert!(number(&m, "device_work_push_j") > 0.02);
+    }
+
+    #[test]
+    fn chatter_on_touch_counts_every_entry() {
+        let m = metrics_of(|k, x| {
+            if (305..310).contains(&k) || (320..330).contains(&k) {
+                x.contact = false;
+            }
+        });
+        assert_eq!(number(&m, "contact_entries"), 3.0);
     }
 }

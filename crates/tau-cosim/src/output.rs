@@ -30,6 +30,7 @@ pub fn csv_header() -> String {
         let _ = write!(h, ",gravity{j}_nm");
     }
     h.push_str(",contact,penetration_m,force_x_n,force_y_n,force_z_n,force_normal_n,fault");
+    h.push_str(",device_force_x_n,device_force_y_n,device_force_z_n");
     h
 }
 
@@ -48,6 +49,7 @@ fn push_row(out: &mut String, s: &Sample) {
     s.force_n.iter().for_each(|v| f(*v));
     f(s.force_normal_n.unwrap_or(f64::NAN));
     f(f64::from(u8::from(s.fault)));
+    s.device_force_n.iter().for_each(|v| f(*v));
     out.push('\n');
 }
 

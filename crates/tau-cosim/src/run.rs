@@ -14,7 +14,7 @@ use nalgebra::{Vector3, Vector6};
 use tau_cycle::{Cycle, Tuning, VelocityEstimator};
 use tau_dynamics::State;
 use tau_haptics::{ContactMode, Wall};
-use tau_kinematics::{Joints, Pose};
+use tau_kinematics::{Joints, Kinematics, Pose};
 use tau_law::JointReference;
 use tau_sim::{Hand, Plant, PlantSettings, Realism};
 
@@ -89,6 +89,9 @@ pub struct Sample {
     pub force_n: [f64; 3],
     /// The hand's force into the deepest wall (N, along −normal); `None` without walls.
     pub force_normal_n: Option<f64>,
+    /// The device's force on the tool (N, world frame): the torques acting on the plant beyond the true gravity
+    /// torques, mapped to the TCP (`J⁻ᵀ (τ − g(q))`, force part). What pushes the hand, sideways or back.
+    pub device_force_n: [f64; 3],
     /// The controller refused the cycle (FK, gravity or law fault).
     pub fault: bool,
 }
@@ -108,6 +111,11 @@ pub struct Run {
     pub walls: Vec<Wall>,
     /// The first controller fault or rendering error, with its time (s), for the report.
     pub first_fault: Option<(f64, String)>,
+    /// One encoder count at the tool (m): the largest displacement along the contact normal (the deepest wall's,
+    /// at the analysis event) that a single count of one joint makes there, `max_j |n · J_v e_j| · 2π / counts`.
+    /// The sensing resolution the wall metrics judge ripple and static penetration against; `None` without
+    /// walls or when the run diverged before the event.
+    pub tool_count_m: Option<f64>,
 }
 
 /// The Table 2 servo case: the cycle and its stepping reference.
@@ -243,6 +251,7 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
             penetration_m: None,
             force_n: arr3(&force),
             force_normal_n: None,
+            device_force_n: [0.0; 3],
             fault: false,
         };
         if let Some((i, p)) = walls.iter().map(|w| w.penetration_m(&tcp.position_m)).enumerate().fold(
@@ -298,6 +307,7 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
         sample.command_nm = arr6(&command);
         let advanced = plant.advance(&command);
         sample.applied_nm = arr6(&plant.applied_nm());
+        sample.device_force_n = device_force(&plant, &kin, &tcp, &q_true, &plant.applied_nm());
         samples.push(sample);
         if advanced.is_err() {
             diverged_at_s = Some(t_s + period_s);
@@ -305,5 +315,29 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
         }
     }
     let wall_clock_s = started.elapsed().as_secs_f64();
-    Ok(Run { samples, period_s, diverged_at_s, wall_clock_s, walls, first_fault })
+    let tool_count_m = tool_count(&kin, &walls, &samples, scenario.analysis.event_s, sim.counts_per_rev);
+    Ok(Run { samples, period_s, diverged_at_s, wall_clock_s, walls, first_fault, tool_count_m })
+}
+
+/// The force part of `J⁻ᵀ (τ − g(q))` at the true pose (zeros where the Jacobian or gravity is unavailable).
+fn device_force(plant: &Plant, kin: &Kinematics, tcp: &Pose, q: &Joints, applied_nm: &Vector6<f64>) -> [f64; 3] {
+    let Ok(gravity_nm) = plant.model().gravity_torques(&plant.state().platform) else { return [0.0; 3] };
+    let Some(j) = kin.forward_jacobian(tcp, q) else { return [0.0; 3] };
+    match j.transpose().lu().solve(&(applied_nm - gravity_nm)) {
+        Some(w) => [w[0], w[1], w[2]],
+        None => [0.0; 3],
+    }
+}
+
+/// See [`Run::tool_count_m`].
+fn tool_count(kin: &Kinematics, walls: &[Wall], samples: &[Sample], event_s: f64, counts_per_rev: f64) -> Option<f64> {
+    let at = samples.iter().find(|s| s.t_s >= event_s)?;
+    let position_m = Vector3::from(at.tcp_m);
+    let wall = walls.iter().max_by(|a, b| a.penetration_m(&position_m).total_cmp(&b.penetration_m(&position_m)))?;
+    let n = wall.normal().into_inner();
+    let q = Joints::from(at.q_rad);
+    let tcp = Pose::new(position_m, nalgebra::UnitQuaternion::from_euler_angles(at.rpy_rad[0], at.rpy_rad[1], at.rpy_rad[2]));
+    let j = kin.forward_jacobian(&tcp, &q)?;
+    let count_rad = std::f64::consts::TAU / counts_per_rev;
+    Some((0..6).map(|c| (n.x * j[(0, c)] + n.y * j[(1, c)] + n.z * j[(2, c)]).abs()).fold(0.0, f64::max) * count_rad)
 }

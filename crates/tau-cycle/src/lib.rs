@@ -5,7 +5,9 @@
 //! warm-started from the previous cycle's pose → rendering (collision with the walls and the workspace box,
 //! contact/release, reference by projection and inverse kinematics: `tau-haptics`) → gravity compensation at the
 //! measured pose (`tau-dynamics`) → the LQR-with-integral-action law and its saturation (`tau-law`).
-//! In free space the torques only compensate gravity; in contact the law holds the contact point.
+//! In free space the torques only compensate gravity; in contact the law holds the contact point, its torque
+//! projected so that the device's force on the tool lies along the walls' normals (the renderer's
+//! `torque_projector`: no sideways push on a frictionless wall; moments kept, so the orientation is held).
 //!
 //! Allocation-free, lock-free, bounded: every step of it is (FK and projection have iteration bounds). Numerical
 //! failure is reported in [`CycleOutput::fault`] and the torques are then zero.
@@ -16,7 +18,7 @@ mod tuning;
 
 pub use tuning::{DesignMatrices, GainRows, Tuning};
 
-use nalgebra::Vector6;
+use nalgebra::{Matrix6, Vector6};
 use tau_dynamics::Dynamics;
 use tau_haptics::{
     ContactConfig, ContactConfigError, ContactMode, Environment, EnvironmentError, Measurement, RenderOutput, Renderer,
@@ -338,6 +340,7 @@ impl Cycle {
         fk: &FkSolution,
         reference: Option<&JointReference>,
         limit_scale: f64,
+        projector: Option<&Matrix6<f64>>,
     ) -> CycleOutput {
         let Ok(gravity) = self.model.equilibrium_torques(&self.model.platform_pose(&fk.tcp)) else {
             out.fault = Some(CycleFault::Gravity);
@@ -347,7 +350,7 @@ impl Cycle {
         };
         out.gravity_nm = gravity;
         let state = JointState { q_rad: out.q_law_rad, qd_rad_per_s: out.qd_rad_per_s };
-        let torques = self.law.update(&state, reference, &gravity, limit_scale);
+        let torques = self.law.update_projected(&state, reference, &gravity, limit_scale, projector);
         out.law = Some(torques);
         match torques.fault {
             Some(f) => {
@@ -368,7 +371,7 @@ impl Cycle {
     /// reference step at the operating point), with the same estimator, FK, gravity compensation and law.
     pub fn step_servo(&mut self, q_measured: &Joints, reference: &JointReference, limit_scale: f64) -> CycleOutput {
         match self.measure(q_measured) {
-            Ok((out, fk)) => self.control(out, &fk, Some(reference), limit_scale),
+            Ok((out, fk)) => self.control(out, &fk, Some(reference), limit_scale, None),
             Err(out) => out,
         }
     }
@@ -395,7 +398,10 @@ impl Cycle {
             return out;
         }
         let reference = render.reference.map(|r| JointReference { q_rad: r.q_rad, qd_rad_per_s: r.qd_rad_per_s });
-        self.control(out, &fk, reference.as_ref(), limit_scale)
+        // In contact the law pushes only along the active walls' normals (and holds the orientation): a joint-space
+        // gain's Cartesian stiffness is anisotropic, so its unprojected force has a tangential part that slides
+        // the tool along a frictionless wall (13.6 mm under a straight 10 N push in wall-push-10n; 0.33 mm now).
+        self.control(out, &fk, reference.as_ref(), limit_scale, render.torque_projector.as_ref())
     }
 }
 

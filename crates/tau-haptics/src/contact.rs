@@ -8,18 +8,21 @@
 //! ```
 //!
 //! - **Inside**: penetration > `enter_threshold_m`. Enters contact; in contact it resets the release count.
-//! - **Near**: −`escape_distance_m` ≤ penetration ≤ `enter_threshold_m` and the controller is not pulling.
-//! - **NearPulled**: the same band, and the interaction force along the outward normal is below
-//!   −`release_threshold_n`: holding the tool on the surface would take a pull into the wall, i.e. the user is
-//!   leaving. `N = release_cycles` such cycles in a row release the wall.
+//! - **Near**: −`escape_distance_m` ≤ penetration ≤ `enter_threshold_m` and the controller is not pulling (or
+//!   pulls while the tool is still more than `release_depth_m` inside).
+//! - **NearPulled**: −`escape_distance_m` ≤ penetration ≤ `release_depth_m`, and the interaction force along the
+//!   outward normal is below −`release_threshold_n`: holding the tool on the surface would take a pull into the
+//!   wall, i.e. the user is leaving. `N = release_cycles` such cycles in a row release the wall.
 //! - **Outside**: penetration < −`escape_distance_m`: the tool is clearly off the surface (a safety net for a
 //!   controller that cannot pull, e.g. at zero torque limit); releases at once.
 //!
 //! Hysteresis: entering needs a penetration deeper than `enter_threshold_m` (noise around the surface never
 //! enters); leaving needs `release_cycles` consecutive pulling cycles at or outside that depth (a force sign
 //! flickering faster never releases), so a released wall cannot re-enter in the same or the next cycle without
-//! a fresh penetration of more than `enter_threshold_m`. A pull while deeper than `enter_threshold_m` does not
-//! count: the surface is still being pushed into.
+//! a fresh penetration of more than `enter_threshold_m`. A pull while deeper than `release_depth_m` does not
+//! count: the tool is still inside, and the pull is the controller stopping its rebound after an impact, not
+//! the user leaving (the `corner` scenario's 37 mm/s touch was released 6 ms after entry at 46 µm inside, and
+//! entered again 15 ms later: contact, release, contact).
 //!
 //! Not here: how the force is obtained and which point the tool is held at (`render.rs`).
 
@@ -39,11 +42,22 @@ pub struct ContactConfig {
     /// Distance outside the surface at which a wall is released whatever the force (m). Default 2 mm, twice the
     /// 1 mm deviation a working controller keeps.
     pub escape_distance_m: f64,
+    /// Deepest penetration at which a pull counts towards release (m), in `[0, enter_threshold_m]`. Default
+    /// 20 µm: about three encoder counts at the tool, so the count-level noise of a tool held on the surface
+    /// while the user pulls away does not reset the release, while the rebound after an impact (the tool still
+    /// tens of µm inside) does not release.
+    pub release_depth_m: f64,
 }
 
 impl Default for ContactConfig {
     fn default() -> Self {
-        ContactConfig { enter_threshold_m: 1e-4, release_threshold_n: 0.5, release_cycles: 5, escape_distance_m: 2e-3 }
+        ContactConfig {
+            enter_threshold_m: 1e-4,
+            release_threshold_n: 0.5,
+            release_cycles: 5,
+            escape_distance_m: 2e-3,
+            release_depth_m: 2e-5,
+        }
     }
 }
 
@@ -62,6 +76,14 @@ pub enum ContactConfigError {
     /// `escape_distance_m` not positive and finite.
     #[error("escape_distance_m must be a positive, finite distance in metres, got {0}")]
     EscapeDistance(f64),
+    /// `release_depth_m` outside `[0, enter_threshold_m]`.
+    #[error("release_depth_m must be a depth in metres from 0 to enter_threshold_m ({enter_threshold_m}), got {value}")]
+    ReleaseDepth {
+        /// The value given.
+        value: f64,
+        /// The entry threshold it must not exceed.
+        enter_threshold_m: f64,
+    },
 }
 
 impl ContactConfig {
@@ -81,6 +103,12 @@ impl ContactConfig {
         }
         if !(self.escape_distance_m.is_finite() && self.escape_distance_m > 0.0) {
             return Err(ContactConfigError::EscapeDistance(self.escape_distance_m));
+        }
+        if !(self.release_depth_m >= 0.0 && self.release_depth_m <= self.enter_threshold_m) {
+            return Err(ContactConfigError::ReleaseDepth {
+                value: self.release_depth_m,
+                enter_threshold_m: self.enter_threshold_m,
+            });
         }
         Ok(())
     }
@@ -113,7 +141,8 @@ pub enum WallEvent {
     Inside,
     /// Within the surface band, not pulled.
     Near,
-    /// Within the surface band, pulled into the wall by more than `release_threshold_n`.
+    /// Within `release_depth_m` of the surface or outside it (up to `escape_distance_m`), pulled into the wall by
+    /// more than `release_threshold_n`.
     NearPulled,
     /// More than `escape_distance_m` outside the surface.
     Outside,
@@ -128,7 +157,7 @@ pub fn classify(penetration_m: f64, normal_force_n: f64, config: &ContactConfig)
         WallEvent::Inside
     } else if penetration_m < -config.escape_distance_m {
         WallEvent::Outside
-    } else if normal_force_n < -config.release_threshold_n {
+    } else if normal_force_n < -config.release_threshold_n && !(penetration_m > config.release_depth_m) {
         WallEvent::NearPulled
     } else {
         WallEvent::Near

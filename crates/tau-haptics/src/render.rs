@@ -125,6 +125,11 @@ pub struct RenderOutput {
     /// When walls were released while others stay in contact: apply to the control law's integral torque
     /// before this cycle's update (`ControlLaw::remap_integral`).
     pub integral_projector: Option<Matrix6<f64>>,
+    /// In contact: the joint-torque projector `Jᵀ · diag(I − Z, I) · J⁻ᵀ` (Z the tangent projector of the active
+    /// walls) that keeps, of a torque's TCP wrench, the force along the active normals and every moment. The
+    /// control law applies it to what it adds to gravity compensation, so the device pushes only along the
+    /// walls' normals (a frictionless wall pushes nothing sideways) while still holding the orientation.
+    pub torque_projector: Option<Matrix6<f64>>,
     /// Set when the reference could not be computed fresh.
     pub error: Option<RenderError>,
 }
@@ -228,6 +233,7 @@ impl Renderer {
             released: WallSet::EMPTY,
             force_n: Vector3::zeros(),
             integral_projector: None,
+            torque_projector: None,
             error: None,
         };
         if !measurement_is_finite(m, interaction_nm) {
@@ -266,6 +272,8 @@ impl Renderer {
                 if !out.released.is_empty() {
                     out.integral_projector = integral_projector(&m.forward_jacobian, &projection.tangent_projector);
                 }
+                out.torque_projector =
+                    wrench_projector(&m.forward_jacobian, &projection.tangent_projector, &Matrix3::identity());
                 self.last = Some(reference);
                 out.reference = Some(reference);
             }
@@ -318,9 +326,19 @@ impl Renderer {
 /// `Jᵀ · diag(I − Z, 0) · J⁻ᵀ`: a joint torque's TCP wrench reduced to its force along the constrained
 /// directions (`I − Z` with `Z` the tangent projector), back to joint torque. `None` if J is singular.
 fn integral_projector(forward_jacobian: &Matrix6<f64>, tangent_projector: &Matrix3<f64>) -> Option<Matrix6<f64>> {
+    wrench_projector(forward_jacobian, tangent_projector, &Matrix3::zeros())
+}
+
+/// `Jᵀ · diag(I − Z, moments) · J⁻ᵀ`. `None` if J is singular.
+fn wrench_projector(
+    forward_jacobian: &Matrix6<f64>,
+    tangent_projector: &Matrix3<f64>,
+    moments: &Matrix3<f64>,
+) -> Option<Matrix6<f64>> {
     let inverse_transpose = forward_jacobian.transpose().try_inverse()?;
     let mut keep = Matrix6::zeros();
     keep.fixed_view_mut::<3, 3>(0, 0).copy_from(&(Matrix3::identity() - tangent_projector));
+    keep.fixed_view_mut::<3, 3>(3, 3).copy_from(moments);
     let map = forward_jacobian.transpose() * keep * inverse_transpose;
     map.iter().all(|v| v.is_finite()).then_some(map)
 }

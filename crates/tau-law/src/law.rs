@@ -39,6 +39,8 @@ pub enum Signal {
     LimitScale,
     /// The matrix given to [`ControlLaw::remap_integral`].
     IntegralMap,
+    /// The torque projector given to [`ControlLaw::update_projected`].
+    TorqueProjector,
 }
 
 /// Why a cycle produced zero torque (or, for [`ControlLaw::remap_integral`], reset the integrator).
@@ -60,6 +62,7 @@ impl std::fmt::Display for LawFault {
                     Signal::Feedforward => "the feed-forward torque",
                     Signal::LimitScale => "the torque limit scale",
                     Signal::IntegralMap => "the integral remapping matrix",
+                    Signal::TorqueProjector => "the contact torque projector",
                 };
                 write!(f, "control law: {what} is not finite; zero torque commanded")
             }
@@ -158,7 +161,24 @@ impl ControlLaw {
         feedforward_nm: &Vector6<f64>,
         limit_scale: f64,
     ) -> Torques {
-        if let Some(fault) = input_fault(measured, reference, feedforward_nm, limit_scale) {
+        self.update_projected(measured, reference, feedforward_nm, limit_scale, None)
+    }
+
+    /// [`ControlLaw::update`] with the torque the law adds to the feed-forward, and each integral step, mapped
+    /// through `projector` (joint torque → joint torque) before the clamp: `u = u_ff + P (−L (x̃ − x̃_ref) − l_u w
+    /// + z)`, `z ← z + P Δz`. In contact the renderer's `torque_projector` keeps only the force along the walls'
+    /// normals and the moments, so the device does not push the tool sideways. `None`: as `update`.
+    pub fn update_projected(
+        &mut self,
+        measured: &JointState,
+        reference: Option<&JointReference>,
+        feedforward_nm: &Vector6<f64>,
+        limit_scale: f64,
+        projector: Option<&Matrix6<f64>>,
+    ) -> Torques {
+        if let Some(fault) = input_fault(measured, reference, feedforward_nm, limit_scale)
+            .or_else(|| projector.filter(|p| !p.iter().all(|v| v.is_finite())).map(|_| LawFault::NonFiniteInput(Signal::TorqueProjector)))
+        {
             return self.refuse(fault);
         }
         let limit_nm = self.torque_nm_max * limit_scale.clamp(0.0, 1.0);
@@ -179,11 +199,22 @@ impl ControlLaw {
                 measured.q_rad[k - JOINTS] - r.q_rad[k - JOINTS]
             }
         });
-        let raw_nm = feedforward_nm - self.l * error_x - self.l_u * self.previous_nm + integral_nm;
-        let Some(out) = emit(&raw_nm, feedforward_nm, &limit_nm) else {
+        let deviation_nm = -(self.l * error_x) - self.l_u * self.previous_nm + integral_nm;
+        // Projected (a force along the walls' normals): saturate by scaling the whole deviation, so that a torque
+        // limit shortens the force without turning it (a per-joint clamp would push the tool sideways).
+        let (deviation_nm, scaled) = match projector {
+            Some(p) => direction_preserving(&(p * deviation_nm), feedforward_nm, &limit_nm),
+            None => (deviation_nm, 1.0),
+        };
+        let raw_nm = feedforward_nm + deviation_nm;
+        let Some(mut out) = emit(&raw_nm, feedforward_nm, &limit_nm) else {
             return self.refuse(LawFault::NonFiniteTorque);
         };
+        if scaled < 1.0 {
+            mark_scaled_saturation(&mut out, &deviation_nm, feedforward_nm, &limit_nm);
+        }
         let step_nm = -(self.l_i * (r.q_rad - measured.q_rad)) * self.period_s;
+        let step_nm = projector.map_or(step_nm, |p| p * step_nm);
         if !step_nm.iter().all(|v| v.is_finite()) {
             return self.refuse(LawFault::NonFiniteTorque);
         }
@@ -336,6 +367,42 @@ fn input_fault(
 
 /// THE torque clamp: every torque that leaves [`ControlLaw`] is built here. Cuts each joint to
 /// `±limit_nm[j]`; `None` if any raw torque is not finite (the caller then commands zero).
+/// The deviation scaled by the largest `s ∈ [0, 1]` that keeps `u_ff + s d` within the limits on every joint
+/// whose feed-forward alone is within its limit (a joint whose feed-forward exceeds it is cut by the clamp as
+/// before), and `s`.
+fn direction_preserving(
+    deviation_nm: &Vector6<f64>,
+    feedforward_nm: &Vector6<f64>,
+    limit_nm: &Vector6<f64>,
+) -> (Vector6<f64>, f64) {
+    let mut scale: f64 = 1.0;
+    for j in 0..JOINTS {
+        let (d, ff, limit) = (deviation_nm[j], feedforward_nm[j], limit_nm[j]);
+        if ff.abs() > limit || d == 0.0 || !d.is_finite() {
+            continue;
+        }
+        let room = if d > 0.0 { limit - ff } else { -limit - ff };
+        scale = scale.min((room / d).max(0.0));
+    }
+    (deviation_nm * scale, scale)
+}
+
+/// After a direction-preserving scaling: the joints that bound it are at their limit; flag them so that the
+/// anti-windup stops integrating into it.
+fn mark_scaled_saturation(
+    out: &mut Torques,
+    deviation_nm: &Vector6<f64>,
+    feedforward_nm: &Vector6<f64>,
+    limit_nm: &Vector6<f64>,
+) {
+    for j in 0..JOINTS {
+        let u = feedforward_nm[j] + deviation_nm[j];
+        if out.saturation[j] == Saturation::Within && u.abs() >= limit_nm[j] * (1.0 - 1e-12) {
+            out.saturation[j] = if u > 0.0 { Saturation::Upper } else { Saturation::Lower };
+        }
+    }
+}
+
 fn emit(raw_nm: &Vector6<f64>, feedforward_nm: &Vector6<f64>, limit_nm: &Vector6<f64>) -> Option<Torques> {
     let mut command_nm = Vector6::zeros();
     let mut saturation = [Saturation::Within; JOINTS];

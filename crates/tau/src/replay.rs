@@ -37,6 +37,13 @@ pub fn run(args: ReplayArgs) -> Result<(), Failure> {
         "truncated": report.truncated,
         "warning": report.warning,
     }))?;
+    // The warning first: it qualifies whatever follows, a difference or a cut included.
+    if let Some(w) = report.warning.as_ref() {
+        #[allow(clippy::print_stderr)]
+        {
+            eprintln!("tau: warning: {w}");
+        }
+    }
     if let Some(d) = report.difference {
         return Err(Failure::Other(anyhow::anyhow!(
             "{}: replay differs from the recording at {d} (after {} identical cycles)",
@@ -58,12 +65,6 @@ pub fn run(args: ReplayArgs) -> Result<(), Failure> {
              cycle); record a run of at least one cycle",
             args.file.display()
         )));
-    }
-    if let Some(w) = report.warning {
-        #[allow(clippy::print_stderr)]
-        {
-            eprintln!("tau: warning: {w}");
-        }
     }
     Ok(())
 }

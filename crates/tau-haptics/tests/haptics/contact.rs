@@ -57,7 +57,9 @@ fn classification_thresholds() {
         (0.0, 10.0, Near),
         (0.0, -pull, Near), // exactly at the release threshold: not pulled
         (0.0, -pull * 1.01, NearPulled),
-        (enter, -pull * 1.01, NearPulled),
+        (c.release_depth_m, -pull * 1.01, NearPulled), // at the release depth: counts
+        (c.release_depth_m * 1.01, -pull * 1.01, Near), // deeper: the controller stopping a rebound, not a leave
+        (enter, -pull * 1.01, Near),
         (-escape, -pull * 1.01, NearPulled),
         (-escape * 1.01, 0.0, Outside),
         (-escape * 1.01, -100.0, Outside),
@@ -133,6 +135,16 @@ fn rejected_configurations() {
             ContactConfig { escape_distance_m: f64::INFINITY, ..ok },
             ContactConfigError::EscapeDistance(f64::INFINITY),
             "escape_distance_m",
+        ),
+        (
+            ContactConfig { release_depth_m: 2e-4, ..ok },
+            ContactConfigError::ReleaseDepth { value: 2e-4, enter_threshold_m: 1e-4 },
+            "release_depth_m must be a depth in metres from 0 to enter_threshold_m (0.0001), got 0.0002",
+        ),
+        (
+            ContactConfig { release_depth_m: f64::NAN, ..ok },
+            ContactConfigError::ReleaseDepth { value: f64::NAN, enter_threshold_m: 1e-4 },
+            "release_depth_m",
         ),
     ];
     for (config, expected, message) in cases {

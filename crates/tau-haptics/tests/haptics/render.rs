@@ -74,6 +74,35 @@ fn entry_gives_the_surface_point_and_the_sliding_velocity() {
 }
 
 #[test]
+fn in_contact_the_torque_projector_keeps_the_normal_force_and_the_moments_only() {
+    // On the floor (normal +z) and then in the corner of floor and side wall (normals +z and −x), a joint torque
+    // whose TCP wrench has every component maps to one whose force lies along the active normals, with the
+    // moments unchanged; in free space there is no projector.
+    let k = kin();
+    let mut r = renderer(corner_environment());
+    let free = step_at(&mut r, &k, &pose(at([0.0, 0.0, -0.005]), [0.0; 3]), &Vector6::zeros(), [0.0; 3]);
+    assert_eq!(free.torque_projector, None);
+    let cases: [([f64; 3], Vector3<f64>); 2] = [
+        ([0.0, 0.002, -0.01015], Vector3::new(0.0, 0.0, 3.0)),
+        ([0.01515, 0.002, -0.01015], Vector3::new(-1.0, 0.0, 3.0)),
+    ];
+    for (offset, kept_force) in cases {
+        let tcp = pose(at(offset), [0.05, -0.03, 0.1]);
+        let out = step_at(&mut r, &k, &tcp, &Vector6::zeros(), [0.0; 3]);
+        assert_eq!(out.mode, ContactMode::Contact, "{offset:?}");
+        let p = out.torque_projector.expect("a projector in contact");
+        let m = measure(&k, &tcp, &Vector6::zeros());
+        let wrench = Vector6::new(-1.0, 2.0, 3.0, 0.1, -0.2, 0.3);
+        let tau = jacobian_transpose(&m) * wrench;
+        let projected = jacobian_transpose(&m).lu().solve(&(p * tau)).expect("J regular");
+        let expected = Vector6::new(kept_force.x, kept_force.y, kept_force.z, 0.1, -0.2, 0.3);
+        assert!((projected - expected).amax() < 1e-9, "{offset:?}: {projected:?}");
+        // A projector: applying it twice changes nothing.
+        assert!((p * p - p).amax() < 1e-9 * p.amax());
+    }
+}
+
+#[test]
 fn entry_torque_step_is_the_penetration_term() {
     // Renderer and control law together: the tool slides along the floor at 50 mm/s and enters at 0.15 mm.
     // At the entry cycle the torque beyond the feed-forward is −L (x̃ − x̃_ref) with a zero integral; its

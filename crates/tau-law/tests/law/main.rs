@@ -8,5 +8,6 @@ mod clamp;
 mod closed_loop;
 mod faults;
 mod observer;
+mod projection;
 mod support;
 mod transfer;

@@ -16,7 +16,7 @@ use super::raw::{
 };
 use super::{
     Analysis, Controller, DURATION_S_MAX, Estimator, Expectation, HandSpec, METRIC_KEYS,
-    OSCILLATION_TOLERANCE_M_DEFAULT, SETTLE_BAND_M_DEFAULT, STEADY_S_DEFAULT, SUBSTEPS_MAX, Scenario, ServoSpec,
+    SETTLE_BAND_M_DEFAULT, STEADY_S_DEFAULT, SUBSTEPS_MAX, Scenario, ServoSpec,
     Simulation, SpringDamperSpec, WallSpec,
 };
 
@@ -175,6 +175,7 @@ impl Lower<'_> {
             release_threshold_n: c.release_threshold_n.unwrap_or(d.release_threshold_n),
             release_cycles: c.release_cycles.unwrap_or(d.release_cycles),
             escape_distance_m: c.escape_distance_m.unwrap_or(d.escape_distance_m),
+            release_depth_m: c.release_depth_m.unwrap_or(d.release_depth_m),
         };
         config.validate().map_err(|e| {
             let field = match e {
@@ -182,6 +183,7 @@ impl Lower<'_> {
                 ContactConfigError::ReleaseThreshold(_) => "release_threshold_n",
                 ContactConfigError::ReleaseCycles => "release_cycles",
                 ContactConfigError::EscapeDistance(_) => "escape_distance_m",
+                ContactConfigError::ReleaseDepth { .. } => "release_depth_m",
             };
             // The model's message starts with the field's name, which the key already gives.
             let message = e.to_string();
@@ -295,11 +297,10 @@ impl Lower<'_> {
         Ok(Analysis {
             event_s: self.during("analysis.event_s", a.event_s, duration_s)?,
             steady_s: positive("steady_s", a.steady_s, STEADY_S_DEFAULT)?,
-            oscillation_tolerance_m: positive(
-                "oscillation_tolerance_m",
-                a.oscillation_tolerance_m,
-                OSCILLATION_TOLERANCE_M_DEFAULT,
-            )?,
+            oscillation_tolerance_m: a
+                .oscillation_tolerance_m
+                .map(|v| self.positive("analysis.oscillation_tolerance_m", v))
+                .transpose()?,
             settle_band_m: positive("settle_band_m", a.settle_band_m, SETTLE_BAND_M_DEFAULT)?,
         })
     }

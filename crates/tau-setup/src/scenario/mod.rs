@@ -38,8 +38,6 @@ pub const SUBSTEPS_MAX: u32 = 1000;
 pub const DURATION_S_MAX: f64 = 60.0;
 /// Default length of the final window over which steady values are averaged (s).
 pub const STEADY_S_DEFAULT: f64 = 0.1;
-/// Default smallest penetration swing that counts as a reversal for `oscillation` (m).
-pub const OSCILLATION_TOLERANCE_M_DEFAULT: f64 = 1e-6;
 /// Default settling band (m).
 pub const SETTLE_BAND_M_DEFAULT: f64 = 2e-6;
 
@@ -57,6 +55,17 @@ pub const METRIC_KEYS: &[&str] = &[
     "penetration_steady_m",
     "penetration_approach_peak_m",
     "penetration_ripple_m",
+    "penetration_reversals",
+    "ripple_frequency_hz",
+    "force_ripple_n",
+    "torque_ripple_nm",
+    "tool_count_m",
+    "stiffness_static_lower_bound",
+    "contact_entries",
+    "device_force_tangential_max_n",
+    "device_force_tangential_steady_n",
+    "device_work_push_j",
+    "device_work_steady_j",
     "force_steady_n",
     "oscillation",
     "settling_time_s",
@@ -204,9 +213,11 @@ pub struct Analysis {
     pub event_s: f64,
     /// Length of the final window over which steady values are averaged (s); [`STEADY_S_DEFAULT`] when absent.
     pub steady_s: f64,
-    /// Smallest penetration swing (m) that counts as a reversal for `oscillation` (below: encoder-level jitter);
-    /// [`OSCILLATION_TOLERANCE_M_DEFAULT`] when absent.
-    pub oscillation_tolerance_m: f64,
+    /// Smallest penetration swing (m) that counts as a reversal for `oscillation`. `None` (the default): one
+    /// encoder count at the tool along the wall's normal (the co-simulator computes it at the event's pose,
+    /// about 8–11 µm for the TAU), so a ripple within the sensing resolution is not an oscillation and one of a
+    /// count or more is.
+    pub oscillation_tolerance_m: Option<f64>,
     /// Settling band (m): a signal has settled once it stays within this of its final value (or 2 % of the
     /// step, whichever is larger); [`SETTLE_BAND_M_DEFAULT`] when absent.
     pub settle_band_m: f64,
@@ -356,7 +367,7 @@ mod tests {
         let a = s.analysis;
         assert_eq!(
             (a.steady_s, a.oscillation_tolerance_m, a.settle_band_m),
-            (STEADY_S_DEFAULT, OSCILLATION_TOLERANCE_M_DEFAULT, SETTLE_BAND_M_DEFAULT)
+            (STEADY_S_DEFAULT, None, SETTLE_BAND_M_DEFAULT)
         );
     }
 
@@ -404,7 +415,7 @@ mod tests {
             ),
             (
                 "[expect]\nnot_a_metric = { max = 1.0 }\n",
-                "s.toml:7:1: `expect.not_a_metric`: not a metric; known: simulated_s, wall_clock_s, speed_x_real_time, diverged, fault_cycles, stiffness_static_n_per_m, stiffness_dynamic_n_per_m, penetration_peak_m, penetration_steady_m, penetration_approach_peak_m, penetration_ripple_m, force_steady_n, oscillation, settling_time_s, contact_fraction, slide_distance_m, release_delay_s, contact_after_release, penetration_after_release_max_m, torque_beyond_gravity_after_release_max_nm, torque_beyond_gravity_max_nm, hand_force_max_n, hand_force_rms_n, tcp_tracking_error_max_m, overshoot_pct, rise_time_s, joint_deviation_max_rad, tcp_deviation_max_m, orientation_deviation_max_rad",
+                "s.toml:7:1: `expect.not_a_metric`: not a metric; known: simulated_s, wall_clock_s, speed_x_real_time, diverged, fault_cycles, stiffness_static_n_per_m, stiffness_dynamic_n_per_m, penetration_peak_m, penetration_steady_m, penetration_approach_peak_m, penetration_ripple_m, penetration_reversals, ripple_frequency_hz, force_ripple_n, torque_ripple_nm, tool_count_m, stiffness_static_lower_bound, contact_entries, device_force_tangential_max_n, device_force_tangential_steady_n, device_work_push_j, device_work_steady_j, force_steady_n, oscillation, settling_time_s, contact_fraction, slide_distance_m, release_delay_s, contact_after_release, penetration_after_release_max_m, torque_beyond_gravity_after_release_max_nm, torque_beyond_gravity_max_nm, hand_force_max_n, hand_force_rms_n, tcp_tracking_error_max_m, overshoot_pct, rise_time_s, joint_deviation_max_rad, tcp_deviation_max_m, orientation_deviation_max_rad",
             ),
             (
                 "[expect]\ndiverged = \"no\"\n",
@@ -467,6 +478,10 @@ mod tests {
                 "s.toml:7:1: `contact.enter_threshold_m`: must be a positive, finite depth in metres, got 0",
             ),
             ("[contact]\nrelease_cycles = 0\n", "s.toml:7:1: `contact.release_cycles`: must be at least 1"),
+            (
+                "[contact]\nrelease_depth_m = 2e-4\n",
+                "s.toml:7:1: `contact.release_depth_m`: must be a depth in metres from 0 to enter_threshold_m (0.0001), got 0.0002",
+            ),
             (
                 "[hand]\nforce = [{ kind = \"step\", force_n = [1.0, 0.0, 0.0] }]\n",
                 "s.toml:7:9: `hand.force`: missing field `at_s`: add it (the committed config/scenarios/*.toml are examples)",

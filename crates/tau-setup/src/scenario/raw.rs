@@ -132,6 +132,8 @@ pub(super) struct RawContact {
     pub release_cycles: Option<u32>,
     /// Distance outside the surface that releases (m).
     pub escape_distance_m: Option<f64>,
+    /// Deepest penetration at which a pull counts towards release (m).
+    pub release_depth_m: Option<f64>,
 }
 
 /// `[servo]`.

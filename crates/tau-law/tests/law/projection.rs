@@ -1,0 +1,104 @@
+//! The projected update: what the law adds to the feed-forward, and every integral step, pass through the
+//! projector the renderer gives in contact; a non-finite projector is refused like any other input.
+//!
+//! Not here: how the renderer builds the projector (`tau-haptics`' render tests).
+
+use nalgebra::{Matrix6, Vector6};
+use tau_law::{ControlLaw, JointReference, JointState, LawFault, Signal};
+
+use crate::support::simple_gains;
+
+/// A rank-2 orthogonal projector onto the span of two fixed joint directions.
+fn projector() -> Matrix6<f64> {
+    let a = Vector6::new(1.0, 2.0, 0.0, -1.0, 0.5, 0.0).normalize();
+    let b = Vector6::new(0.0, 1.0, 1.0, 0.0, -0.5, 2.0);
+    let b = (b - a * a.dot(&b)).normalize();
+    a * a.transpose() + b * b.transpose()
+}
+
+fn inputs() -> (JointState, JointReference) {
+    let m = JointState { q_rad: Vector6::new(0.01, -0.02, 0.0, 0.03, 0.0, -0.01) * 1e-2, qd_rad_per_s: Vector6::repeat(1e-3) };
+    let r = JointReference { q_rad: Vector6::new(0.02, 0.0, -0.01, 0.0, 0.01, 0.0) * 1e-2, qd_rad_per_s: Vector6::zeros() };
+    (m, r)
+}
+
+#[test]
+fn the_deviation_and_the_integral_stay_in_the_projectors_range() {
+    let p = projector();
+    let (m, r) = inputs();
+    let ff = Vector6::new(0.1, 0.2, 0.0, -0.1, 0.05, 0.0);
+    let mut plain = ControlLaw::new(&simple_gains(100.0)).expect("valid");
+    let mut projected = ControlLaw::new(&simple_gains(100.0)).expect("valid");
+    for cycle in 0..20 {
+        let a = plain.update(&m, Some(&r), &ff, 1.0);
+        let b = projected.update_projected(&m, Some(&r), &ff, 1.0, Some(&p));
+        assert_eq!(b.fault, None);
+        // The first cycle (zero integral): exactly the projection of the unprojected deviation.
+        if cycle == 0 {
+            assert!((b.interaction_nm - p * a.interaction_nm).amax() < 1e-15, "{cycle}");
+        }
+        // Every cycle: nothing outside the projector's range, in the torque or in the integral.
+        assert!(((Matrix6::identity() - p) * b.interaction_nm).amax() < 1e-12, "{cycle}");
+        assert!(((Matrix6::identity() - p) * projected.integral_nm()).amax() < 1e-12, "{cycle}");
+    }
+    // The unprojected law does have a component outside (the test would not see a missing projection).
+    assert!(((Matrix6::identity() - p) * plain.integral_nm()).amax() > 1e-6);
+    // Without a projector: the plain update, bit for bit.
+    let mut again = ControlLaw::new(&simple_gains(100.0)).expect("valid");
+    let mut reference = ControlLaw::new(&simple_gains(100.0)).expect("valid");
+    for _ in 0..5 {
+        assert_eq!(again.update_projected(&m, Some(&r), &ff, 1.0, None), reference.update(&m, Some(&r), &ff, 1.0));
+    }
+}
+
+#[test]
+fn a_non_finite_projector_is_refused_and_changes_nothing() {
+    let (m, r) = inputs();
+    let mut law = ControlLaw::new(&simple_gains(100.0)).expect("valid");
+    for _ in 0..3 {
+        law.update(&m, Some(&r), &Vector6::zeros(), 1.0);
+    }
+    let before = law.integral_nm();
+    let mut bad = projector();
+    bad[(2, 4)] = f64::NAN;
+    let out = law.update_projected(&m, Some(&r), &Vector6::repeat(0.1), 1.0, Some(&bad));
+    assert_eq!(out.fault, Some(LawFault::NonFiniteInput(Signal::TorqueProjector)));
+    assert_eq!(out.command_nm, Vector6::zeros());
+    assert_eq!(law.integral_nm(), before);
+    assert!(out.fault.is_some_and(|f| f.to_string().contains("contact torque projector")));
+}
+
+#[test]
+fn a_projected_torque_beyond_the_limits_is_shortened_not_turned() {
+    // A large error: the projected deviation is several times the 0.25 N·m limit. A per-joint clamp would change
+    // its direction (the force would gain a sideways part); the projected law scales it as a whole.
+    let p = projector();
+    let (m, _) = inputs();
+    let r = JointReference { q_rad: m.q_rad + Vector6::new(0.01, 0.0, -0.005, 0.0, 0.002, 0.0), qd_rad_per_s: Vector6::zeros() };
+    let ff = Vector6::new(0.1, -0.2, 0.0, 0.05, 0.0, 0.0);
+    let limit = 0.25;
+    let mut unlimited = ControlLaw::new(&simple_gains(1e3)).expect("valid");
+    let wanted = unlimited.update_projected(&m, Some(&r), &ff, 1.0, Some(&p)).interaction_nm;
+    let mut law = ControlLaw::new(&simple_gains(limit)).expect("valid");
+    let out = law.update_projected(&m, Some(&r), &ff, 1.0, Some(&p));
+    let got = out.interaction_nm;
+    assert!(wanted.amax() > 3.0 * limit, "the case must saturate: {wanted:?}");
+    // Parallel to what was wanted, shorter, and within the limits.
+    let s = got.dot(&wanted) / wanted.norm_squared();
+    assert!(s > 0.0 && s < 1.0, "scale {s}");
+    assert!((got - wanted * s).amax() < 1e-12, "turned: {got:?} vs {wanted:?}");
+    assert!(out.command_nm.iter().all(|u| u.abs() <= limit + 1e-12));
+    // The joint that bounds the scale is flagged, so the anti-windup holds it.
+    let at_limit: Vec<usize> = (0..6).filter(|&j| (out.command_nm[j].abs() - limit).abs() < 1e-9).collect();
+    assert!(!at_limit.is_empty());
+    for j in at_limit {
+        assert_ne!(out.saturation[j], tau_law::Saturation::Within, "joint {j}");
+    }
+    // Unprojected, the same case is clamped per joint: the direction changes (what the projection avoids).
+    let mut plain = ControlLaw::new(&simple_gains(limit)).expect("valid");
+    let mut plain_unlimited = ControlLaw::new(&simple_gains(1e3)).expect("valid");
+    let a = plain.update(&m, Some(&r), &ff, 1.0).interaction_nm;
+    let b = plain_unlimited.update(&m, Some(&r), &ff, 1.0).interaction_nm;
+    let s = a.dot(&b) / b.norm_squared();
+    assert!((a - b * s).amax() > 1e-3, "the per-joint clamp keeps the direction here: the case shows nothing");
+}
