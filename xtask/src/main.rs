@@ -224,6 +224,18 @@ fn demo() -> Result<()> {
     // of delay, saturating drives): the hand brings the tool to a wall and pushes with 10 N.
     tau(&["cosim", "config/scenarios/wall-push-10n.toml", "--out", "target/demo/wall-push-10n"])?;
     eprintln!("xtask: the cycle-by-cycle CSV, metrics.json and plots are in target/demo/wall-push-10n");
+    // The same push over the whole workspace: 27 places, every direction that starts inside, three tool
+    // orientations, two hands (648 runs over the cores, ≈ 20 s); its summary in a few lines on stderr, the
+    // table, JSON and heat maps in target/demo/matrix (the summary JSON on stdout is not shown here).
+    let status = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+        .args(["run", "--release", "--locked", "-p", "tau", "--", "cosim", "--matrix", "--out", "target/demo/matrix"])
+        .stdout(std::process::Stdio::null())
+        .status()
+        .context("running tau cosim --matrix")?;
+    if !status.success() {
+        bail!("tau cosim --matrix failed: {status}");
+    }
+    eprintln!("xtask: the workspace matrix (matrix.md, matrix.json, matrix.svg) is in target/demo/matrix");
     // The daemon itself in real time against the in-process simulated device with the same scenario, and
     // tau-monitor attached to it over iceoryx2 for 3 s (every 250th state shown), then SIGTERM. Runs without root
     // (rt.required = false); terminates by itself.

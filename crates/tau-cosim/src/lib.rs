@@ -8,11 +8,13 @@
 //!   configuration's [`tau_setup::Setup`], every cycle recorded; [`metrics::evaluate`]: its metrics.
 //! - [`output`]: CSV, `metrics.json`, SVG plots. [`sweep`]: the largest stable stiffness over period and Q.
 //! - [`loop_analysis`]: the spectral radius of the sampled loop with the delay and the estimator.
+//! - [`matrix`]: the push scenario over the workspace (places, directions, orientations, hands), in parallel.
 //!
 //! Not here: the scenario file and the configuration's model and gains (`tau-setup`), the control cycle
 //! (`tau-cycle`), the plant (`tau-sim`), the command line (`tau cosim`).
 
 pub mod loop_analysis;
+pub mod matrix;
 pub mod metrics;
 pub mod output;
 mod run;

@@ -158,7 +158,7 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
     let origin = setup.origin();
     let origin_m = arr3(&origin.position_m);
     let kin = setup.model.kinematics().clone();
-    let start_tcp = Pose::new(origin.position_m + Vector3::from(scenario.start_offset_m), origin.orientation);
+    let start_tcp = scenario.start_tcp(&origin);
     let start = State::at_rest(setup.model.platform_pose(&start_tcp));
     let walls = scenario
         .wall

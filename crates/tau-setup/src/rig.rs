@@ -78,9 +78,7 @@ pub fn build(cfg: &DaemonConfig) -> Result<Rig, SetupError> {
             }
             let Control { setup, gains, walls, origin, sim } = control(cfg, scenario.as_ref())?;
             let period_s = cfg.period_ns as f64 * 1e-9;
-            let offset = |o: [f64; 3]| origin.position_m + Vector3::from(o);
-            let start_offset_m = scenario.as_ref().map_or([0.0; 3], |s| s.start_offset_m);
-            let start_tcp = Pose::new(offset(start_offset_m), origin.orientation);
+            let start_tcp = scenario.as_ref().map_or(origin, |s| s.start_tcp(&origin));
             let hand = scenario.as_ref().map_or_else(Hand::default, |s| s.hand.to_world(&origin.position_m.into()));
             // Keep the integration step at STEP_S_MAX or finer whatever the period (as the co-simulator does).
             let substeps = dev.substeps.unwrap_or(sim.substeps).max((period_s / STEP_S_MAX - 1e-9).ceil() as u32);

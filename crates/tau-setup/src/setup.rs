@@ -7,7 +7,7 @@
 //! Not here: the file formats (`tau-config`), the design chain (`tau-design`), the cycle built from the gains
 //! (`rig.rs`).
 
-use std::cell::OnceCell;
+use std::sync::OnceLock;
 use std::path::Path;
 
 use tau_config::{Config, GainFile};
@@ -29,7 +29,7 @@ pub struct Setup {
     pub model: Dynamics,
     /// The committed gains (config/gains.json, hash-checked): law and observer.
     pub gains: Tuning,
-    linear: OnceCell<LinearModel>,
+    linear: OnceLock<LinearModel>,
 }
 
 impl Setup {
@@ -73,7 +73,7 @@ impl Setup {
         }
         let gains =
             tuning_from_file(&file, config.torque_nm_max).map_err(|source| SetupError::Gains { path, source })?;
-        Ok(Setup { config, model, gains, linear: OnceCell::from(linear) })
+        Ok(Setup { config, model, gains, linear: OnceLock::from(linear) })
     }
 
     /// The gains for a period and joint-angle weight: the committed ones when they match the configuration,

@@ -19,9 +19,7 @@ pub mod lockstep;
 pub use drive::{DriveEvent, DriveStats, FLOOD_ID, SimDrive};
 
 use anyhow::{Context, Result};
-use nalgebra::Vector3;
 use tau_dynamics::State;
-use tau_kinematics::Pose;
 use tau_protocol::Plan;
 use tau_setup::scenario::STEP_S_MAX;
 use tau_setup::{Scenario, Setup};
@@ -32,14 +30,13 @@ use tau_sim::{Hand, Plant, PlantSettings, Realism};
 pub fn plant(setup: &Setup, scenario: Option<&Scenario>, plan: &Plan) -> Result<Plant> {
     let period_s = plan.spec().period_s;
     let origin = setup.origin();
-    let (offset, hand, sim) = match scenario {
+    let (start_tcp, hand, sim) = match scenario {
         Some(s) => {
             let o = origin.position_m;
-            (Vector3::from(s.start_offset_m), s.hand.to_world(&[o.x, o.y, o.z]), s.simulation.clone())
+            (s.start_tcp(&origin), s.hand.to_world(&[o.x, o.y, o.z]), s.simulation.clone())
         }
-        None => (Vector3::zeros(), Hand::default(), tau_setup::scenario::Simulation::default()),
+        None => (origin, Hand::default(), tau_setup::scenario::Simulation::default()),
     };
-    let start_tcp = Pose::new(origin.position_m + offset, origin.orientation);
     let start = State::at_rest(setup.model.platform_pose(&start_tcp));
     let settings = PlantSettings {
         period_s,

@@ -1,5 +1,6 @@
-//! `tau cosim`: runs a co-simulation scenario (CSV of every cycle, `metrics.json`, SVG plots) or, with `--sweep`,
-//! the stiffness sweep over loop period and LQR weight against the spring–damper wall (table, JSON, plot).
+//! `tau cosim`: runs a co-simulation scenario (CSV of every cycle, `metrics.json`, SVG plots); with `--sweep`,
+//! the stiffness sweep over loop period and LQR weight against the spring–damper wall (table, JSON, plot); with
+//! `--matrix`, the workspace matrix (summary, table, JSON, heat maps).
 //!
 //! Not here: the co-simulation itself (`tau-cosim`).
 
@@ -22,8 +23,13 @@ pub struct CosimArgs {
     #[arg(long)]
     out: Option<PathBuf>,
     /// Run the stiffness sweep instead of one scenario.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "matrix")]
     sweep: bool,
+    /// Run the workspace matrix instead of one scenario: the wall-push case at 27 places of the workspace, in
+    /// every direction that starts inside, three tool orientations and two hands (648 runs over the cores).
+    /// Prints its summary; with --out, writes matrix.md, matrix.json and matrix.svg (heat maps).
+    #[arg(long)]
+    matrix: bool,
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> Result<(), Failure> {
@@ -35,10 +41,13 @@ fn write(dir: &Path, name: &str, text: &str) -> Result<(), Failure> {
 /// Runs `tau cosim`.
 pub fn run(args: CosimArgs) -> Result<(), Failure> {
     let setup = Setup::load(&args.config.path).map_err(|e| Failure::Input(e.to_string()))?;
-    let scenario = Scenario::load(&args.scenario).map_err(|e| Failure::Input(e.to_string()))?;
     if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
+    if args.matrix {
+        return matrix(&setup, args.out.as_deref());
+    }
+    let scenario = Scenario::load(&args.scenario).map_err(|e| Failure::Input(e.to_string()))?;
     if args.sweep {
         let points = tau_cosim::sweep::sweep(&setup, &scenario, &tau_cosim::sweep::SweepSettings::default())
             .map_err(|e| Failure::Other(anyhow::anyhow!("{e}")))?;
@@ -61,4 +70,32 @@ pub fn run(args: CosimArgs) -> Result<(), Failure> {
     }
     let value: serde_json::Value = serde_json::from_str(&json).map_err(|e| Failure::Other(e.into()))?;
     print_json(&value)
+}
+
+/// `tau cosim --matrix`: the summary lines on stderr, its JSON on stdout, the files in `out`.
+fn matrix(setup: &Setup, out: Option<&Path>) -> Result<(), Failure> {
+    let settings = tau_cosim::matrix::MatrixSettings::default();
+    let started = std::time::Instant::now();
+    let results = tau_cosim::matrix::run_matrix(setup, &settings);
+    let summary = tau_cosim::matrix::summarize(&results);
+    #[allow(clippy::print_stderr)]
+    {
+        for line in tau_cosim::matrix::summary_lines(&summary) {
+            eprintln!("{line}");
+        }
+        eprintln!(
+            "  {} cases in {:.1} s on {} threads",
+            results.len(),
+            started.elapsed().as_secs_f64(),
+            settings.threads
+        );
+    }
+    if let Some(dir) = out {
+        write(dir, "matrix.md", &tau_cosim::matrix::table(&results, &summary))?;
+        write(dir, "matrix.svg", &tau_cosim::matrix::heatmap(&summary))?;
+        let json = serde_json::to_string_pretty(&serde_json::json!({ "summary": summary, "cases": results }))
+            .map_err(|e| Failure::Other(e.into()))?;
+        write(dir, "matrix.json", &(json + "\n"))?;
+    }
+    print_json(&serde_json::to_value(&summary).map_err(|e| Failure::Other(e.into()))?)
 }

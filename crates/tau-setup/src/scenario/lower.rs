@@ -16,7 +16,7 @@ use super::raw::{
 };
 use super::{
     Analysis, Controller, DURATION_S_MAX, Estimator, Expectation, HandSpec, METRIC_KEYS,
-    SETTLE_BAND_M_DEFAULT, STEADY_S_DEFAULT, SUBSTEPS_MAX, Scenario, ServoSpec,
+    SETTLE_BAND_M_DEFAULT, START_TILT_RAD_MAX, STEADY_S_DEFAULT, SUBSTEPS_MAX, Scenario, ServoSpec,
     Simulation, SpringDamperSpec, WallSpec,
 };
 
@@ -359,6 +359,18 @@ pub(super) fn lower(map: &SourceMap<'_>, raw: RawScenario) -> Result<Scenario> {
     };
     let simulation = l.simulation(&raw.simulation)?;
     let start_offset_m = l.vec3("start_offset_m", raw.start_offset_m)?;
+    let start_rpy_rad = l.vec3("start_rpy_rad", raw.start_rpy_rad)?;
+    if let Some(k) = (0..3).find(|&k| start_rpy_rad[k].abs() > START_TILT_RAD_MAX) {
+        return Err(l.error(
+            "start_rpy_rad",
+            format!(
+                "{} = {} rad: each angle must lie within ±{START_TILT_RAD_MAX} rad of the operating orientation (the \
+                 TAU's parallel chains do not reach much further)",
+                ["roll", "pitch", "yaw"][k],
+                num(start_rpy_rad[k])
+            ),
+        ));
+    }
     let wall = raw.wall.iter().enumerate().map(|(i, w)| l.wall(i, w)).collect::<Result<Vec<_>>>()?;
     for (i, w) in wall.iter().enumerate() {
         let depth_m = tau_config::depth_inside_wall_m(start_offset_m, w.point_offset_m, w.normal);
@@ -402,6 +414,7 @@ pub(super) fn lower(map: &SourceMap<'_>, raw: RawScenario) -> Result<Scenario> {
         controller,
         simulation,
         start_offset_m,
+        start_rpy_rad,
         wall,
         contact,
         servo,

@@ -38,6 +38,8 @@ pub const SUBSTEPS_MAX: u32 = 1000;
 pub const DURATION_S_MAX: f64 = 60.0;
 /// Default length of the final window over which steady values are averaged (s).
 pub const STEADY_S_DEFAULT: f64 = 0.1;
+/// Largest start tilt (`start_rpy_rad`, each angle, rad).
+pub const START_TILT_RAD_MAX: f64 = 0.5;
 /// Default settling band (m).
 pub const SETTLE_BAND_M_DEFAULT: f64 = 2e-6;
 
@@ -274,8 +276,11 @@ pub struct Scenario {
     pub controller: Controller,
     /// Simulation settings.
     pub simulation: Simulation,
-    /// Start pose: TCP offset from the operating point (m); the platform level, at rest.
+    /// Start pose: TCP offset from the operating point (m); at rest.
     pub start_offset_m: [f64; 3],
+    /// Start pose: the tool's roll, pitch and yaw relative to the operating orientation (rad, each within
+    /// ±[`START_TILT_RAD_MAX`]; default level).
+    pub start_rpy_rad: [f64; 3],
     /// Virtual walls.
     pub wall: Vec<WallSpec>,
     /// Contact thresholds (`[contact]`; [`ContactConfig::default`] for the keys it leaves out).
@@ -303,6 +308,18 @@ pub struct Scenario {
 pub struct ScenarioError(pub ConfigError);
 
 impl Scenario {
+    /// The TCP pose the scenario starts from, given the operating point: `start_offset_m` from its position and
+    /// `start_rpy_rad` on its orientation (in the operating frame).
+    pub fn start_tcp(&self, origin: &tau_kinematics::Pose) -> tau_kinematics::Pose {
+        let [roll, pitch, yaw] = self.start_rpy_rad;
+        // from_euler_angles(roll, pitch, yaw) is Rz(yaw)·Ry(pitch)·Rx(roll), the convention of `Pose::rpy_rad`.
+        let tilt = nalgebra::UnitQuaternion::from_euler_angles(roll, pitch, yaw);
+        tau_kinematics::Pose::new(
+            origin.position_m + nalgebra::Vector3::from(self.start_offset_m),
+            origin.orientation * tilt,
+        )
+    }
+
     /// Reads and validates a scenario file.
     ///
     /// # Errors
@@ -376,7 +393,7 @@ mod tests {
         let cases: &[(&str, &str)] = &[
             (
                 "bogus = 1\n",
-                "s.toml:1:1: `bogus`: unknown field `bogus`, expected one of `name`, `description`, `duration_s`, `controller`, `simulation`, `start_offset_m`, `wall`, `contact`, `servo`, `spring_damper`, `hand`, `analysis`, `expect`, `acceptance`; check the spelling (unknown keys are rejected so that a typo cannot be ignored)",
+                "s.toml:1:1: `bogus`: unknown field `bogus`, expected one of `name`, `description`, `duration_s`, `controller`, `simulation`, `start_offset_m`, `start_rpy_rad`, `wall`, `contact`, `servo`, `spring_damper`, `hand`, `analysis`, `expect`, `acceptance`; check the spelling (unknown keys are rejected so that a typo cannot be ignored)",
             ),
             ("[simulation]\nsubsteps = 0\n", "s.toml:7:1: `simulation.substeps`: must be 1 ..= 1000, got 0"),
             (
@@ -513,6 +530,10 @@ mod tests {
             (
                 "start_offset_m = [0.0, 0.0, nan]\n",
                 "s.toml:1:1: `start_offset_m`: all three components must be finite numbers, got [0, 0, NaN]",
+            ),
+            (
+                "start_rpy_rad = [0.0, 0.7, 0.0]\n",
+                "s.toml:1:1: `start_rpy_rad`: pitch = 0.7 rad: each angle must lie within ±0.5 rad of the operating orientation (the TAU's parallel chains do not reach much further)",
             ),
             (
                 "name = \"x\"\ndescription = \"d\"\nduration_s = 61.0\n[analysis]\nevent_s = 0.5\n",

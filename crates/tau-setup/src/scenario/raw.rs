@@ -33,6 +33,9 @@ pub(super) struct RawScenario {
     /// Start pose: TCP offset from the operating point (m).
     #[serde(default, deserialize_with = "exact::array")]
     pub start_offset_m: [f64; 3],
+    /// Start pose: the tool's roll, pitch, yaw relative to the operating orientation (rad).
+    #[serde(default, deserialize_with = "exact::array")]
+    pub start_rpy_rad: [f64; 3],
     /// `[[wall]]`.
     #[serde(default)]
     pub wall: Vec<RawWall>,

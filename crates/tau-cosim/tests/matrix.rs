@@ -1,0 +1,56 @@
+//! The workspace matrix as CI runs it (648 co-simulations over the cores, ≈ 20 s on this 2-core machine): every
+//! case runs without divergence or fault, and the rendering issue's rows that hold today hold in every case (no
+//! sideways push: device tangential force < 0.1 N and slide < 0.5 mm). The rows not yet met everywhere are
+//! guarded at today's counts so that a change that loses ground fails here; each guard is the count measured on
+//! the committed configuration (`tau cosim --matrix` prints them), about 5 % below it. The full acceptance
+//! (every row in every case, direction ratio ≤ 1.5 at every place) is reported, not asserted, until it is met.
+//!
+//! The heat maps are regenerated and compared with `docs/figures/cosim-matrix.svg` byte for byte (`TAU_BLESS=1`
+//! rewrites it).
+//!
+//! Not here: the case generator and the summary's arithmetic (unit tests in `matrix.rs`).
+
+use std::path::Path;
+
+use tau_cosim::matrix::{MatrixSettings, heatmap, run_matrix, summarize, summary_lines};
+use tau_setup::Setup;
+
+#[test]
+fn the_workspace_matrix_runs_and_holds_its_ground() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let setup = Setup::load(&root.join("config/tau.toml")).expect("configuration and gains load");
+    let results = run_matrix(&setup, &MatrixSettings::default());
+    let summary = summarize(&results);
+    for line in summary_lines(&summary) {
+        eprintln!("{line}");
+    }
+    assert_eq!(summary.cases, 648);
+    assert_eq!(summary.errors, 0, "{:?}", results.iter().find(|r| r.error.is_some()));
+    let met = |row: &str| summary.acceptance_met[row];
+    // Held in every case.
+    for row in ["diverged", "fault_cycles", "device_force_tangential_max_n", "slide_distance_m"] {
+        let failing: Vec<String> = results
+            .iter()
+            .filter(|r| r.unmet.iter().any(|u| u.starts_with(&format!("{row}:"))))
+            .map(|r| format!("{}: {:?}", r.case.name(), r.unmet))
+            .take(5)
+            .collect();
+        assert_eq!(met(row), 648, "{row}: {failing:#?}");
+    }
+    // Guarded at today's counts (measured: contact_entries 629, stiffness_static 581, stiffness_dynamic 142,
+    // direction ratio within 1.5 at 12 of 162 places).
+    assert!(met("contact_entries") >= 600, "contact_entries met in {}", met("contact_entries"));
+    assert!(met("stiffness_static_n_per_m") >= 550, "static met in {}", met("stiffness_static_n_per_m"));
+    assert!(met("stiffness_dynamic_n_per_m") >= 135, "dynamic met in {}", met("stiffness_dynamic_n_per_m"));
+    assert!(summary.direction_ratio_met >= 11, "direction ratio met at {}", summary.direction_ratio_met);
+    let figure = root.join("docs/figures/cosim-matrix.svg");
+    let svg = heatmap(&summary);
+    if std::env::var_os("TAU_BLESS").is_some() {
+        std::fs::write(&figure, &svg).expect("write the figure");
+    } else {
+        let committed = std::fs::read_to_string(&figure).unwrap_or_default();
+        assert!(committed == svg, "{} differs from the regenerated heat map (TAU_BLESS=1 rewrites)", figure.display());
+    }
+    let softest = summary.spreads.iter().find(|s| s.key == "stiffness_dynamic_n_per_m").expect("spread");
+    assert!(softest.min >= 1.2e4, "softest case {} at {:.3e} N/m", softest.worst, softest.min);
+}
