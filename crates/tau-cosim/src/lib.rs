@@ -21,5 +21,5 @@ mod run;
 mod spring_damper;
 pub mod sweep;
 
-pub use run::{Run, RunError, Sample, ScenarioProblem, run};
+pub use run::{ContactLimits, Run, RunError, Sample, ScenarioProblem, run};
 pub use spring_damper::{SpringDamper, SpringDamperOutput};

@@ -340,11 +340,29 @@ pub struct Summary {
     pub direction_ratio_met: usize,
     /// Cases meeting every row.
     pub all_rows_met: usize,
+    /// Cases whose physical bound on the dynamic stiffness at this period (delay, effective mass, the drives'
+    /// force capacity: `metrics::dynamic_stiffness_bound`) is itself below 1e5 N/m: there no controller at this
+    /// rate reaches the row.
+    pub dynamic_out_of_reach: usize,
+    /// Over those cases: the period that would bring the bound to 1e5 N/m (s), min / median / max.
+    pub out_of_reach_period_s: [f64; 3],
+    /// Cases whose bound allows 1e5 N/m but that render less: the controller's shortfall, not physics.
+    pub dynamic_short_of_reachable: usize,
+    /// Over the cases the bound allows: measured dynamic stiffness / bound, min / median / max.
+    pub dynamic_fraction_of_bound: [f64; 3],
+}
+
+fn min_median_max(v: Vec<f64>) -> [f64; 3] {
+    let v: Vec<f64> = v.into_iter().filter(|x| x.is_finite()).collect();
+    [v.iter().copied().fold(f64::INFINITY, f64::min), median_of(v.clone()), v.iter().copied().fold(f64::NEG_INFINITY, f64::max)]
 }
 
 /// The metrics the summary spreads, and whether larger is better.
-pub const SPREAD_KEYS: [(&str, bool); 10] = [
+pub const SPREAD_KEYS: [(&str, bool); 13] = [
     ("stiffness_dynamic_n_per_m", true),
+    ("stiffness_dynamic_bound_n_per_m", true),
+    ("device_force_capacity_n", true),
+    ("period_for_dynamic_1e5_s", true),
     ("stiffness_static_n_per_m", true),
     ("penetration_peak_m", false),
     ("penetration_ripple_m", false),
@@ -410,6 +428,9 @@ pub fn summarize(results: &[CaseResult]) -> Summary {
             (row.to_string(), results.iter().filter(|r| r.error.is_none() && !r.unmet.iter().any(|u| u.starts_with(&prefix))).count())
         })
         .collect();
+    let bound = |r: &&CaseResult| r.number("stiffness_dynamic_bound_n_per_m");
+    let out_of_reach: Vec<&CaseResult> = results.iter().filter(|r| bound(r) < 1e5).collect();
+    let reachable: Vec<&CaseResult> = results.iter().filter(|r| bound(r) >= 1e5).collect();
     Summary {
         cases: results.len(),
         errors: results.iter().filter(|r| r.error.is_some()).count(),
@@ -418,6 +439,15 @@ pub fn summarize(results: &[CaseResult]) -> Summary {
         directions,
         acceptance_met,
         all_rows_met: results.iter().filter(|r| r.error.is_none() && r.unmet.is_empty()).count(),
+        dynamic_out_of_reach: out_of_reach.len(),
+        out_of_reach_period_s: min_median_max(out_of_reach.iter().map(|r| r.number("period_for_dynamic_1e5_s")).collect()),
+        dynamic_short_of_reachable: reachable.iter().filter(|r| r.number("stiffness_dynamic_n_per_m") < 1e5).count(),
+        dynamic_fraction_of_bound: min_median_max(
+            reachable
+                .iter()
+                .map(|r| r.number("stiffness_dynamic_n_per_m") / r.number("stiffness_dynamic_bound_n_per_m"))
+                .collect(),
+        ),
     }
 }
 
@@ -472,6 +502,19 @@ pub fn summary_lines(s: &Summary) -> Vec<String> {
             si(w.softest.0)
         ));
     }
+    lines.push(format!(
+        "  dynamic >= 1e5 N/m: out of physical reach at this period in {} cases (2-period delay, effective mass, the \
+         drives' force capacity), which would need a period of {} .. {} s (median {}); short of a reachable bound in \
+         {} cases (measured / bound: min {} / median {} / max {})",
+        s.dynamic_out_of_reach,
+        si(s.out_of_reach_period_s[0]),
+        si(s.out_of_reach_period_s[2]),
+        si(s.out_of_reach_period_s[1]),
+        s.dynamic_short_of_reachable,
+        si(s.dynamic_fraction_of_bound[0]),
+        si(s.dynamic_fraction_of_bound[1]),
+        si(s.dynamic_fraction_of_bound[2])
+    ));
     let rows: Vec<String> = s.acceptance_met.iter().map(|(k, n)| format!("{k} {n}/{}", s.cases)).collect();
     lines.push(format!("  acceptance rows met: {}", rows.join(", ")));
     lines
@@ -504,13 +547,15 @@ pub fn table(results: &[CaseResult], s: &Summary) -> String {
             si(d.ratio)
         );
     }
-    t.push_str("\n## Cases\n\n| case | dynamic (N/m) | static (N/m) | ripple (µm) | sideways (N) | slide (mm) | entries | unmet |\n|---|---|---|---|---|---|---|---|\n");
+    t.push_str("\n## Cases\n\n| case | dynamic (N/m) | bound (N/m) | capacity (N) | static (N/m) | ripple (µm) | sideways (N) | slide (mm) | entries | unmet |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for r in results {
         let _ = writeln!(
             t,
-            "| {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             r.case.name(),
             si(r.number("stiffness_dynamic_n_per_m")),
+            si(r.number("stiffness_dynamic_bound_n_per_m")),
+            si(r.number("device_force_capacity_n")),
             si(r.number("stiffness_static_n_per_m")),
             si(r.number("penetration_ripple_m") * 1e6),
             si(r.number("device_force_tangential_max_n")),

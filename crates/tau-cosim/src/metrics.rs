@@ -226,6 +226,56 @@ fn tangent_projector(normals: &[Vector3<f64>]) -> nalgebra::Matrix3<f64> {
     basis.iter().fold(nalgebra::Matrix3::identity(), |p, q| p - q * q.transpose())
 }
 
+/// The dynamic stiffness any causal controller at this period can reach against a step push of `force_n`:
+/// the tool flies free for two periods `T = 2h` (the sample after the step, then one period of transport delay:
+/// `x₁ = F T² / 2m`, `v = F T / m`), then the drives brake it with at most `C − F` (C their force capacity along
+/// the normal) helped by the hand's damping `b`: stopping takes
+/// `x₂ = (m / b) (v − (C − F)/b · ln(1 + b v / (C − F)))` (`m v² / 2 (C − F)` without damping). The bound is
+/// `F / (x₁ + x₂)`; 0 when the drives cannot hold the push at all. Also the period at which the bound would reach
+/// 1e5 N/m (bisection; it falls monotonically with the period), `None` if none does.
+pub fn dynamic_stiffness_bound(
+    force_n: f64,
+    capacity_n: f64,
+    mass_kg: f64,
+    hand_damping_n_s_per_m: f64,
+    period_s: f64,
+) -> (f64, Option<f64>) {
+    if !(force_n > 0.0 && capacity_n > force_n && mass_kg > 0.0 && hand_damping_n_s_per_m >= 0.0) {
+        return (0.0, None);
+    }
+    let (m, b, brake) = (mass_kg, hand_damping_n_s_per_m, capacity_n - force_n);
+    let bound = |h: f64| {
+        let t = 2.0 * h;
+        let (x1, v) = (force_n * t * t / (2.0 * m), force_n * t / m);
+        let bv = b * v / brake;
+        // For small b v / brake the series of v − brake/b ln(1 + b v/brake) is m v²/(2 brake) (1 − 2/3 bv + …).
+        let x2 = if bv < 1e-6 { m * v * v / (2.0 * brake) } else { (m / b) * (v - brake / b * bv.ln_1p()) };
+        force_n / (x1 + x2)
+    };
+    let (mut lo, mut hi) = (1e-7, 1.0);
+    if bound(lo) < 1e5 {
+        return (bound(period_s), None);
+    }
+    for _ in 0..200 {
+        let mid = (lo * hi).sqrt();
+        if bound(mid) >= 1e5 { lo = mid } else { hi = mid }
+    }
+    (bound(period_s), Some(lo))
+}
+
+fn physical_bounds(m: &mut Metrics, limits: &crate::run::ContactLimits, push_n: f64, hand_damping: f64, period_s: f64) {
+    num(m, "device_force_capacity_n", limits.force_capacity_n);
+    num(m, "effective_mass_kg", limits.effective_mass_kg);
+    if push_n > 0.0 {
+        let (bound, period) =
+            dynamic_stiffness_bound(push_n, limits.force_capacity_n, limits.effective_mass_kg, hand_damping, period_s);
+        num(m, "stiffness_dynamic_bound_n_per_m", bound);
+        if let Some(h) = period {
+            num(m, "period_for_dynamic_1e5_s", h);
+        }
+    }
+}
+
 /// A wall touches the tool when the true penetration is above −0.1 mm at the event or at the end.
 const TOUCH_M: f64 = 1e-4;
 
@@ -261,6 +311,10 @@ fn walls(m: &mut Metrics, scenario: &Scenario, run: &Run, pre: &[&Sample], post:
     // Sustained: a whole period of swing beyond one count (two reversals) anywhere in the steady window.
     flag(m, "oscillation", steady_reversals >= 2 || tail.iter().any(|p| !p.is_finite()));
 
+    if let Some(limits) = run.contact_limits {
+        let hand_damping = scenario.hand.spring.as_ref().map_or(0.0, |h| h.damping_n_s_per_m);
+        physical_bounds(m, &limits, steady_force, hand_damping, run.period_s);
+    }
     let in_contact_at_end = steady.iter().all(|x| x.contact);
     if in_contact_at_end && steady_force > 0.0 {
         // Below one count the penetration is not measured but bounded: the stiffness is at least force / count.
@@ -551,6 +605,28 @@ mod tests {
     }
 
     #[test]
+    fn the_dynamic_stiffness_bound_follows_delay_mass_and_torque() {
+        // 10 N on 0.5 kg for 2 ms: 40 µm of free flight; with 30 N of capacity 20 µm more to stop.
+        let (k, h) = dynamic_stiffness_bound(10.0, 30.0, 0.5, 0.0, 1e-3);
+        assert!((k - 10.0 / 60e-6).abs() < 1e-6 * k, "{k}");
+        // The period that gives 1e5 N/m: without damping the bound scales with 1 / h².
+        let h = h.expect("reachable");
+        assert!((h - 1e-3 * (k / 1e5).sqrt()).abs() < 1e-12, "{h}");
+        let (k_at_h, _) = dynamic_stiffness_bound(10.0, 30.0, 0.5, 0.0, h);
+        assert!((k_at_h - 1e5).abs() < 1e-6, "{k_at_h}");
+        // The hand's damping helps the brake: a higher bound, continuous at b → 0.
+        let (damped, _) = dynamic_stiffness_bound(10.0, 30.0, 0.5, 20.0, 1e-3);
+        let (slight, _) = dynamic_stiffness_bound(10.0, 30.0, 0.5, 1e-9, 1e-3);
+        assert!(damped > k && (slight - k).abs() < 1e-6 * k, "{damped} {slight}");
+        // Drives barely stronger than the push: the stop takes long, the bound falls (the torque limit binds).
+        let (weak, h_weak) = dynamic_stiffness_bound(10.0, 12.8, 0.5, 0.0, 1e-3);
+        assert!(weak < 0.4 * k && h_weak.expect("reachable") < 1e-3, "{weak}");
+        // Drives that cannot hold the push: no stiffness at all.
+        assert_eq!(dynamic_stiffness_bound(10.0, 9.0, 0.5, 0.0, 1e-3), (0.0, None));
+        assert_eq!(dynamic_stiffness_bound(10.0, f64::NAN, 0.5, 0.0, 1e-3), (0.0, None));
+    }
+
+    #[test]
     fn tangent_projector_removes_the_touching_normals() {
         let n = Vector3::new(1.0, 0.0, 0.0);
         let p = tangent_projector(&[n]);
@@ -615,6 +691,7 @@ mod tests {
             walls: vec![wall],
             first_fault: None,
             tool_count_m: Some(6.5e-6),
+            contact_limits: None,
         };
         (scenario, run)
     }

@@ -116,6 +116,20 @@ pub struct Run {
     /// The sensing resolution the wall metrics judge ripple and static penetration against; `None` without
     /// walls or when the run diverged before the event.
     pub tool_count_m: Option<f64>,
+    /// What the device can do along the contact normal at the event's pose (the physical limits the wall
+    /// metrics compare the rendered stiffness with); `None` without walls or before the event.
+    pub contact_limits: Option<ContactLimits>,
+}
+
+/// The physical limits along a wall's normal at one pose.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactLimits {
+    /// The largest force the drives can hold along the outward normal with gravity compensated, each joint within
+    /// its torque limit (N): `max s` with `|g + s Jᵀ (n, 0)| ≤ τ_max`. Infinite if no joint takes part.
+    pub force_capacity_n: f64,
+    /// The tool's effective mass along the normal (kg): `1 / (nᵀ (J M_q⁻¹ Jᵀ)_vv n)`, what a force there
+    /// accelerates before the controller can answer.
+    pub effective_mass_kg: f64,
 }
 
 /// The Table 2 servo case: the cycle and its stepping reference.
@@ -315,8 +329,10 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
         }
     }
     let wall_clock_s = started.elapsed().as_secs_f64();
-    let tool_count_m = tool_count(&kin, &walls, &samples, scenario.analysis.event_s, sim.counts_per_rev);
-    Ok(Run { samples, period_s, diverged_at_s, wall_clock_s, walls, first_fault, tool_count_m })
+    let event_s = scenario.analysis.event_s;
+    let tool_count_m = tool_count(&kin, &walls, &samples, event_s, sim.counts_per_rev);
+    let contact_limits = contact_limits(setup, &walls, &samples, event_s);
+    Ok(Run { samples, period_s, diverged_at_s, wall_clock_s, walls, first_fault, tool_count_m, contact_limits })
 }
 
 /// The force part of `J⁻ᵀ (τ − g(q))` at the true pose (zeros where the Jacobian or gravity is unavailable).
@@ -329,14 +345,45 @@ fn device_force(plant: &Plant, kin: &Kinematics, tcp: &Pose, q: &Joints, applied
     }
 }
 
-/// See [`Run::tool_count_m`].
-fn tool_count(kin: &Kinematics, walls: &[Wall], samples: &[Sample], event_s: f64, counts_per_rev: f64) -> Option<f64> {
+/// The sample at the event, its TCP pose, and the deepest wall's outward normal there.
+fn at_event<'a>(walls: &[Wall], samples: &'a [Sample], event_s: f64) -> Option<(&'a Sample, Pose, Vector3<f64>)> {
     let at = samples.iter().find(|s| s.t_s >= event_s)?;
     let position_m = Vector3::from(at.tcp_m);
     let wall = walls.iter().max_by(|a, b| a.penetration_m(&position_m).total_cmp(&b.penetration_m(&position_m)))?;
-    let n = wall.normal().into_inner();
+    let [roll, pitch, yaw] = at.rpy_rad;
+    let tcp = Pose::new(position_m, nalgebra::UnitQuaternion::from_euler_angles(roll, pitch, yaw));
+    Some((at, tcp, wall.normal().into_inner()))
+}
+
+/// See [`Run::contact_limits`].
+fn contact_limits(setup: &Setup, walls: &[Wall], samples: &[Sample], event_s: f64) -> Option<ContactLimits> {
+    let (at, tcp, n) = at_event(walls, samples, event_s)?;
+    let model = &setup.model;
     let q = Joints::from(at.q_rad);
-    let tcp = Pose::new(position_m, nalgebra::UnitQuaternion::from_euler_angles(at.rpy_rad[0], at.rpy_rad[1], at.rpy_rad[2]));
+    let j = model.kinematics().forward_jacobian(&tcp, &q)?;
+    let platform = model.platform_pose(&tcp);
+    let gravity_nm = model.gravity_torques(&platform).ok()?;
+    let per_newton = j.transpose() * Vector6::new(n.x, n.y, n.z, 0.0, 0.0, 0.0);
+    let limit = &setup.config.torque_nm_max;
+    let mut force_capacity_n = f64::INFINITY;
+    for k in 0..6 {
+        let d = per_newton[k];
+        if d != 0.0 {
+            let room = if d > 0.0 { limit[k] - gravity_nm[k] } else { -limit[k] - gravity_nm[k] };
+            force_capacity_n = force_capacity_n.min((room / d).max(0.0));
+        }
+    }
+    let m_q = model.joint_mass_matrix(&platform).ok()?;
+    let inverse_inertia = j * m_q.try_inverse()? * j.transpose();
+    let nv = Vector6::new(n.x, n.y, n.z, 0.0, 0.0, 0.0);
+    let effective_mass_kg = 1.0 / nv.dot(&(inverse_inertia * nv));
+    Some(ContactLimits { force_capacity_n, effective_mass_kg })
+}
+
+/// See [`Run::tool_count_m`].
+fn tool_count(kin: &Kinematics, walls: &[Wall], samples: &[Sample], event_s: f64, counts_per_rev: f64) -> Option<f64> {
+    let (at, tcp, n) = at_event(walls, samples, event_s)?;
+    let q = Joints::from(at.q_rad);
     let j = kin.forward_jacobian(&tcp, &q)?;
     let count_rad = std::f64::consts::TAU / counts_per_rev;
     Some((0..6).map(|c| (n.x * j[(0, c)] + n.y * j[(1, c)] + n.z * j[(2, c)]).abs()).fold(0.0, f64::max) * count_rad)

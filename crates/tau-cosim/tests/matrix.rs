@@ -43,6 +43,14 @@ fn the_workspace_matrix_runs_and_holds_its_ground() {
     assert!(met("stiffness_static_n_per_m") >= 550, "static met in {}", met("stiffness_static_n_per_m"));
     assert!(met("stiffness_dynamic_n_per_m") >= 135, "dynamic met in {}", met("stiffness_dynamic_n_per_m"));
     assert!(summary.direction_ratio_met >= 11, "direction ratio met at {}", summary.direction_ratio_met);
+    // The physical bound holds: no case renders a dynamic stiffness above what the delay, the effective mass and the
+    // drives' force capacity allow (a bound that a run beat would be wrong). Today 162 cases (the ±x pushes) have
+    // a bound below 1e5 N/m at 1 kHz.
+    for r in &results {
+        let (k, bound) = (r.number("stiffness_dynamic_n_per_m"), r.number("stiffness_dynamic_bound_n_per_m"));
+        assert!(k <= bound, "{}: {k:.3e} N/m above its bound {bound:.3e}", r.case.name());
+    }
+    assert!((150..=175).contains(&summary.dynamic_out_of_reach), "out of reach in {}", summary.dynamic_out_of_reach);
     let figure = root.join("docs/figures/cosim-matrix.svg");
     let svg = heatmap(&summary);
     if std::env::var_os("TAU_BLESS").is_some() {

@@ -68,6 +68,10 @@ pub const METRIC_KEYS: &[&str] = &[
     "device_force_tangential_steady_n",
     "device_work_push_j",
     "device_work_steady_j",
+    "device_force_capacity_n",
+    "effective_mass_kg",
+    "stiffness_dynamic_bound_n_per_m",
+    "period_for_dynamic_1e5_s",
     "force_steady_n",
     "oscillation",
     "settling_time_s",
@@ -432,7 +436,7 @@ mod tests {
             ),
             (
                 "[expect]\nnot_a_metric = { max = 1.0 }\n",
-                "s.toml:7:1: `expect.not_a_metric`: not a metric; known: simulated_s, wall_clock_s, speed_x_real_time, diverged, fault_cycles, stiffness_static_n_per_m, stiffness_dynamic_n_per_m, penetration_peak_m, penetration_steady_m, penetration_approach_peak_m, penetration_ripple_m, penetration_reversals, ripple_frequency_hz, force_ripple_n, torque_ripple_nm, tool_count_m, stiffness_static_lower_bound, contact_entries, device_force_tangential_max_n, device_force_tangential_steady_n, device_work_push_j, device_work_steady_j, force_steady_n, oscillation, settling_time_s, contact_fraction, slide_distance_m, release_delay_s, contact_after_release, penetration_after_release_max_m, torque_beyond_gravity_after_release_max_nm, torque_beyond_gravity_max_nm, hand_force_max_n, hand_force_rms_n, tcp_tracking_error_max_m, overshoot_pct, rise_time_s, joint_deviation_max_rad, tcp_deviation_max_m, orientation_deviation_max_rad",
+                "s.toml:7:1: `expect.not_a_metric`: not a metric; known: simulated_s, wall_clock_s, speed_x_real_time, diverged, fault_cycles, stiffness_static_n_per_m, stiffness_dynamic_n_per_m, penetration_peak_m, penetration_steady_m, penetration_approach_peak_m, penetration_ripple_m, penetration_reversals, ripple_frequency_hz, force_ripple_n, torque_ripple_nm, tool_count_m, stiffness_static_lower_bound, contact_entries, device_force_tangential_max_n, device_force_tangential_steady_n, device_work_push_j, device_work_steady_j, device_force_capacity_n, effective_mass_kg, stiffness_dynamic_bound_n_per_m, period_for_dynamic_1e5_s, force_steady_n, oscillation, settling_time_s, contact_fraction, slide_distance_m, release_delay_s, contact_after_release, penetration_after_release_max_m, torque_beyond_gravity_after_release_max_nm, torque_beyond_gravity_max_nm, hand_force_max_n, hand_force_rms_n, tcp_tracking_error_max_m, overshoot_pct, rise_time_s, joint_deviation_max_rad, tcp_deviation_max_m, orientation_deviation_max_rad",
             ),
             (
                 "[expect]\ndiverged = \"no\"\n",
