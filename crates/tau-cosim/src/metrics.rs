@@ -311,7 +311,12 @@ fn walls(m: &mut Metrics, scenario: &Scenario, run: &Run, pre: &[&Sample], post:
     // Sustained: a whole period of swing beyond one count (two reversals) anywhere in the steady window.
     flag(m, "oscillation", steady_reversals >= 2 || tail.iter().any(|p| !p.is_finite()));
 
-    if let Some(limits) = run.contact_limits {
+    // The bound is for a step push at the event (the matrix's case, wall-push-10n's): other profiles (a press held
+    // from before the event, a ramp) are not what it describes.
+    let step_at_event = scenario.hand.force.iter().any(|f| {
+        matches!(f, tau_sim::ForceProfile::Step { at_s, .. } if (at_s - a.event_s).abs() < 0.5 * run.period_s)
+    });
+    if let Some(limits) = run.contact_limits.filter(|_| step_at_event) {
         let hand_damping = scenario.hand.spring.as_ref().map_or(0.0, |h| h.damping_n_s_per_m);
         physical_bounds(m, &limits, steady_force, hand_damping, run.period_s);
     }

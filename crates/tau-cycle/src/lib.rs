@@ -27,6 +27,12 @@ use tau_haptics::{
 use tau_kinematics::{FkError, FkSolution, Joints, Kinematics, Pose};
 use tau_law::{ControlLaw, GainsError, JointReference, JointState, Observer, Torques};
 
+/// Weight of the observer's disturbance estimate in the holding torque the release decision reads (the rest is the
+/// law's last torque); see [`Cycle`]'s `holding_torque_estimate`. Chosen on the workspace matrix and the `release`
+/// scenario: 0.65 and 0.8 give the same (one contact entry in all 648 cases, release after 6 ms), 0.5 leaves 4
+/// cases with two entries, 1.0 releases after 15 ms.
+pub const RELEASE_OBSERVER_WEIGHT: f64 = 0.75;
+
 /// A per-joint α–β tracker: the velocity estimate of a constant-velocity model with steady-state gains,
 /// parameterised by its bandwidth (critically damped: α = 1 − ζ², β = (1 − ζ)², ζ = exp(−2π f h)).
 #[derive(Clone, Copy, Debug)]
@@ -303,6 +309,22 @@ impl Cycle {
         &self.kinematics
     }
 
+    /// The torque holding the tool against the hand, as the renderer's release decision reads it: with the
+    /// observer, [`RELEASE_OBSERVER_WEIGHT`] of its disturbance estimate (negated: the torque that balances what
+    /// the hand applies) and the rest the torque the law added last cycle; with the α–β estimate that torque alone.
+    /// The law's own torque carries the count-level limit cycle (≈ ±3 N at the tool at 130 Hz), which a light
+    /// hand's 0.2 N press cannot outweigh: read alone, it released the wall for a few cycles in 19 of the
+    /// workspace matrix's 648 cases. The observer's estimate is smooth but lags (15 ms to release the `release`
+    /// scenario's 2 N pull, against 6 ms); the blend keeps both the 6 ms and one entry per touch everywhere.
+    fn holding_torque_estimate(&self) -> Vector6<f64> {
+        match &self.estimator {
+            StateEstimator::Observer(o) => {
+                -o.disturbance_nm() * RELEASE_OBSERVER_WEIGHT + self.last_interaction_nm * (1.0 - RELEASE_OBSERVER_WEIGHT)
+            }
+            StateEstimator::AlphaBeta(_) => self.last_interaction_nm,
+        }
+    }
+
     /// The common start of a cycle: velocity estimate and forward kinematics warm-started from the last pose.
     /// On an FK refusal the returned output already carries the fault and zero torques.
     #[allow(clippy::result_large_err)] // returned by value on purpose: the cycle must not allocate (no Box)
@@ -390,7 +412,8 @@ impl Cycle {
             Err(out) => return out,
         };
         let measurement = Measurement::from_fk(&fk, *q_measured, out.qd_rad_per_s);
-        let render = self.renderer.step(&self.kinematics, &measurement, &self.last_interaction_nm);
+        let holding_nm = self.holding_torque_estimate();
+        let render = self.renderer.step(&self.kinematics, &measurement, &holding_nm);
         mark(Stage::Rendering);
         out.render = Some(render);
         if let Some(Err(e)) = render.integral_projector.map(|map| self.law.remap_integral(&map)) {

@@ -29,9 +29,10 @@
 /// Thresholds of the contact logic (SI). [`ContactConfig::default`] documents the default values.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ContactConfig {
-    /// Penetration beyond which a free wall enters contact (m). Default 0.1 mm: a tenth of the thesis's 1 mm
-    /// TCP-deviation budget (Table 2), well above encoder-level noise, and the torque step at entry is the
-    /// state feedback of at most this depth plus one cycle of approach.
+    /// Penetration beyond which a free wall enters contact (m). Default 30 µm: about five encoder counts at the tool
+    /// (6.5 µm along x at the workspace centre), well above count-level noise, and low enough that a 0.13 m/s
+    /// touch enters after at most one cycle in the wall (0.1 mm let it in 115 µm at 37 mm/s, and the 26 N the law
+    /// then answered with threw it back out).
     pub enter_threshold_m: f64,
     /// Pull into the wall beyond which a cycle counts towards release (N). Default 0.5 N: well below a
     /// deliberate pull-away and above the force ripple of holding still.
@@ -52,7 +53,7 @@ pub struct ContactConfig {
 impl Default for ContactConfig {
     fn default() -> Self {
         ContactConfig {
-            enter_threshold_m: 1e-4,
+            enter_threshold_m: 3e-5,
             release_threshold_n: 0.5,
             release_cycles: 5,
             escape_distance_m: 2e-3,

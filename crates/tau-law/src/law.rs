@@ -211,7 +211,7 @@ impl ControlLaw {
             return self.refuse(LawFault::NonFiniteTorque);
         };
         if scaled < 1.0 {
-            mark_scaled_saturation(&mut out, &deviation_nm, feedforward_nm, &limit_nm);
+            mark_scaled_saturation(&mut out, &deviation_nm);
         }
         let step_nm = -(self.l_i * (r.q_rad - measured.q_rad)) * self.period_s;
         let step_nm = projector.map_or(step_nm, |p| p * step_nm);
@@ -387,18 +387,15 @@ fn direction_preserving(
     (deviation_nm * scale, scale)
 }
 
-/// After a direction-preserving scaling: the joints that bound it are at their limit; flag them so that the
-/// anti-windup stops integrating into it.
-fn mark_scaled_saturation(
-    out: &mut Torques,
-    deviation_nm: &Vector6<f64>,
-    feedforward_nm: &Vector6<f64>,
-    limit_nm: &Vector6<f64>,
-) {
+/// After a direction-preserving scaling the force is shortened as a whole: every joint that takes part is flagged
+/// as saturated in the direction of its share, so the anti-windup stops each integral step that would push the
+/// shortened force further (flagging only the joint that bounds the scale let the joints take turns at the bound,
+/// cycle by cycle, and the others' small shares alternate: a period-2 torque of a few mN·m while pulling at the
+/// limit).
+fn mark_scaled_saturation(out: &mut Torques, deviation_nm: &Vector6<f64>) {
     for j in 0..JOINTS {
-        let u = feedforward_nm[j] + deviation_nm[j];
-        if out.saturation[j] == Saturation::Within && u.abs() >= limit_nm[j] * (1.0 - 1e-12) {
-            out.saturation[j] = if u > 0.0 { Saturation::Upper } else { Saturation::Lower };
+        if out.saturation[j] == Saturation::Within && deviation_nm[j] != 0.0 {
+            out.saturation[j] = if deviation_nm[j] > 0.0 { Saturation::Upper } else { Saturation::Lower };
         }
     }
 }

@@ -173,8 +173,9 @@ fn a_recorded_run_replays_bit_identical_and_every_damage_is_named() {
 /// A recording made by the daemon before its start-up moved into `tau-setup` (commit 9bb6b29: `taud --config
 /// tests/fixtures/replay-1/tau.toml --run-seconds 1.2 --auto-arm --no-ipc --record run.taurec`, the wall-push
 /// scenario, Contact from cycle 272) replays through today's build path bit-identical in free space, and differs
-/// from the first contact cycle on: the contact torque is now projected onto the wall's normal (the cycle's
-/// numerics changed there on purpose, and only there). The fixture keeps its own copies of the configuration,
+/// from the first contact cycle on: contact now begins at 30 µm instead of 0.1 mm (cycle 269 of this approach)
+/// and the contact torque is projected onto the wall's normal (the cycle's numerics changed there on purpose,
+/// and only there). The fixture keeps its own copies of the configuration,
 /// gain file and scenario (the recording's hash covers their bytes), so a change to `config/` does not
 /// invalidate it; a change of the recording format or of the free-space numerics does.
 #[test]
@@ -183,9 +184,9 @@ fn a_recording_made_before_the_start_up_crate_replays_bit_identical_until_contac
     let (out, json) = tau(&[&fixture.join("run.taurec"), Path::new("--config"), &fixture.join("tau.toml")]);
     assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
     assert_eq!(json["bit_identical"], false, "{json}");
-    assert_eq!(json["first_difference"]["cycle"].as_u64(), Some(272), "{json}");
+    assert_eq!(json["first_difference"]["cycle"].as_u64(), Some(269), "{json}");
     let err = stderr(&out);
-    assert!(err.contains("replay differs from the recording at cycle 272") && err.contains("after 271 identical cycles"), "{err}");
+    assert!(err.contains("replay differs from the recording at cycle 269") && err.contains("after 268 identical cycles"), "{err}");
     // Format version 2 has no footer: replayed, with the warning that a cut there cannot be detected.
     assert!(err.starts_with("tau: warning: "), "{err}");
     assert!(

@@ -138,12 +138,12 @@ fn rejected_configurations() {
         ),
         (
             ContactConfig { release_depth_m: 2e-4, ..ok },
-            ContactConfigError::ReleaseDepth { value: 2e-4, enter_threshold_m: 1e-4 },
-            "release_depth_m must be a depth in metres from 0 to enter_threshold_m (0.0001), got 0.0002",
+            ContactConfigError::ReleaseDepth { value: 2e-4, enter_threshold_m: 3e-5 },
+            "release_depth_m must be a depth in metres from 0 to enter_threshold_m (0.00003), got 0.0002",
         ),
         (
             ContactConfig { release_depth_m: f64::NAN, ..ok },
-            ContactConfigError::ReleaseDepth { value: f64::NAN, enter_threshold_m: 1e-4 },
+            ContactConfigError::ReleaseDepth { value: f64::NAN, enter_threshold_m: 3e-5 },
             "release_depth_m",
         ),
     ];

@@ -33,8 +33,8 @@ fn entry_gives_the_surface_point_and_the_sliding_velocity() {
     let mut r = renderer(corner_environment());
     let rpy = [0.05, -0.03, 0.1];
     let w = [0.1, -0.2, 0.3];
-    // Above the floor: free; 0.05 mm in: still free (below the 0.1 mm entry threshold).
-    for depth in [-0.002, 0.0, 0.5e-4] {
+    // Above the floor: free; 0.02 mm in: still free (below the 0.03 mm entry threshold).
+    for depth in [-0.002, 0.0, 0.2e-4] {
         let out =
             step_at(&mut r, &k, &pose(at([0.0, 0.002, -0.01 - depth]), rpy), &twist([0.05, 0.0, -0.01], w), [0.0; 3]);
         assert_eq!((out.mode, out.reference, out.contact), (ContactMode::Free, None, WallSet::EMPTY), "depth {depth}");
@@ -234,9 +234,9 @@ fn a_second_wall_acts_before_it_enters_contact_so_entry_is_stepless() {
     let mut r = renderer(corner_environment());
     let slide = twist([0.02, 0.0, 0.0], [0.0; 3]);
     step_at(&mut r, &k, &pose(at([0.0, 0.0, -0.0102]), [0.0; 3]), &slide, [0.0; 3]);
-    // Sliding on the floor into the side wall: 0.05 mm in (below the entry threshold), then 0.15 mm in.
+    // Sliding on the floor into the side wall: 0.02 mm in (below the entry threshold), then 0.15 mm in.
     let mut previous = None;
-    for (depth, entered) in [(0.5e-4, WallSet::EMPTY), (1.5e-4, WallSet::of(&[1]))] {
+    for (depth, entered) in [(0.2e-4, WallSet::EMPTY), (1.5e-4, WallSet::of(&[1]))] {
         let tcp = pose(at([0.015 + depth, 0.004, -0.0101]), [0.0; 3]);
         let out = step_at(&mut r, &k, &tcp, &slide, [0.0, 0.0, 2.0]);
         assert_eq!(out.entered, entered, "depth {depth}");

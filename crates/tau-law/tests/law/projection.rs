@@ -88,11 +88,16 @@ fn a_projected_torque_beyond_the_limits_is_shortened_not_turned() {
     assert!(s > 0.0 && s < 1.0, "scale {s}");
     assert!((got - wanted * s).amax() < 1e-12, "turned: {got:?} vs {wanted:?}");
     assert!(out.command_nm.iter().all(|u| u.abs() <= limit + 1e-12));
-    // The joint that bounds the scale is flagged, so the anti-windup holds it.
-    let at_limit: Vec<usize> = (0..6).filter(|&j| (out.command_nm[j].abs() - limit).abs() < 1e-9).collect();
-    assert!(!at_limit.is_empty());
-    for j in at_limit {
-        assert_ne!(out.saturation[j], tau_law::Saturation::Within, "joint {j}");
+    // One joint bounds the scale; every joint taking part is flagged in the direction of its share, so the
+    // anti-windup stops every step that would push the shortened force further.
+    assert!((0..6).any(|j| (out.command_nm[j].abs() - limit).abs() < 1e-9), "no joint at its limit");
+    for j in 0..6 {
+        let expected = match got[j] {
+            v if v > 0.0 => tau_law::Saturation::Upper,
+            v if v < 0.0 => tau_law::Saturation::Lower,
+            _ => tau_law::Saturation::Within,
+        };
+        assert_eq!(out.saturation[j], expected, "joint {j}");
     }
     // Unprojected, the same case is clamped per joint: the direction changes (what the projection avoids).
     let mut plain = ControlLaw::new(&simple_gains(limit)).expect("valid");

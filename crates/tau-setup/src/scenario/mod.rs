@@ -501,7 +501,7 @@ mod tests {
             ("[contact]\nrelease_cycles = 0\n", "s.toml:7:1: `contact.release_cycles`: must be at least 1"),
             (
                 "[contact]\nrelease_depth_m = 2e-4\n",
-                "s.toml:7:1: `contact.release_depth_m`: must be a depth in metres from 0 to enter_threshold_m (0.0001), got 0.0002",
+                "s.toml:7:1: `contact.release_depth_m`: must be a depth in metres from 0 to enter_threshold_m (0.00003), got 0.0002",
             ),
             (
                 "[hand]\nforce = [{ kind = \"step\", force_n = [1.0, 0.0, 0.0] }]\n",
