@@ -354,7 +354,11 @@ pub struct Summary {
 
 fn min_median_max(v: Vec<f64>) -> [f64; 3] {
     let v: Vec<f64> = v.into_iter().filter(|x| x.is_finite()).collect();
-    [v.iter().copied().fold(f64::INFINITY, f64::min), median_of(v.clone()), v.iter().copied().fold(f64::NEG_INFINITY, f64::max)]
+    [
+        v.iter().copied().fold(f64::INFINITY, f64::min),
+        median_of(v.clone()),
+        v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+    ]
 }
 
 /// The metrics the summary spreads, and whether larger is better.
@@ -415,17 +419,28 @@ pub fn summarize(results: &[CaseResult]) -> Summary {
             let k = |r: &CaseResult| r.number("stiffness_dynamic_n_per_m");
             let named = |r: &&CaseResult| (k(r), axis_name(r.case.push));
             let softest = g.iter().min_by(|a, b| k(a).total_cmp(&k(b))).map(named).unwrap_or((f64::NAN, String::new()));
-            let stiffest = g.iter().max_by(|a, b| k(a).total_cmp(&k(b))).map(named).unwrap_or((f64::NAN, String::new()));
+            let stiffest =
+                g.iter().max_by(|a, b| k(a).total_cmp(&k(b))).map(named).unwrap_or((f64::NAN, String::new()));
             let any_missing = g.iter().any(|r| !k(r).is_finite());
             let ratio = if any_missing { f64::NAN } else { stiffest.0 / softest.0 };
-            PlaceDirections { place: g[0].case.place, tilt: g[0].case.tilt.name, hand: g[0].case.hand.name, softest, stiffest, ratio }
+            PlaceDirections {
+                place: g[0].case.place,
+                tilt: g[0].case.tilt.name,
+                hand: g[0].case.hand.name,
+                softest,
+                stiffest,
+                ratio,
+            }
         })
         .collect();
     let acceptance_met = acceptance_rows()
         .into_iter()
         .map(|row| {
             let prefix = format!("{row}:");
-            (row.to_string(), results.iter().filter(|r| r.error.is_none() && !r.unmet.iter().any(|u| u.starts_with(&prefix))).count())
+            (
+                row.to_string(),
+                results.iter().filter(|r| r.error.is_none() && !r.unmet.iter().any(|u| u.starts_with(&prefix))).count(),
+            )
         })
         .collect();
     let bound = |r: &&CaseResult| r.number("stiffness_dynamic_bound_n_per_m");
@@ -440,7 +455,9 @@ pub fn summarize(results: &[CaseResult]) -> Summary {
         acceptance_met,
         all_rows_met: results.iter().filter(|r| r.error.is_none() && r.unmet.is_empty()).count(),
         dynamic_out_of_reach: out_of_reach.len(),
-        out_of_reach_period_s: min_median_max(out_of_reach.iter().map(|r| r.number("period_for_dynamic_1e5_s")).collect()),
+        out_of_reach_period_s: min_median_max(
+            out_of_reach.iter().map(|r| r.number("period_for_dynamic_1e5_s")).collect(),
+        ),
         dynamic_short_of_reachable: reachable.iter().filter(|r| r.number("stiffness_dynamic_n_per_m") < 1e5).count(),
         dynamic_fraction_of_bound: min_median_max(
             reachable
@@ -561,7 +578,12 @@ pub fn table(results: &[CaseResult], s: &Summary) -> String {
             si(r.number("device_force_tangential_max_n")),
             si(r.number("slide_distance_m") * 1e3),
             si(r.number("contact_entries")),
-            r.error.clone().unwrap_or_else(|| r.unmet.iter().map(|u| u.split(':').next().unwrap_or("")).collect::<Vec<_>>().join(", "))
+            r.error.clone().unwrap_or_else(|| r
+                .unmet
+                .iter()
+                .map(|u| u.split(':').next().unwrap_or(""))
+                .collect::<Vec<_>>()
+                .join(", "))
         );
     }
     t
@@ -581,29 +603,26 @@ pub fn heatmap(s: &Summary) -> String {
         "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width}\" height=\"{height}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{left}\" y=\"24\" font-size=\"15\">Workspace matrix: worst over orientations and hands (x →, y ↑; green meets the bound)</text>\n"
     );
     let worst = |place: [i8; 3], stiffness: bool| {
-        let values = s.directions.iter().filter(|d| d.place == place).map(|d| if stiffness { d.softest.0 } else { d.ratio });
+        let values =
+            s.directions.iter().filter(|d| d.place == place).map(|d| if stiffness { d.softest.0 } else { d.ratio });
         if stiffness {
             values.fold(f64::INFINITY, |a, v| if v.is_nan() { f64::NAN } else { a.min(v) })
         } else {
             values.fold(f64::NEG_INFINITY, |a, v| if v.is_nan() { f64::NAN } else { a.max(v) })
         }
     };
-    for (row, (title, stiffness)) in
-        [("softest direction's dynamic stiffness (N/m), bound ≥ 1e5", true), ("stiffest / softest direction, bound ≤ 1.5", false)]
-            .into_iter()
-            .enumerate()
+    for (row, (title, stiffness)) in [
+        ("softest direction's dynamic stiffness (N/m), bound ≥ 1e5", true),
+        ("stiffest / softest direction, bound ≤ 1.5", false),
+    ]
+    .into_iter()
+    .enumerate()
     {
         let y0 = top + row as f64 * (panel + gap + 20.0);
         let _ = writeln!(svg, "<text x=\"{left}\" y=\"{}\" font-size=\"13\">{title}</text>", y0 - 8.0);
         for (layer, z) in [-1i8, 0, 1].into_iter().enumerate() {
             let x0 = left + layer as f64 * (panel + gap);
-            let _ = writeln!(
-                svg,
-                "<text x=\"{}\" y=\"{}\">z {}</text>",
-                x0,
-                y0 + panel + 16.0,
-                ["−", "0", "+"][layer]
-            );
+            let _ = writeln!(svg, "<text x=\"{}\" y=\"{}\">z {}</text>", x0, y0 + panel + 16.0, ["−", "0", "+"][layer]);
             for (i, x) in [-1i8, 0, 1].into_iter().enumerate() {
                 for (j, y) in [1i8, 0, -1].into_iter().enumerate() {
                     let v = worst([x, y, z], stiffness);
@@ -656,7 +675,9 @@ mod tests {
         let text = case.scenario_toml([0.1, 0.0, 0.0], [0.1, 0.0, 0.0], [0.025; 3]);
         let s = Scenario::parse(&text, std::path::Path::new("case.toml")).expect("valid");
         assert_eq!(s.name, "place(+,0,-) push -z pitch-0.2 firm");
-        assert!((s.wall[0].point_offset_m[0] - 0.02).abs() < 1e-15 && (s.wall[0].point_offset_m[2] + 0.02).abs() < 1e-15);
+        assert!(
+            (s.wall[0].point_offset_m[0] - 0.02).abs() < 1e-15 && (s.wall[0].point_offset_m[2] + 0.02).abs() < 1e-15
+        );
         assert_eq!(s.wall[0].normal, [0.0, 0.0, 1.0]);
         assert!((s.start_offset_m[2] + 0.01).abs() < 1e-15, "10 mm above the wall: {:?}", s.start_offset_m);
         assert_eq!(s.start_rpy_rad, [0.0, -0.2, 0.0]);

@@ -313,9 +313,9 @@ fn walls(m: &mut Metrics, scenario: &Scenario, run: &Run, pre: &[&Sample], post:
 
     // The bound is for a step push at the event (the matrix's case, wall-push-10n's): other profiles (a press held
     // from before the event, a ramp) are not what it describes.
-    let step_at_event = scenario.hand.force.iter().any(|f| {
-        matches!(f, tau_sim::ForceProfile::Step { at_s, .. } if (at_s - a.event_s).abs() < 0.5 * run.period_s)
-    });
+    let step_at_event = scenario.hand.force.iter().any(
+        |f| matches!(f, tau_sim::ForceProfile::Step { at_s, .. } if (at_s - a.event_s).abs() < 0.5 * run.period_s),
+    );
     if let Some(limits) = run.contact_limits.filter(|_| step_at_event) {
         let hand_damping = scenario.hand.spring.as_ref().map_or(0.0, |h| h.damping_n_s_per_m);
         physical_bounds(m, &limits, steady_force, hand_damping, run.period_s);
@@ -353,7 +353,8 @@ fn walls(m: &mut Metrics, scenario: &Scenario, run: &Run, pre: &[&Sample], post:
         let free = tangent_projector(&normals);
         let x0 = Vector3::from(first.tcp_m);
         num(m, "slide_distance_m", max_abs(post.iter().map(|x| (free * (Vector3::from(x.tcp_m) - x0)).norm())));
-        let sideways = |v: &[&Sample]| v.iter().map(|x| (free * Vector3::from(x.device_force_n)).norm()).collect::<Vec<_>>();
+        let sideways =
+            |v: &[&Sample]| v.iter().map(|x| (free * Vector3::from(x.device_force_n)).norm()).collect::<Vec<_>>();
         num(m, "device_force_tangential_max_n", max_abs(sideways(post)));
         num(m, "device_force_tangential_steady_n", median(&sideways(steady)));
     }

@@ -57,6 +57,9 @@ pub enum ScenarioProblem {
     /// The servo step's target is not reachable.
     #[error("servo: {0}")]
     Servo(tau_kinematics::IkError),
+    /// The servo prefilter's bandwidth does not suit the period.
+    #[error("servo.prefilter_hz: {0}")]
+    Prefilter(tau_law::PrefilterError),
 }
 
 /// One recorded control cycle. Angles and positions are the TRUE plant's at the start of the cycle; torques are
@@ -139,6 +142,8 @@ struct Servo {
     after: JointReference,
     at_s: f64,
     after_tcp_m: [f64; 3],
+    /// Shapes the step when the scenario asks for it.
+    prefilter: Option<tau_law::Prefilter>,
 }
 
 enum Brain {
@@ -223,7 +228,16 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
                     let before = JointReference { q_rad: ik(&start_tcp)?, qd_rad_per_s: Vector6::zeros() };
                     let after = JointReference { q_rad: ik(&target)?, qd_rad_per_s: Vector6::zeros() };
                     let after_tcp_m = arr3(&target.position_m);
-                    Brain::Servo(Box::new(Servo { cycle, before, after, at_s: s.at_s, after_tcp_m }))
+                    let prefilter = s
+                        .prefilter_hz
+                        .map(|hz| tau_law::Prefilter::new(std::f64::consts::TAU * hz, period_s))
+                        .transpose()
+                        .map_err(|e| bad(ScenarioProblem::Prefilter(e)))?
+                        .map(|mut f| {
+                            f.reset(&before.q_rad);
+                            f
+                        });
+                    Brain::Servo(Box::new(Servo { cycle, before, after, at_s: s.at_s, after_tcp_m, prefilter }))
                 }
             }
         }
@@ -296,7 +310,8 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
             }
             Brain::Servo(servo) => {
                 let stepped = t_s >= servo.at_s;
-                let r = if stepped { servo.after } else { servo.before };
+                let target = if stepped { servo.after } else { servo.before };
+                let r = servo.prefilter.as_mut().map_or(target, |f| f.step(&target.q_rad));
                 let out = servo.cycle.step_servo(&q_enc, &r, 1.0);
                 sample.reference_q_rad = Some(arr6(&r.q_rad));
                 sample.reference_tcp_m = Some(if stepped { servo.after_tcp_m } else { arr3(&start_tcp.position_m) });

@@ -84,3 +84,14 @@ fn a_one_point_sweep_runs_and_tabulates() {
     assert!(table.contains("| position | 1 |") && table.contains("| spring-damper | 1 |"), "{table}");
     assert!(tau_cosim::sweep::plot(&points).starts_with("<svg"));
 }
+
+#[test]
+fn a_prefilter_too_fast_for_the_period_is_refused_with_its_key() {
+    let setup = setup();
+    let text = std::fs::read_to_string(root().join("config/scenarios/step-response.toml")).expect("scenario");
+    let text = text.replace("prefilter_hz = 25.0", "prefilter_hz = 600.0");
+    let scenario = Scenario::parse(&text, Path::new("step-response.toml")).expect("the file itself is valid");
+    let err = tau_cosim::run(&setup, &scenario, None).expect_err("600 Hz is above the 500 Hz Nyquist rate");
+    let message = err.to_string();
+    assert!(message.contains("servo.prefilter_hz") && message.contains("below π / period"), "{message}");
+}

@@ -319,7 +319,8 @@ impl Cycle {
     fn holding_torque_estimate(&self) -> Vector6<f64> {
         match &self.estimator {
             StateEstimator::Observer(o) => {
-                -o.disturbance_nm() * RELEASE_OBSERVER_WEIGHT + self.last_interaction_nm * (1.0 - RELEASE_OBSERVER_WEIGHT)
+                -o.disturbance_nm() * RELEASE_OBSERVER_WEIGHT
+                    + self.last_interaction_nm * (1.0 - RELEASE_OBSERVER_WEIGHT)
             }
             StateEstimator::AlphaBeta(_) => self.last_interaction_nm,
         }

@@ -197,7 +197,8 @@ pub fn project_onto(planes: &[Wall], held: WallSet, point_m: &Vector3<f64>) -> R
     let too_far = |y: &Vector3<f64>| {
         let distance_m = (y - point_m).norm();
         // NaN (an overflowed step) counts as too far.
-        (distance_m.is_nan() || distance_m > MAX_PROJECTION_DISTANCE_M).then_some(ProjectionError::TooFar { distance_m })
+        (distance_m.is_nan() || distance_m > MAX_PROJECTION_DISTANCE_M)
+            .then_some(ProjectionError::TooFar { distance_m })
     };
 
     // Held planes: equality constraints, least-norm moves onto each in turn (exact on the affine flat).

@@ -176,9 +176,11 @@ impl ControlLaw {
         limit_scale: f64,
         projector: Option<&Matrix6<f64>>,
     ) -> Torques {
-        if let Some(fault) = input_fault(measured, reference, feedforward_nm, limit_scale)
-            .or_else(|| projector.filter(|p| !p.iter().all(|v| v.is_finite())).map(|_| LawFault::NonFiniteInput(Signal::TorqueProjector)))
-        {
+        if let Some(fault) = input_fault(measured, reference, feedforward_nm, limit_scale).or_else(|| {
+            projector
+                .filter(|p| !p.iter().all(|v| v.is_finite()))
+                .map(|_| LawFault::NonFiniteInput(Signal::TorqueProjector))
+        }) {
             return self.refuse(fault);
         }
         let limit_nm = self.torque_nm_max * limit_scale.clamp(0.0, 1.0);

@@ -52,7 +52,9 @@
 mod gains;
 mod law;
 mod observer;
+mod prefilter;
 
 pub use gains::{Gains, GainsError, JOINTS, STATES};
 pub use law::{ControlLaw, JointReference, JointState, LawFault, Saturation, Signal, Torques};
 pub use observer::{OBSERVER_STATES, Observer, ObserverGains};
+pub use prefilter::{Prefilter, PrefilterError};

@@ -7,8 +7,8 @@
 //! Not here: the file formats (`tau-config`), the design chain (`tau-design`), the cycle built from the gains
 //! (`rig.rs`).
 
-use std::sync::OnceLock;
 use std::path::Path;
+use std::sync::OnceLock;
 
 use tau_config::{Config, GainFile};
 use tau_cycle::{DesignMatrices, GainRows, Tuning};

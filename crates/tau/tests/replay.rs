@@ -186,7 +186,10 @@ fn a_recording_made_before_the_start_up_crate_replays_bit_identical_until_contac
     assert_eq!(json["bit_identical"], false, "{json}");
     assert_eq!(json["first_difference"]["cycle"].as_u64(), Some(269), "{json}");
     let err = stderr(&out);
-    assert!(err.contains("replay differs from the recording at cycle 269") && err.contains("after 268 identical cycles"), "{err}");
+    assert!(
+        err.contains("replay differs from the recording at cycle 269") && err.contains("after 268 identical cycles"),
+        "{err}"
+    );
     // Format version 2 has no footer: replayed, with the warning that a cut there cannot be detected.
     assert!(err.starts_with("tau: warning: "), "{err}");
     assert!(

@@ -231,7 +231,8 @@ fn placed_in_the_workspace_the_same_walls_are_refused_at_configuration() {
     // The same walls around the workspace centre leave no free point in the box (their free region is a sliver
     // that opens only far away): the environment is refused with a message, not built with a far contact point.
     let ws = crate::support::workspace();
-    let walls = near_degenerate_vertex().map(|w| Wall::new(ws.center_m + w.point_m(), w.normal().into_inner()).unwrap());
+    let walls =
+        near_degenerate_vertex().map(|w| Wall::new(ws.center_m + w.point_m(), w.normal().into_inner()).unwrap());
     let err = Environment::new(&walls, &ws).expect_err("no free space in the box");
     assert!(err.to_string().contains("no free space inside the workspace box"), "{err}");
     // Confirmed on a 1 mm grid over the box: no point is outside all three walls.

@@ -17,8 +17,12 @@ fn projector() -> Matrix6<f64> {
 }
 
 fn inputs() -> (JointState, JointReference) {
-    let m = JointState { q_rad: Vector6::new(0.01, -0.02, 0.0, 0.03, 0.0, -0.01) * 1e-2, qd_rad_per_s: Vector6::repeat(1e-3) };
-    let r = JointReference { q_rad: Vector6::new(0.02, 0.0, -0.01, 0.0, 0.01, 0.0) * 1e-2, qd_rad_per_s: Vector6::zeros() };
+    let m = JointState {
+        q_rad: Vector6::new(0.01, -0.02, 0.0, 0.03, 0.0, -0.01) * 1e-2,
+        qd_rad_per_s: Vector6::repeat(1e-3),
+    };
+    let r =
+        JointReference { q_rad: Vector6::new(0.02, 0.0, -0.01, 0.0, 0.01, 0.0) * 1e-2, qd_rad_per_s: Vector6::zeros() };
     (m, r)
 }
 
@@ -74,7 +78,10 @@ fn a_projected_torque_beyond_the_limits_is_shortened_not_turned() {
     // its direction (the force would gain a sideways part); the projected law scales it as a whole.
     let p = projector();
     let (m, _) = inputs();
-    let r = JointReference { q_rad: m.q_rad + Vector6::new(0.01, 0.0, -0.005, 0.0, 0.002, 0.0), qd_rad_per_s: Vector6::zeros() };
+    let r = JointReference {
+        q_rad: m.q_rad + Vector6::new(0.01, 0.0, -0.005, 0.0, 0.002, 0.0),
+        qd_rad_per_s: Vector6::zeros(),
+    };
     let ff = Vector6::new(0.1, -0.2, 0.0, 0.05, 0.0, 0.0);
     let limit = 0.25;
     let mut unlimited = ControlLaw::new(&simple_gains(1e3)).expect("valid");

@@ -15,9 +15,8 @@ use super::raw::{
     RawServo, RawSimulation, RawSpringDamper, RawSpringHand, RawWall,
 };
 use super::{
-    Analysis, Controller, DURATION_S_MAX, Estimator, Expectation, HandSpec, METRIC_KEYS,
-    SETTLE_BAND_M_DEFAULT, START_TILT_RAD_MAX, STEADY_S_DEFAULT, SUBSTEPS_MAX, Scenario, ServoSpec,
-    Simulation, SpringDamperSpec, WallSpec,
+    Analysis, Controller, DURATION_S_MAX, Estimator, Expectation, HandSpec, METRIC_KEYS, SETTLE_BAND_M_DEFAULT,
+    START_TILT_RAD_MAX, STEADY_S_DEFAULT, SUBSTEPS_MAX, Scenario, ServoSpec, Simulation, SpringDamperSpec, WallSpec,
 };
 
 type Result<T> = std::result::Result<T, ConfigError>;
@@ -197,6 +196,7 @@ impl Lower<'_> {
         Ok(ServoSpec {
             step_m: self.vec3("servo.step_m", s.step_m)?,
             at_s: self.during("servo.at_s", s.at_s, duration_s)?,
+            prefilter_hz: s.prefilter_hz.map(|v| self.positive("servo.prefilter_hz", v)).transpose()?,
         })
     }
 

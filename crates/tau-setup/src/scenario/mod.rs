@@ -201,6 +201,10 @@ pub struct ServoSpec {
     pub step_m: [f64; 3],
     /// When the reference steps (s).
     pub at_s: f64,
+    /// The reference prefilter's natural frequency (Hz; `tau_law::Prefilter`, critically damped): the step is
+    /// shaped before the law sees it (two-degree-of-freedom: the loop's disturbance answer is unchanged).
+    /// `None`: the raw step.
+    pub prefilter_hz: Option<f64>,
 }
 
 /// The spring–damper wall (`[spring_damper]`), for `controller = "spring-damper"`.
@@ -499,6 +503,10 @@ mod tests {
                 "s.toml:7:1: `contact.enter_threshold_m`: must be a positive, finite depth in metres, got 0",
             ),
             ("[contact]\nrelease_cycles = 0\n", "s.toml:7:1: `contact.release_cycles`: must be at least 1"),
+            (
+                "[servo]\nstep_m = [0.0005, 0.0, 0.0]\nat_s = 0.1\nprefilter_hz = -5.0\n",
+                "s.toml:9:1: `servo.prefilter_hz`: must be positive and finite, got -5",
+            ),
             (
                 "[contact]\nrelease_depth_m = 2e-4\n",
                 "s.toml:7:1: `contact.release_depth_m`: must be a depth in metres from 0 to enter_threshold_m (0.00003), got 0.0002",

@@ -148,6 +148,8 @@ pub(super) struct RawServo {
     pub step_m: [f64; 3],
     /// When the reference steps (s).
     pub at_s: f64,
+    /// Natural frequency of the reference prefilter (Hz); absent: the raw step.
+    pub prefilter_hz: Option<f64>,
 }
 
 /// `[spring_damper]`.
