@@ -357,6 +357,24 @@ fn walls(m: &mut Metrics, scenario: &Scenario, run: &Run, pre: &[&Sample], post:
             |v: &[&Sample]| v.iter().map(|x| (free * Vector3::from(x.device_force_n)).norm()).collect::<Vec<_>>();
         num(m, "device_force_tangential_max_n", max_abs(sideways(post)));
         num(m, "device_force_tangential_steady_n", median(&sideways(steady)));
+        // While the tool slides (faster than the stick speed along the surface): the device's tangential force over
+        // its normal force, medians over those cycles — the rendered kinetic friction coefficient (0 on a
+        // frictionless wall). Needs 20 sliding cycles.
+        let sliding: Vec<&Sample> = post
+            .windows(2)
+            .filter(|w| {
+                let v = (Vector3::from(w[1].tcp_m) - Vector3::from(w[0].tcp_m)) / run.period_s;
+                (free * v).norm() > tau_haptics::STICK_SPEED_M_PER_S
+            })
+            .map(|w| w[0])
+            .collect();
+        if sliding.len() >= 20 {
+            let normal: Vec<f64> = sliding
+                .iter()
+                .map(|x| (Vector3::from(x.device_force_n) - free * Vector3::from(x.device_force_n)).norm())
+                .collect();
+            num(m, "friction_ratio_sliding", median(&sideways(&sliding)) / median(&normal));
+        }
     }
     // Energy the device puts into the hand: over the push, and over the steady window (a passive wall does no
     // net work there; a limit cycle the device sustains does).

@@ -182,7 +182,7 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
     let walls = scenario
         .wall
         .iter()
-        .map(|w| Wall::new(origin.position_m + Vector3::from(w.point_offset_m), w.normal.into()))
+        .map(|w| w.to_world(&origin.position_m))
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| bad(ScenarioProblem::Wall(e)))?;
     let hand: Hand = scenario.hand.to_world(&origin_m);

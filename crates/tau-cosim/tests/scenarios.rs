@@ -42,7 +42,8 @@ fn check(setup: &Setup, name: &str) -> Vec<String> {
 #[test]
 fn shipped_scenarios_meet_their_expectations_and_plots_are_current() {
     let setup = setup();
-    let names = ["wall-push-10n", "step-response", "slide", "release", "corner", "free-space", "touch-fast"];
+    let names =
+        ["wall-push-10n", "step-response", "slide", "slide-friction", "release", "corner", "free-space", "touch-fast"];
     let problems: Vec<String> = names.iter().flat_map(|n| check(&setup, n)).collect();
     assert!(problems.is_empty(), "{problems:#?}");
 }
@@ -54,7 +55,10 @@ fn every_scenario_file_is_tested() {
         .filter_map(|e| e.ok()?.path().file_stem()?.to_str().map(str::to_string))
         .collect();
     found.sort();
-    assert_eq!(found, ["corner", "free-space", "release", "slide", "step-response", "touch-fast", "wall-push-10n"]);
+    assert_eq!(
+        found,
+        ["corner", "free-space", "release", "slide", "slide-friction", "step-response", "touch-fast", "wall-push-10n"]
+    );
 }
 
 #[test]

@@ -364,6 +364,7 @@ impl Cycle {
         reference: Option<&JointReference>,
         limit_scale: f64,
         projector: Option<&Matrix6<f64>>,
+        surface_nm: Option<&Vector6<f64>>,
     ) -> CycleOutput {
         let Ok(gravity) = self.model.equilibrium_torques(&self.model.platform_pose(&fk.tcp)) else {
             out.fault = Some(CycleFault::Gravity);
@@ -373,7 +374,9 @@ impl Cycle {
         };
         out.gravity_nm = gravity;
         let state = JointState { q_rad: out.q_law_rad, qd_rad_per_s: out.qd_rad_per_s };
-        let torques = self.law.update_projected(&state, reference, &gravity, limit_scale, projector);
+        // A wall's surface friction is rendered as a feed-forward beside gravity (the law renders the wall).
+        let feedforward = surface_nm.map_or(gravity, |f| gravity + f);
+        let torques = self.law.update_projected(&state, reference, &feedforward, limit_scale, projector);
         out.law = Some(torques);
         match torques.fault {
             Some(f) => {
@@ -394,7 +397,7 @@ impl Cycle {
     /// reference step at the operating point), with the same estimator, FK, gravity compensation and law.
     pub fn step_servo(&mut self, q_measured: &Joints, reference: &JointReference, limit_scale: f64) -> CycleOutput {
         match self.measure(q_measured) {
-            Ok((out, fk)) => self.control(out, &fk, Some(reference), limit_scale, None),
+            Ok((out, fk)) => self.control(out, &fk, Some(reference), limit_scale, None, None),
             Err(out) => out,
         }
     }
@@ -425,7 +428,14 @@ impl Cycle {
         // In contact the law pushes only along the active walls' normals (and holds the orientation): a joint-space
         // gain's Cartesian stiffness is anisotropic, so its unprojected force has a tangential part that slides
         // the tool along a frictionless wall (13.6 mm under a straight 10 N push in wall-push-10n; 0.33 mm now).
-        self.control(out, &fk, reference.as_ref(), limit_scale, render.torque_projector.as_ref())
+        self.control(
+            out,
+            &fk,
+            reference.as_ref(),
+            limit_scale,
+            render.torque_projector.as_ref(),
+            render.friction_torque_nm.as_ref(),
+        )
     }
 }
 

@@ -69,5 +69,7 @@ mod wall;
 pub use contact::{ContactConfig, ContactConfigError, ContactState, WallEvent};
 pub use environment::{BOUNDARY_WALLS, Collision, Environment, EnvironmentError, MAX_PLANES, MAX_WALLS};
 pub use projection::{MAX_PROJECTION_DISTANCE_M, PROJECTION_TOLERANCE_M, Projection, ProjectionError, project_onto};
-pub use render::{ContactMode, Measurement, Reference, RenderError, RenderOutput, Renderer};
-pub use wall::{Wall, WallError, WallSet};
+pub use render::{
+    ContactMode, FrictionState, Measurement, Reference, RenderError, RenderOutput, Renderer, STICK_SPEED_M_PER_S,
+};
+pub use wall::{FRICTION_COEFFICIENT_MAX, Friction, FrictionError, Wall, WallError, WallSet};

@@ -132,6 +132,11 @@ pub struct RenderOutput {
     pub torque_projector: Option<Matrix6<f64>>,
     /// Set when the reference could not be computed fresh.
     pub error: Option<RenderError>,
+    /// Stick or slip on a wall with friction.
+    pub friction: FrictionState,
+    /// In slip: the joint torque `Jᵀ (f, 0)` of the kinetic friction force, to add to the feed-forward (it is not
+    /// the law's: the law renders the wall, this renders its surface).
+    pub friction_torque_nm: Option<Vector6<f64>>,
 }
 
 /// The haptic renderer: environment, thresholds and one contact state per plane. Allocation-free per cycle.
@@ -143,6 +148,45 @@ pub struct Renderer {
     last: Option<Reference>,
     /// The tool's orientation when the contact began, held for as long as any wall is in contact.
     held_orientation: Option<UnitQuaternion<f64>>,
+    /// Stick or slip on a wall with friction, between cycles.
+    friction_memory: FrictionMemory,
+}
+
+/// What the stick–slip model remembers between cycles.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum FrictionMemory {
+    /// No wall with friction holds the tool alone.
+    None,
+    /// Stuck at this surface point.
+    Stuck(Vector3<f64>),
+    /// Sliding; `moved` once it has been faster than the stick speed since it broke away (it sticks again only
+    /// after that, so a break-away does not stick again at once before the tool has gathered speed).
+    Sliding {
+        /// Faster than [`STICK_SPEED_M_PER_S`] since the break-away.
+        moved: bool,
+    },
+}
+
+/// Below this tangential speed a sliding tool sticks again on a wall with friction (m/s). Above the velocity
+/// noise of the count-level limit cycle along the surface, well below a deliberate stroke (the slide scenario
+/// moves at 25 mm/s).
+pub const STICK_SPEED_M_PER_S: f64 = 5e-3;
+
+/// The friction state of the contact, for the telemetry and the tests.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum FrictionState {
+    /// No wall with friction holds the tool alone (frictionless, or a corner of several walls).
+    None,
+    /// The tool sticks at this surface point: the reference holds it there, tangential force allowed.
+    Stick {
+        /// The anchor (m).
+        at_m: Vector3<f64>,
+    },
+    /// The tool slides: the reference follows it and the device adds the kinetic friction force.
+    Slip {
+        /// The friction force on the tool (N), against the sliding velocity.
+        force_n: Vector3<f64>,
+    },
 }
 
 impl Renderer {
@@ -158,6 +202,7 @@ impl Renderer {
             states: [ContactState::Free; MAX_PLANES],
             last: None,
             held_orientation: None,
+            friction_memory: FrictionMemory::None,
         })
     }
 
@@ -186,6 +231,7 @@ impl Renderer {
         if self.contact().is_empty() {
             self.last = None;
             self.held_orientation = None;
+            self.friction_memory = FrictionMemory::None;
         }
     }
 
@@ -217,6 +263,7 @@ impl Renderer {
         self.states = [ContactState::Free; MAX_PLANES];
         self.last = None;
         self.held_orientation = None;
+        self.friction_memory = FrictionMemory::None;
     }
 
     /// One cycle. `interaction_nm` is the torque the controller added to gravity compensation in the previous
@@ -235,6 +282,8 @@ impl Renderer {
             integral_projector: None,
             torque_projector: None,
             error: None,
+            friction: FrictionState::None,
+            friction_torque_nm: None,
         };
         if !measurement_is_finite(m, interaction_nm) {
             out.reference = self.held(previous);
@@ -262,18 +311,28 @@ impl Renderer {
             out.mode = ContactMode::Free;
             self.last = None;
             self.held_orientation = None;
+            self.friction_memory = FrictionMemory::None;
             return out;
         }
         out.mode = ContactMode::Contact;
         let orientation = *self.held_orientation.get_or_insert(m.tcp.orientation);
 
-        match self.reference(kin, m, contact, &orientation) {
-            Ok((reference, projection)) => {
+        match self.reference(kin, m, contact, &orientation, &out.force_n) {
+            Ok((reference, projection, friction)) => {
                 if !out.released.is_empty() {
                     out.integral_projector = integral_projector(&m.forward_jacobian, &projection.tangent_projector);
                 }
-                out.torque_projector =
-                    wrench_projector(&m.forward_jacobian, &projection.tangent_projector, &Matrix3::identity());
+                // Sticking, the wall holds the tool in every direction (its tangential force is the static
+                // friction); otherwise only along the normals.
+                out.torque_projector = match friction {
+                    FrictionState::Stick { .. } => None,
+                    _ => wrench_projector(&m.forward_jacobian, &projection.tangent_projector, &Matrix3::identity()),
+                };
+                if let FrictionState::Slip { force_n } = friction {
+                    let w = Vector6::new(force_n.x, force_n.y, force_n.z, 0.0, 0.0, 0.0);
+                    out.friction_torque_nm = Some(m.forward_jacobian.transpose() * w);
+                }
+                out.friction = friction;
                 self.last = Some(reference);
                 out.reference = Some(reference);
             }
@@ -285,14 +344,16 @@ impl Renderer {
         out
     }
 
-    /// The contact reference for the walls in `contact`.
+    /// The contact reference for the walls in `contact`, and the friction state. `force_n` is the holding force
+    /// at the TCP (what the device pushes the tool with).
     fn reference(
-        &self,
+        &mut self,
         kin: &Kinematics,
         m: &Measurement,
         contact: WallSet,
         orientation: &UnitQuaternion<f64>,
-    ) -> Result<(Reference, Projection), RenderError> {
+        force_n: &Vector3<f64>,
+    ) -> Result<(Reference, Projection, FrictionState), RenderError> {
         let x = m.tcp.position_m;
         let projection = match self.environment.project(&x, contact) {
             // Held surfaces that cannot all be met (redundant or contradictory walls): the closest free point.
@@ -300,10 +361,15 @@ impl Renderer {
             other => other,
         }
         .map_err(RenderError::Projection)?;
-        let tcp = Pose::new(projection.point_m, *orientation);
-        let q_rad = kin.inverse(&tcp, &m.q_rad).map_err(RenderError::Ik)?;
         let twist = m.forward_jacobian * m.qd_rad_per_s;
-        let v_ref = projection.tangent_projector * Vector3::new(twist[0], twist[1], twist[2]);
+        let v = Vector3::new(twist[0], twist[1], twist[2]);
+        let friction = self.friction_state(&projection, contact, &v, force_n);
+        let (point_m, v_ref) = match friction {
+            FrictionState::Stick { at_m } => (at_m, Vector3::zeros()),
+            _ => (projection.point_m, projection.tangent_projector * v),
+        };
+        let tcp = Pose::new(point_m, *orientation);
+        let q_rad = kin.inverse(&tcp, &m.q_rad).map_err(RenderError::Ik)?;
         // The orientation is held: no angular reference velocity.
         let twist_ref = Vector6::new(v_ref.x, v_ref.y, v_ref.z, 0.0, 0.0, 0.0);
         let inverse = kin.inverse_jacobian(&tcp, &q_rad).ok_or(RenderError::SingularJacobian)?;
@@ -311,7 +377,55 @@ impl Renderer {
         if !(q_rad.iter().chain(qd_rad_per_s.iter()).all(|v| v.is_finite())) {
             return Err(RenderError::SingularJacobian);
         }
-        Ok((Reference { tcp, q_rad, qd_rad_per_s, active: projection.active }, projection))
+        Ok((Reference { tcp, q_rad, qd_rad_per_s, active: projection.active }, projection, friction))
+    }
+
+    /// Stick–slip on the one wall with friction that holds the tool alone (a corner of several walls, or a wall
+    /// without friction: [`FrictionState::None`]). Sticking, the anchor stays until the tangential holding
+    /// force exceeds μ_s × the normal one; sliding, the friction force is μ_k × the normal force against the
+    /// tangential velocity, until the tool slows below [`STICK_SPEED_M_PER_S`] and sticks where it is.
+    fn friction_state(
+        &mut self,
+        projection: &Projection,
+        contact: WallSet,
+        v_m_per_s: &Vector3<f64>,
+        force_n: &Vector3<f64>,
+    ) -> FrictionState {
+        let planes = self.environment.planes();
+        let single = projection.active.len() == 1 && projection.active.intersection(contact) == projection.active;
+        let wall = projection.active.iter().next().filter(|_| single).map(|i| planes[i]);
+        let Some((wall, friction)) = wall.and_then(|w| w.friction().map(|f| (w, f))) else {
+            self.friction_memory = FrictionMemory::None;
+            return FrictionState::None;
+        };
+        let n = wall.normal().into_inner();
+        let normal_n = n.dot(force_n).max(0.0);
+        let tangential = force_n - n * n.dot(force_n);
+        let v_t = v_m_per_s - n * n.dot(v_m_per_s);
+        let slow = v_t.norm() < STICK_SPEED_M_PER_S;
+        let (memory, stick) = match self.friction_memory {
+            FrictionMemory::Stuck(anchor) if tangential.norm() <= friction.static_coefficient * normal_n => {
+                // Kept on the surface if the wall has moved under it.
+                let at_m = anchor - n * wall.signed_distance_m(&anchor);
+                (FrictionMemory::Stuck(at_m), Some(FrictionState::Stick { at_m }))
+            }
+            FrictionMemory::Stuck(_) => (FrictionMemory::Sliding { moved: false }, None),
+            FrictionMemory::Sliding { moved: true } if slow => {
+                (FrictionMemory::Stuck(projection.point_m), Some(FrictionState::Stick { at_m: projection.point_m }))
+            }
+            FrictionMemory::Sliding { moved } => (FrictionMemory::Sliding { moved: moved || !slow }, None),
+            FrictionMemory::None if slow => {
+                (FrictionMemory::Stuck(projection.point_m), Some(FrictionState::Stick { at_m: projection.point_m }))
+            }
+            FrictionMemory::None => (FrictionMemory::Sliding { moved: true }, None),
+        };
+        self.friction_memory = memory;
+        stick.unwrap_or_else(|| {
+            // Against the sliding velocity; at the break-away, before it has one, against the way the hand pushes
+            // (opposite the tangential force that held the tool).
+            let direction = v_t.try_normalize(1e-12).or_else(|| (-tangential).try_normalize(1e-12)).unwrap_or_default();
+            FrictionState::Slip { force_n: -direction * friction.kinetic_coefficient * normal_n }
+        })
     }
 
     /// The last reference with zero velocity, while some wall is in contact.

@@ -1,4 +1,5 @@
-//! A wall is a half-space: a point on its surface and an outward unit normal pointing into free space.
+//! A wall is a half-space: a point on its surface and an outward unit normal pointing into free space, and
+//! optionally a Coulomb friction on its surface ([`Friction`]; frictionless by default).
 //! [`WallSet`] is a fixed-capacity set of wall indices (a bit mask), the currency of the contact logic.
 //!
 //! Not here: the collection of walls and the workspace boundary (`environment.rs`), projection (`projection.rs`).
@@ -11,6 +12,64 @@ use nalgebra::{Unit, Vector3};
 pub struct Wall {
     point_m: Vector3<f64>,
     normal: Unit<Vector3<f64>>,
+    friction: Option<Friction>,
+}
+
+/// Coulomb friction on a wall's surface with a stick–slip model (`Renderer`): the tool sticks while the
+/// tangential force holding it stays within `static_coefficient` × the normal force, and slides against
+/// `kinetic_coefficient` × the normal force once it exceeds it, until it slows below the stick speed again.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Friction {
+    /// μ_s: the stick limit, tangential over normal force.
+    pub static_coefficient: f64,
+    /// μ_k: the sliding friction, tangential over normal force (at most μ_s).
+    pub kinetic_coefficient: f64,
+}
+
+/// The largest friction coefficient accepted (a wall that holds the tool against twice its normal force is
+/// already glue; more is a typo).
+pub const FRICTION_COEFFICIENT_MAX: f64 = 2.0;
+
+/// Why a friction was refused.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum FrictionError {
+    /// A coefficient outside `[0, FRICTION_COEFFICIENT_MAX]` or not finite.
+    #[error(
+        "friction coefficients must lie in [0, {FRICTION_COEFFICIENT_MAX}], got static {static_coefficient}, kinetic {kinetic_coefficient}"
+    )]
+    Range {
+        /// μ_s given.
+        static_coefficient: f64,
+        /// μ_k given.
+        kinetic_coefficient: f64,
+    },
+    /// μ_k above μ_s (sliding would need more force than breaking away).
+    #[error(
+        "the kinetic friction coefficient ({kinetic_coefficient}) must not exceed the static one ({static_coefficient})"
+    )]
+    KineticAboveStatic {
+        /// μ_s given.
+        static_coefficient: f64,
+        /// μ_k given.
+        kinetic_coefficient: f64,
+    },
+}
+
+impl Friction {
+    /// Checked coefficients.
+    ///
+    /// # Errors
+    /// [`FrictionError`].
+    pub fn new(static_coefficient: f64, kinetic_coefficient: f64) -> Result<Friction, FrictionError> {
+        let ok = |c: f64| (0.0..=FRICTION_COEFFICIENT_MAX).contains(&c);
+        if !(ok(static_coefficient) && ok(kinetic_coefficient)) {
+            return Err(FrictionError::Range { static_coefficient, kinetic_coefficient });
+        }
+        if kinetic_coefficient > static_coefficient {
+            return Err(FrictionError::KineticAboveStatic { static_coefficient, kinetic_coefficient });
+        }
+        Ok(Friction { static_coefficient, kinetic_coefficient })
+    }
 }
 
 /// Why a wall could not be built.
@@ -34,7 +93,18 @@ impl Wall {
             return Err(WallError::NonFinite);
         }
         let normal = Unit::try_new(normal, 1e-9).ok_or(WallError::ZeroNormal)?;
-        Ok(Wall { point_m, normal })
+        Ok(Wall { point_m, normal, friction: None })
+    }
+
+    /// The same wall with friction on its surface (`None`: frictionless).
+    #[must_use]
+    pub fn with_friction(self, friction: Option<Friction>) -> Wall {
+        Wall { friction, ..self }
+    }
+
+    /// Its surface friction, if any.
+    pub fn friction(&self) -> Option<Friction> {
+        self.friction
     }
 
     /// A point on the surface (m).

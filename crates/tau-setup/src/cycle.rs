@@ -235,8 +235,11 @@ impl HapticCycle {
     /// wall or scale may then still be slewing to it). No allocation, no lock.
     pub fn apply(&mut self, cmd: CycleCommand) -> bool {
         let ok = match cmd {
+            // A moved wall keeps its surface friction; an added one is frictionless (commands carry no friction).
             CycleCommand::MoveWall { index, point_m, normal } if index < self.n_walls => {
-                Wall::new(point_m.into(), normal.into()).is_ok_and(|w| self.place(index, w, false))
+                let friction = self.commanded[index].friction();
+                Wall::new(point_m.into(), normal.into())
+                    .is_ok_and(|w| self.place(index, w.with_friction(friction), false))
             }
             // A retreating wall keeps its slot until the tool is free of it: an addition needs a free slot beside it.
             CycleCommand::AddWall { point_m, normal } if self.n_rendered() < MAX_WALLS => {
@@ -473,7 +476,7 @@ type Walls = ([Wall; MAX_WALLS], [f64; MAX_WALLS], [Wall; MAX_WALLS], usize, usi
 fn shifted(wall: &Wall, behind_m: f64) -> Wall {
     let normal = wall.normal().into_inner();
     let point: Vector3<f64> = wall.point_m() - normal * behind_m;
-    Wall::new(point, normal).unwrap_or(*wall)
+    Wall::new(point, normal).map_or(*wall, |w| w.with_friction(wall.friction()))
 }
 
 /// The largest step whose direct torque change `step × per_unit` stays within `budget` on every joint.

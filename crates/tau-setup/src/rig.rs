@@ -198,14 +198,15 @@ fn control(cfg: &DaemonConfig, scenario: Option<&Scenario>) -> Result<Control, S
     let gains = setup.gains_for(period_s, &sim.weight_overrides())?;
     let origin = setup.origin();
     let offset = |o: [f64; 3]| origin.position_m + Vector3::from(o);
-    let wall_offsets: Vec<([f64; 3], [f64; 3])> = if cfg.tau.daemon.walls.is_empty() {
-        scenario.iter().flat_map(|s| &s.wall).map(|w| (w.point_offset_m, w.normal)).collect()
+    // The configuration's walls are frictionless; a scenario's carry their `friction_*` keys.
+    let wall_specs: Vec<([f64; 3], [f64; 3], Option<tau_haptics::Friction>)> = if cfg.tau.daemon.walls.is_empty() {
+        scenario.iter().flat_map(|s| &s.wall).map(|w| (w.point_offset_m, w.normal, w.friction)).collect()
     } else {
-        cfg.tau.daemon.walls.iter().map(|w| (w.point_offset_m, w.normal)).collect()
+        cfg.tau.daemon.walls.iter().map(|w| (w.point_offset_m, w.normal, None)).collect()
     };
-    let walls = wall_offsets
+    let walls = wall_specs
         .into_iter()
-        .map(|(p, n)| Wall::new(offset(p), n.into()))
+        .map(|(p, n, f)| Wall::new(offset(p), n.into()).map(|w| w.with_friction(f)))
         .collect::<Result<Vec<_>, _>>()
         .map_err(|source| SetupError::Wall { file: cfg.tau.source.clone(), source })?;
     Ok(Control { setup, gains, walls, origin, sim })

@@ -321,3 +321,84 @@ proptest! {
         }
     }
 }
+
+/// A floor with friction (μ_s 0.4, μ_k 0.3) and the side wall, frictionless, as in `corner_environment`.
+fn friction_environment() -> Environment {
+    let floor = crate::support::floor().with_friction(Some(tau_haptics::Friction::new(0.4, 0.3).expect("valid")));
+    Environment::new(&[floor, crate::support::side()], &workspace()).expect("valid environment")
+}
+
+#[test]
+fn on_a_wall_with_friction_the_tool_sticks_breaks_away_slides_and_sticks_again() {
+    use tau_haptics::FrictionState;
+    let k = kin();
+    let mut r = renderer(friction_environment());
+    // Entering at rest, pushed down with 10 N: it sticks where it entered; the reference is that point, the
+    // reference velocity zero, and the torque is not projected (the wall holds it sideways too).
+    let entry = pose(at([0.0, 0.002, -0.01005]), [0.0; 3]);
+    let out = step_at(&mut r, &k, &entry, &Vector6::zeros(), [0.0, 0.0, 10.0]);
+    let FrictionState::Stick { at_m } = out.friction else { panic!("sticks: {:?}", out.friction) };
+    assert!((at_m - at([0.0, 0.002, -0.01])).amax() < 1e-15);
+    assert_eq!(out.torque_projector, None);
+    assert_eq!(out.friction_torque_nm, None);
+    // The tool drifts 0.5 mm along +y under the hand while the device holds it back with 3 N (< 0.4 × 10 N): still
+    // stuck at the entry point, the reference does not follow.
+    let drifted = pose(at([0.0, 0.0025, -0.01]), [0.0; 3]);
+    let out = step_at(&mut r, &k, &drifted, &twist([0.0, 0.002, 0.0], [0.0; 3]), [0.0, -3.0, 10.0]);
+    assert!(matches!(out.friction, FrictionState::Stick { .. }), "{:?}", out.friction);
+    let reference = out.reference.expect("in contact");
+    assert!((reference.tcp.position_m - at_m).amax() < 1e-15, "held at the anchor");
+    assert_eq!(reference.qd_rad_per_s, Vector6::zeros());
+    // Holding it takes 4.5 N sideways (> 4 N): it breaks away; at the break-away it has no speed yet, so the
+    // friction points the way it held it (against the hand): μ_k × 10 N = 3 N along −y, as a joint torque Jᵀ f.
+    let out = step_at(&mut r, &k, &drifted, &twist([0.0, 0.002, 0.0], [0.0; 3]), [0.0, -4.5, 10.0]);
+    let FrictionState::Slip { force_n } = out.friction else { panic!("slips: {:?}", out.friction) };
+    assert!((force_n - Vector3::new(0.0, -3.0, 0.0)).amax() < 1e-12, "{force_n:?}");
+    let m = measure(&k, &drifted, &twist([0.0, 0.002, 0.0], [0.0; 3]));
+    let torque = out.friction_torque_nm.expect("a friction torque in slip");
+    assert!((torque - torque_for_force(&m, force_n)).amax() < 1e-12);
+    assert!(out.torque_projector.is_some(), "sliding, the law pushes along the normal only");
+    // Slow (2 mm/s) but not yet moving since the break-away: it keeps sliding. Then it gathers speed (30 mm/s,
+    // friction against the velocity, now along −y again by the velocity), and the reference follows it.
+    assert!(matches!(
+        step_at(&mut r, &k, &drifted, &twist([0.0, 0.002, 0.0], [0.0; 3]), [0.0, -1.0, 10.0]).friction,
+        FrictionState::Slip { .. }
+    ));
+    let moving = pose(at([0.0, 0.004, -0.01]), [0.0; 3]);
+    let out = step_at(&mut r, &k, &moving, &twist([0.0, 0.03, 0.0], [0.0; 3]), [0.0, -3.0, 8.0]);
+    let FrictionState::Slip { force_n } = out.friction else { panic!("slides: {:?}", out.friction) };
+    assert!((force_n - Vector3::new(0.0, -0.3 * 8.0, 0.0)).amax() < 1e-12, "μ_k × the normal force: {force_n:?}");
+    assert!((out.reference.expect("contact").tcp.position_m - at([0.0, 0.004, -0.01])).amax() < 1e-15);
+    // Slowed below the stick speed after moving: sticks again where it is.
+    let stopped = pose(at([0.0, 0.006, -0.01]), [0.0; 3]);
+    let out = step_at(&mut r, &k, &stopped, &twist([0.0, 0.001, 0.0], [0.0; 3]), [0.0, -1.0, 8.0]);
+    let FrictionState::Stick { at_m } = out.friction else { panic!("sticks again: {:?}", out.friction) };
+    assert!((at_m - at([0.0, 0.006, -0.01])).amax() < 1e-15);
+    // Released: the memory goes with the contact; a fresh touch while sliding fast starts in slip.
+    r.reset();
+    let out = step_at(
+        &mut r,
+        &k,
+        &pose(at([0.0, 0.0, -0.01005]), [0.0; 3]),
+        &twist([0.0, 0.05, 0.0], [0.0; 3]),
+        [0.0, 0.0, 5.0],
+    );
+    assert!(matches!(out.friction, FrictionState::Slip { .. }), "{:?}", out.friction);
+    // In the corner with the frictionless side wall, two walls hold the tool: no friction model (frictionless).
+    let mut r = renderer(friction_environment());
+    let corner = pose(at([0.01505, 0.0, -0.01005]), [0.0; 3]);
+    let out = step_at(&mut r, &k, &corner, &Vector6::zeros(), [0.0; 3]);
+    assert_eq!(out.contact, WallSet::of(&[0, 1]));
+    assert_eq!(out.friction, FrictionState::None);
+}
+
+#[test]
+fn friction_coefficients_are_checked() {
+    use tau_haptics::{Friction, FrictionError};
+    assert!(Friction::new(0.4, 0.3).is_ok() && Friction::new(0.0, 0.0).is_ok());
+    assert!(matches!(Friction::new(0.3, 0.4), Err(FrictionError::KineticAboveStatic { .. })));
+    for (s, k) in [(-0.1, 0.0), (2.5, 0.1), (f64::NAN, 0.1), (0.5, f64::INFINITY)] {
+        assert!(matches!(Friction::new(s, k), Err(FrictionError::Range { .. })), "{s} {k}");
+    }
+    assert!(Friction::new(0.3, 0.4).unwrap_err().to_string().contains("must not exceed the static one"));
+}

@@ -163,7 +163,20 @@ impl Lower<'_> {
                 "must not be zero (the outward normal, pointing into free space; any length, it is normalised)",
             ));
         }
-        Ok(WallSpec { point_offset_m, normal })
+        let friction = match (w.friction_static, w.friction_kinetic) {
+            (None, None) => None,
+            (Some(s), Some(k)) => {
+                Some(tau_haptics::Friction::new(s, k).map_err(|e| self.error(&at("friction_static"), e.to_string()))?)
+            }
+            _ => {
+                return Err(self.error(
+                    &at(if w.friction_static.is_some() { "friction_kinetic" } else { "friction_static" }),
+                    "missing: a wall's friction takes both friction_static and friction_kinetic (coefficients in \
+                     [0, 2], kinetic ≤ static)",
+                ));
+            }
+        };
+        Ok(WallSpec { point_offset_m, normal, friction })
     }
 
     fn contact(&self, c: Option<&RawContact>) -> Result<ContactConfig> {

@@ -72,6 +72,7 @@ pub const METRIC_KEYS: &[&str] = &[
     "effective_mass_kg",
     "stiffness_dynamic_bound_n_per_m",
     "period_for_dynamic_1e5_s",
+    "friction_ratio_sliding",
     "force_steady_n",
     "oscillation",
     "settling_time_s",
@@ -192,6 +193,19 @@ pub struct WallSpec {
     pub point_offset_m: [f64; 3],
     /// Outward normal (into free space; any length).
     pub normal: [f64; 3],
+    /// Surface friction (`friction_static`, `friction_kinetic`); `None`: frictionless (the default).
+    pub friction: Option<tau_haptics::Friction>,
+}
+
+impl WallSpec {
+    /// The wall in the world frame, the operating point at `origin_m`.
+    ///
+    /// # Errors
+    /// As `tau_haptics::Wall::new` (not for a validated spec).
+    pub fn to_world(&self, origin_m: &nalgebra::Vector3<f64>) -> Result<tau_haptics::Wall, tau_haptics::WallError> {
+        let point = origin_m + nalgebra::Vector3::from(self.point_offset_m);
+        Ok(tau_haptics::Wall::new(point, self.normal.into())?.with_friction(self.friction))
+    }
 }
 
 /// The thesis's Table 2 case (`[servo]`): no walls, the controller holds a joint reference that steps.
@@ -440,7 +454,7 @@ mod tests {
             ),
             (
                 "[expect]\nnot_a_metric = { max = 1.0 }\n",
-                "s.toml:7:1: `expect.not_a_metric`: not a metric; known: simulated_s, wall_clock_s, speed_x_real_time, diverged, fault_cycles, stiffness_static_n_per_m, stiffness_dynamic_n_per_m, penetration_peak_m, penetration_steady_m, penetration_approach_peak_m, penetration_ripple_m, penetration_reversals, ripple_frequency_hz, force_ripple_n, torque_ripple_nm, tool_count_m, stiffness_static_lower_bound, contact_entries, device_force_tangential_max_n, device_force_tangential_steady_n, device_work_push_j, device_work_steady_j, device_force_capacity_n, effective_mass_kg, stiffness_dynamic_bound_n_per_m, period_for_dynamic_1e5_s, force_steady_n, oscillation, settling_time_s, contact_fraction, slide_distance_m, release_delay_s, contact_after_release, penetration_after_release_max_m, torque_beyond_gravity_after_release_max_nm, torque_beyond_gravity_max_nm, hand_force_max_n, hand_force_rms_n, tcp_tracking_error_max_m, overshoot_pct, rise_time_s, joint_deviation_max_rad, tcp_deviation_max_m, orientation_deviation_max_rad",
+                "s.toml:7:1: `expect.not_a_metric`: not a metric; known: simulated_s, wall_clock_s, speed_x_real_time, diverged, fault_cycles, stiffness_static_n_per_m, stiffness_dynamic_n_per_m, penetration_peak_m, penetration_steady_m, penetration_approach_peak_m, penetration_ripple_m, penetration_reversals, ripple_frequency_hz, force_ripple_n, torque_ripple_nm, tool_count_m, stiffness_static_lower_bound, contact_entries, device_force_tangential_max_n, device_force_tangential_steady_n, device_work_push_j, device_work_steady_j, device_force_capacity_n, effective_mass_kg, stiffness_dynamic_bound_n_per_m, period_for_dynamic_1e5_s, friction_ratio_sliding, force_steady_n, oscillation, settling_time_s, contact_fraction, slide_distance_m, release_delay_s, contact_after_release, penetration_after_release_max_m, torque_beyond_gravity_after_release_max_nm, torque_beyond_gravity_max_nm, hand_force_max_n, hand_force_rms_n, tcp_tracking_error_max_m, overshoot_pct, rise_time_s, joint_deviation_max_rad, tcp_deviation_max_m, orientation_deviation_max_rad",
             ),
             (
                 "[expect]\ndiverged = \"no\"\n",
@@ -503,6 +517,14 @@ mod tests {
                 "s.toml:7:1: `contact.enter_threshold_m`: must be a positive, finite depth in metres, got 0",
             ),
             ("[contact]\nrelease_cycles = 0\n", "s.toml:7:1: `contact.release_cycles`: must be at least 1"),
+            (
+                "[[wall]]\npoint_offset_m = [-0.01, 0.0, 0.0]\nnormal = [1.0, 0.0, 0.0]\nfriction_static = 0.4\n",
+                "s.toml:6:1: `wall[1].friction_kinetic`: missing: a wall's friction takes both friction_static and friction_kinetic (coefficients in [0, 2], kinetic ≤ static)",
+            ),
+            (
+                "[[wall]]\npoint_offset_m = [-0.01, 0.0, 0.0]\nnormal = [1.0, 0.0, 0.0]\nfriction_static = 0.2\nfriction_kinetic = 0.3\n",
+                "s.toml:9:1: `wall[1].friction_static`: the kinetic friction coefficient (0.3) must not exceed the static one (0.2)",
+            ),
             (
                 "[servo]\nstep_m = [0.0005, 0.0, 0.0]\nat_s = 0.1\nprefilter_hz = -5.0\n",
                 "s.toml:9:1: `servo.prefilter_hz`: must be positive and finite, got -5",

@@ -121,6 +121,10 @@ pub(super) struct RawWall {
     /// Outward normal (any length).
     #[serde(deserialize_with = "exact::array")]
     pub normal: [f64; 3],
+    /// Surface friction (both or neither): μ_s.
+    pub friction_static: Option<f64>,
+    /// μ_k.
+    pub friction_kinetic: Option<f64>,
 }
 
 /// `[contact]`.

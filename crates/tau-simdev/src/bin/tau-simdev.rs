@@ -80,7 +80,7 @@ impl Trace {
         let walls = scenario
             .wall
             .iter()
-            .map(|w| tau_haptics::Wall::new(origin + nalgebra::Vector3::from(w.point_offset_m), w.normal.into()))
+            .map(|w| w.to_world(&origin))
             .collect::<Result<Vec<_>, _>>()
             .map_err(|e| anyhow::anyhow!("--scenario {}: wall: {e}", scenario.name))?;
         if walls.is_empty() {

@@ -113,15 +113,27 @@ fn wait_for_contact(dir: &Path, instance: &str) {
     );
 }
 
-/// A fresh monitor receives `n` consecutive states within 30 s: publishing is back.
+/// A fresh monitor receives `n` consecutive states within 30 s: publishing is back. A monitor started while the
+/// gateway is still replacing a scribbled segment may open the damaged one and die inside iceoryx2 (a debug
+/// build's misaligned-pointer check on the attacker's bytes: the loop is not affected, that is the point); it is
+/// then started again, within the same 30 s.
 fn publishing_resumes(dir: &Path, instance: &str, n: usize) {
-    let mut m = monitor(dir, MEMBER, instance, Some(n));
-    let got = lines(&mut m, n, Duration::from_secs(30));
-    let _ = m.kill();
-    let mut err = String::new();
-    let _ = m.stderr.take().map(|mut e| e.read_to_string(&mut err));
-    let _ = m.wait();
-    assert_eq!(got.len(), n, "a monitor reads again after the attack: {err}");
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let mut failures = Vec::new();
+    let got = loop {
+        let mut m = monitor(dir, MEMBER, instance, Some(n));
+        let got = lines(&mut m, n, deadline.saturating_duration_since(Instant::now()));
+        let _ = m.kill();
+        let mut err = String::new();
+        let _ = m.stderr.take().map(|mut e| e.read_to_string(&mut err));
+        let _ = m.wait();
+        if got.len() == n || Instant::now() >= deadline {
+            assert_eq!(got.len(), n, "a monitor reads again after the attack: {err}; earlier monitors: {failures:#?}");
+            break got;
+        }
+        failures.push(format!("{} states, then: {}", got.len(), err.lines().take(3).collect::<Vec<_>>().join(" | ")));
+        std::thread::sleep(Duration::from_millis(200));
+    };
     // Increasing cycle counters from one daemon (a state the gateway could not take in time is dropped and
     // counted, so not necessarily consecutive under the load of the test machine).
     let cycles: Vec<u64> = got.iter().filter_map(|s| s["cycle"].as_u64()).collect();
