@@ -240,8 +240,69 @@ proptest! {
         let plan = if use_fd { fd() } else { classic() };
         match plan.decode(id, extended, is_fd, &data) {
             Ok(Message::Sync { counter }) => prop_assert_eq!(counter, data[0]),
-            Ok(Message::Encoder(f) | Message::Torque(f)) => prop_assert!(f.counter < (1 << f.counter_bits)),
+            Ok(Message::Encoder(f) | Message::Torque(f)) => prop_assert!(u16::from(f.counter) < (1u16 << f.counter_bits)),
             Err(e) => prop_assert!(!e.to_string().is_empty()),
+        }
+    }
+
+    /// Drawn mostly from the plan's own ids (SYNC, encoder and torque frames, classic and FD), with their length
+    /// or a random one and their format or the other, so the encoder, torque and FD branches are reached in most
+    /// cases (the draw above finds one of the plan's ids about once in 10⁸). Each outcome is the one the frame's
+    /// id, format and length call for, and a decoded frame re-encodes to the same fields.
+    #[test]
+    fn the_plans_own_ids_decode_as_their_layout_says(
+        use_fd in any::<bool>(), pick in 0usize..6, right_length in proptest::bool::weighted(0.6),
+        right_format in proptest::bool::weighted(0.8), other_length in 0usize..=64, extended in proptest::bool::weighted(0.05),
+        seed in proptest::collection::vec(any::<u8>(), 64),
+    ) {
+        let plan = if use_fd { fd() } else { classic() };
+        let layouts: Vec<_> = plan.encoder_frames().iter().chain(plan.torque_frames()).copied().collect();
+        // pick 0: SYNC; otherwise one of the plan's frames (wrapping).
+        let (id, len, fd_format) = if pick == 0 {
+            (plan.spec().sync_id, 1usize, false)
+        } else {
+            let l = layouts[(pick - 1) % layouts.len()];
+            (l.id, usize::from(l.len), l.fd)
+        };
+        let len_used = if right_length { len } else { other_length };
+        let fd_used = if right_format { fd_format } else { !fd_format };
+        let data = &seed[..len_used];
+        let got = plan.decode(u32::from(id), extended, fd_used, data);
+        if extended {
+            prop_assert_eq!(got, Err(DecodeError::UnknownId { id: u32::from(id), extended: true }));
+            return Ok(());
+        }
+        if fd_used != fd_format {
+            prop_assert_eq!(got, Err(DecodeError::WrongFormat { id, expected_fd: fd_format }));
+            return Ok(());
+        }
+        if len_used != len {
+            prop_assert_eq!(got, Err(DecodeError::WrongLength { id, expected: len as u8, got: len_used }));
+            return Ok(());
+        }
+        match got {
+            Ok(Message::Sync { counter }) => prop_assert!(pick == 0 && counter == data[0]),
+            Ok(Message::Encoder(f)) => {
+                let layout = plan.encoder_frames()[usize::from(f.frame)];
+                prop_assert_eq!(layout.id, id);
+                prop_assert!(u16::from(f.counter) < (1u16 << f.counter_bits));
+                prop_assert_eq!(f.axis_mask, layout.axis_range().fold(0u8, |m, j| m | 1 << j));
+                // Re-encoded from the decoded values: the same fields.
+                let q: [f64; AXES] = std::array::from_fn(|j| plan.axes()[j].counts_to_rad(f.raw[j]));
+                let mut frames = [Frame::empty(0, 0, false); 6];
+                plan.encode_encoders(&q, f.counter, &mut frames);
+                prop_assert_eq!(decode_frame(&plan, &frames[usize::from(f.frame)]), Ok(Message::Encoder(f)));
+            }
+            Ok(Message::Torque(f)) => {
+                let layout = plan.torque_frames()[usize::from(f.frame)];
+                prop_assert_eq!(layout.id, id);
+                prop_assert!(u16::from(f.counter) < (1u16 << f.counter_bits));
+                let t: [f64; AXES] = std::array::from_fn(|j| plan.axes()[j].units_to_nm(f.raw[j]));
+                let mut frames = [Frame::empty(0, 0, false); 6];
+                plan.encode_torques(&t, f.counter, &mut frames);
+                prop_assert_eq!(decode_frame(&plan, &frames[usize::from(f.frame)]), Ok(Message::Torque(f)));
+            }
+            other => prop_assert!(false, "0x{:X} len {} fd {}: {:?}", id, len_used, fd_used, other),
         }
     }
 
