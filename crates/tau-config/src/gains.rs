@@ -84,6 +84,55 @@ pub struct GainFile {
     pub riccati_residual_rel: f64,
     /// The operating point.
     pub operating_point: OperatingPoint,
+    /// The gain schedule (with `control.schedule_points_per_axis ≥ 2`): designs at a grid of TCP positions
+    /// over the workspace box, the one above (at the operating point) among them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schedule: Option<GainSchedule>,
+}
+
+/// A gain schedule: the same design chain (weights, delay, observer noise) run at every node of a grid of TCP
+/// positions at the operating point's orientation. Node `(i, j, k)` is `nodes[i + nx (j + ny k)]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GainSchedule {
+    /// Grid positions along the world x axis (m), strictly increasing.
+    pub x_m: Vec<f64>,
+    /// Along y (m).
+    pub y_m: Vec<f64>,
+    /// Along z (m).
+    pub z_m: Vec<f64>,
+    /// The designs, x fastest, then y, then z.
+    pub nodes: Vec<ScheduleNode>,
+}
+
+/// One design of a [`GainSchedule`]: the runtime matrices (shapes as [`GainFile`]'s) and where they were made.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduleNode {
+    /// Where the model was linearized.
+    pub operating_point: OperatingPoint,
+    /// State feedback gain (6 × 12).
+    #[serde(rename = "L")]
+    pub l: Vec<Vec<f64>>,
+    /// Integral gain (6 × 6).
+    pub l_i: Vec<Vec<f64>>,
+    /// Previous-command gain (6 × 6).
+    pub l_u: Vec<Vec<f64>>,
+    /// Observer Φ (18 × 18).
+    pub observer_phi: Vec<Vec<f64>>,
+    /// Observer Γ (18 × 6).
+    pub observer_gamma: Vec<Vec<f64>>,
+    /// Observer K (18 × 6).
+    pub observer_k: Vec<Vec<f64>>,
+    /// The design's closed-loop spectral radius at this node.
+    pub spectral_radius: f64,
+}
+
+/// The `n` grid positions of a schedule axis: from `centre − half` to `centre + half` in equal steps (the
+/// workspace box's faces and the planes between them).
+pub fn schedule_axis(centre_m: f64, half_extent_m: f64, n: usize) -> Vec<f64> {
+    let steps = n.saturating_sub(1).max(1) as f64;
+    (0..n).map(|i| centre_m - half_extent_m + 2.0 * half_extent_m * i as f64 / steps).collect()
 }
 
 /// FNV-1a (64 bit): small, stable, dependency-free.
@@ -109,6 +158,11 @@ pub fn model_hash(config: &Config) -> String {
         c.observer_measurement_noise_rad,
         c.r_torque_rate
     );
+    // Appended only when scheduled, so that a one-point configuration keeps the hash its gain files carry.
+    let text = match c.schedule_points_per_axis {
+        0 => text,
+        n => format!("{text}|schedule{n}"),
+    };
     format!("fnv1a64:{:016x}", fnv1a(text.as_bytes()))
 }
 
@@ -217,6 +271,96 @@ impl GainFile {
         bounded("observer_phi", &g.observer_phi, 18, 18)?;
         bounded("observer_gamma", &g.observer_gamma, 18, 6)?;
         bounded("observer_k", &g.observer_k, 18, 6)?;
+        let points = config.control.schedule_points_per_axis as usize;
+        match (&g.schedule, points) {
+            (None, 0) => {}
+            (Some(_), 0) | (None, _) => {
+                return Err(err(
+                    if g.schedule.is_some() { "schedule" } else { "model_hash" },
+                    format!(
+                        "the configuration's control.schedule_points_per_axis is {points} but the file has {} gain \
+                         schedule; run `tau design --config {} --out {}`",
+                        if g.schedule.is_some() { "a" } else { "no" },
+                        config.source.display(),
+                        path.display()
+                    ),
+                ));
+            }
+            (Some(schedule), n) => {
+                let expected = &config.kinematics.geometry().workspace;
+                for (axis, values, centre, half) in [
+                    ("x_m", &schedule.x_m, expected.center_m.x, expected.half_extent_m.x),
+                    ("y_m", &schedule.y_m, expected.center_m.y, expected.half_extent_m.y),
+                    ("z_m", &schedule.z_m, expected.center_m.z, expected.half_extent_m.z),
+                ] {
+                    let grid = schedule_axis(centre, half, n);
+                    if values.len() != n || values.iter().zip(&grid).any(|(a, b)| !((a - b).abs() <= 1e-12)) {
+                        return Err(err(
+                            axis,
+                            format!(
+                                "must be the {n} positions {grid:?} m across the workspace box (its faces and \
+                                 equal steps between); the file was edited or made for another configuration: run \
+                                 `tau design --config {} --out {}`",
+                                config.source.display(),
+                                path.display()
+                            ),
+                        ));
+                    }
+                }
+                if schedule.nodes.len() != n * n * n {
+                    return Err(err(
+                        "nodes",
+                        format!(
+                            "has {} designs, the grid needs {}; run `tau design --out {}`",
+                            schedule.nodes.len(),
+                            n * n * n,
+                            path.display()
+                        ),
+                    ));
+                }
+                for (index, node) in schedule.nodes.iter().enumerate() {
+                    let at = [index % n, (index / n) % n, index / (n * n)];
+                    let want = [schedule.x_m[at[0]], schedule.y_m[at[1]], schedule.z_m[at[2]]];
+                    let node_err = |what: String| {
+                        err(
+                            "nodes",
+                            format!("node {index} (grid {at:?}): {what}; run `tau design --out {}`", path.display()),
+                        )
+                    };
+                    if node.operating_point.tcp_position_m.iter().zip(&want).any(|(a, b)| !((a - b).abs() <= 1e-12)) {
+                        return Err(node_err(format!(
+                            "was designed at {:?} m, its grid position is {want:?} m",
+                            node.operating_point.tcp_position_m
+                        )));
+                    }
+                    for (key, m, rows, cols) in [
+                        ("L", &node.l, 6, 12),
+                        ("l_i", &node.l_i, 6, 6),
+                        ("l_u", &node.l_u, 6, 6),
+                        ("observer_phi", &node.observer_phi, 18, 18),
+                        ("observer_gamma", &node.observer_gamma, 18, 6),
+                        ("observer_k", &node.observer_k, 18, 6),
+                    ] {
+                        let fits = m.len() == rows
+                            && m.iter().all(|r| {
+                                r.len() == cols && r.iter().all(|x| x.is_finite() && x.abs() <= GAIN_ENTRY_MAX)
+                            });
+                        if !fits {
+                            return Err(node_err(format!(
+                                "{key} must be a {rows} x {cols} matrix of finite numbers within ±{}",
+                                crate::num(GAIN_ENTRY_MAX)
+                            )));
+                        }
+                    }
+                    if !(node.spectral_radius < 1.0) {
+                        return Err(node_err(format!(
+                            "spectral_radius is {}: not stable",
+                            crate::num(node.spectral_radius)
+                        )));
+                    }
+                }
+            }
+        }
         if g.transport_delay_periods != config.control.transport_delay_periods {
             return Err(err(
                 "transport_delay_periods",

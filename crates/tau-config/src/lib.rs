@@ -19,7 +19,7 @@ pub use daemon::{
     WallSettings, depth_inside_wall_m,
 };
 pub use error::{ConfigError, SourceMap, num, num_mm};
-pub use gains::{GainFile, OperatingPoint, model_hash};
+pub use gains::{GainFile, GainSchedule, OperatingPoint, ScheduleNode, model_hash, schedule_axis};
 pub use ipc::IpcSettings;
 use tau_kinematics::Kinematics;
 
@@ -63,9 +63,17 @@ pub struct ControlSettings {
     pub observer_process_noise_rad_per_s2: f64,
     /// Joint-state observer: encoder angle noise (rad, 1σ; a quantizing encoder of N counts/rev: 2π/N/√12).
     pub observer_measurement_noise_rad: f64,
+    /// Gain schedule (`schedule_points_per_axis`): 0 for one design at the operating point, otherwise `n ≥ 2`
+    /// design points per axis of the workspace box, from one face to the other (`n³` designs at the level
+    /// orientation, blended trilinearly in the TCP position at run time: `tau_cycle::Schedule`).
+    pub schedule_points_per_axis: u32,
     /// Gain file as written in the configuration (relative to the configuration's folder unless absolute).
     pub gain_file: PathBuf,
 }
+
+/// The most design points per axis a gain schedule may have: 9³ = 729 designs (a design takes ≈ 0.1 s, the
+/// runtime tables ≈ 5 kB each).
+pub const SCHEDULE_POINTS_PER_AXIS_MAX: u32 = 9;
 
 /// A validated configuration.
 #[derive(Clone, Debug)]

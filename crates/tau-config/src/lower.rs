@@ -256,6 +256,19 @@ impl Lower<'_> {
                     ));
                 }
             },
+            schedule_points_per_axis: match c.schedule_points_per_axis.unwrap_or(0) {
+                n @ (0 | 2..=crate::SCHEDULE_POINTS_PER_AXIS_MAX) => n,
+                n => {
+                    return Err(self.map.error(
+                        "control.schedule_points_per_axis",
+                        format!(
+                            "must be 0 (one design at the operating point) or 2..={} design points per axis of \
+                             the workspace box (a gain schedule of n^3 designs, blended at run time), got {n}",
+                            crate::SCHEDULE_POINTS_PER_AXIS_MAX
+                        ),
+                    ));
+                }
+            },
             gain_file: c.gain_file.clone().into(),
         })
     }

@@ -123,6 +123,9 @@ pub struct RawControl {
     /// Observer measurement noise: encoder angle noise (rad, 1σ).
     #[serde(default)]
     pub observer_measurement_noise_rad: Option<f64>,
+    /// Gain schedule: design points per axis of the workspace box (0: one operating point; 2..=9).
+    #[serde(default)]
+    pub schedule_points_per_axis: Option<u32>,
     /// Gain file written by `tau design`, relative to the configuration file's folder.
     pub gain_file: String,
 }

@@ -1,6 +1,7 @@
 //! Criterion bench of one whole control cycle as the daemon runs it, with the shipped controller (the committed
 //! gain file's delay-aware law and the Kalman observer): observer update, FK warm start, rendering, gravity
-//! compensation, law and clamp; in free space and 0.2 mm into a wall.
+//! compensation, law and clamp; in free space and 0.2 mm into a wall, and there with a 3 × 3 × 3 gain schedule
+//! blended every cycle.
 //!
 //! Not here: timing assertions; the medians are reported in docs/performance.md with this command.
 
@@ -21,13 +22,19 @@ fn step(c: &mut Criterion) {
     let kin = config.kinematics.clone();
     let home = kin.geometry().home;
     let wall = Wall::new(home.position_m + Vector3::new(0.01, 0.0, 0.0), -Vector3::x()).expect("wall");
-    for (name, depth_m) in [("step_free", -0.002), ("step_contact_wall", 0.0002)] {
+    let mut scheduled = tuning.clone();
+    scheduled.schedule = Some(std::sync::Arc::new(tau_setup::schedule::design(config, 3).expect("schedule")));
+    for (name, depth_m, tuning) in [
+        ("step_free", -0.002, &tuning),
+        ("step_contact_wall", 0.0002, &tuning),
+        ("step_contact_wall_scheduled", 0.0002, &scheduled),
+    ] {
         let model = Dynamics::new(kin.clone(), config.dynamics.clone()).expect("model");
         let mut cycle = Cycle::build(
             model,
             &[wall],
             ContactConfig::default(),
-            &tuning,
+            tuning,
             EstimatorKind::Observer,
             &kin.home_joints(),
             &home,

@@ -19,13 +19,15 @@ mod tuning;
 pub use tuning::{DesignMatrices, GainRows, Tuning};
 
 use nalgebra::{Matrix6, Vector6};
+use std::sync::Arc;
 use tau_dynamics::Dynamics;
 use tau_haptics::{
     ContactConfig, ContactConfigError, ContactMode, Environment, EnvironmentError, Measurement, RenderOutput, Renderer,
     Wall,
 };
 use tau_kinematics::{FkError, FkSolution, Joints, Kinematics, Pose};
-use tau_law::{ControlLaw, GainsError, JointReference, JointState, Observer, Torques};
+
+use tau_law::{ControlLaw, GainsError, JointReference, JointState, Observer, Schedule, Torques};
 
 /// Weight of the observer's disturbance estimate in the holding torque the release decision reads (the rest is the
 /// law's last torque); see [`Cycle`]'s `holding_torque_estimate`. Chosen on the workspace matrix and the `release`
@@ -232,6 +234,8 @@ pub struct Cycle {
     estimator: StateEstimator,
     last_pose: Pose,
     last_interaction_nm: Vector6<f64>,
+    /// Gains over the workspace, blended at the measured TCP position each cycle.
+    schedule: Option<Arc<Schedule>>,
 }
 
 impl Cycle {
@@ -240,7 +244,16 @@ impl Cycle {
         let kinematics = model.kinematics().clone();
         let last_pose = kinematics.geometry().home;
         let estimator = estimator.into();
-        Cycle { kinematics, model, renderer, law, estimator, last_pose, last_interaction_nm: Vector6::zeros() }
+        Cycle {
+            kinematics,
+            model,
+            renderer,
+            law,
+            estimator,
+            last_pose,
+            last_interaction_nm: Vector6::zeros(),
+            schedule: None,
+        }
     }
 
     /// The wall-rendering cycle for `model`: `walls` (world frame) inside the model's workspace box, the contact
@@ -270,6 +283,7 @@ impl Cycle {
             }
         };
         let mut cycle = Cycle::new(model, renderer, law, estimator);
+        cycle.schedule = tuning.schedule.clone();
         cycle.reset(q0, start_tcp);
         Ok(cycle)
     }
@@ -345,6 +359,15 @@ impl Cycle {
             Ok(fk) => {
                 self.last_pose = fk.tcp;
                 out.fk = Some(fk);
+                // Scheduled gains at the measured position: the law uses them this cycle, the observer from its
+                // next prediction on (it has already predicted and corrected this one).
+                if let Some(schedule) = &self.schedule {
+                    let observer = match &mut self.estimator {
+                        StateEstimator::Observer(o) => Some(o),
+                        StateEstimator::AlphaBeta(_) => None,
+                    };
+                    schedule.apply(&fk.tcp.position_m, &mut self.law, observer);
+                }
                 Ok((out, fk))
             }
             Err(e) => {

@@ -5,16 +5,21 @@
 //! Not here: designing (`tau-design`), reading the file and its hash check (`tau_config::GainFile::load`,
 //! `tau_setup::Setup`).
 
-use nalgebra::DMatrix;
-use tau_law::{Gains, GainsError, JOINTS, OBSERVER_STATES, ObserverGains};
+use std::sync::Arc;
 
-/// The law's gains and the observer's, as one value.
+use nalgebra::DMatrix;
+use tau_law::{Gains, GainsError, JOINTS, OBSERVER_STATES, ObserverGains, Schedule};
+
+/// The law's gains and the observer's, as one value, and the gain schedule when there is one.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Tuning {
-    /// LQR with integral action (and the previous-command gain with a transport delay).
+    /// LQR with integral action (and the previous-command gain with a transport delay), at the operating point.
     pub law: Gains,
-    /// The joint-state observer.
+    /// The joint-state observer, at the operating point.
     pub observer: ObserverGains,
+    /// Designs over the workspace, blended at the measured TCP position every cycle (`None`: `law` and
+    /// `observer` everywhere). Shared: every cycle built from this tuning reads the same tables.
+    pub schedule: Option<Arc<Schedule>>,
 }
 
 /// The matrices of a design, dynamically sized as `tau-design` produces them.
@@ -74,6 +79,11 @@ fn from_rows(rows: &[Vec<f64>]) -> DMatrix<f64> {
 }
 
 impl Tuning {
+    /// The same tuning without its schedule: the operating point's design everywhere (for comparisons).
+    pub fn one_point(&self) -> Tuning {
+        Tuning { schedule: None, ..self.clone() }
+    }
+
     /// From a design's matrices and the torque limits.
     ///
     /// # Errors
@@ -87,7 +97,7 @@ impl Tuning {
             delay_periods: m.delay_periods,
         };
         observer.validate()?;
-        Ok(Tuning { law, observer })
+        Ok(Tuning { law, observer, schedule: None })
     }
 
     /// From the rows of a gain file and the configuration's torque limits.

@@ -26,21 +26,46 @@ fn ten_thousand_cycles_allocate_nothing() {
         (gains.l[j][j], gains.l[j][6 + j], gains.l_i[j][j]) = (2.0, 800.0, -2e4);
     }
     let cycle = Cycle::new(model, renderer, ControlLaw::new(&gains).unwrap(), VelocityEstimator::new(100.0, 1e-3));
-    run_without_allocating(cycle, &kin);
+    let _ = run_without_allocating(cycle, &kin);
 }
 
 /// The shipped controller: the committed gain file's delay-aware law and the Kalman observer, built as the daemon
 /// builds it.
 #[test]
 fn ten_thousand_cycles_of_the_shipped_controller_allocate_nothing() {
+    let (setup, cycle) = shipped_cycle(None);
+    assert!(
+        setup.gains.law.l_u.iter().flatten().any(|v| *v != 0.0),
+        "the shipped design feeds back the previous command"
+    );
+    let _ = run_without_allocating(cycle, &setup.config.kinematics);
+}
+
+/// The shipped controller with a gain schedule (3 × 3 × 3 designs over the workspace box) blended every cycle at
+/// the measured position: the blend allocates nothing either.
+#[test]
+fn ten_thousand_scheduled_cycles_allocate_nothing() {
+    let (setup, cycle) = shipped_cycle(Some(3));
+    let cycle = run_without_allocating(cycle, &setup.config.kinematics);
+    // The blend was in force: away from the operating point the gains are not the operating point's.
+    let designed = nalgebra::Matrix6::from_fn(|r, c| setup.gains.law.l[r][6 + c]);
+    let change = (cycle.law().designed_angle_gain_nm_per_rad() - designed).norm() / designed.norm();
+    assert!(change > 1e-4, "the scheduled gains stayed the operating point's (relative change {change:.2e})");
+}
+
+/// The committed configuration and gains, as the daemon and the co-simulator load them, and the wall cycle built
+/// from them (with a freshly designed schedule of `schedule` points per axis).
+fn shipped_cycle(schedule: Option<u32>) -> (tau_setup::Setup, Cycle) {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/tau.toml");
-    // As the daemon and the co-simulator load it: the configuration and its hash-checked gain file.
     let setup = tau_setup::Setup::load(&root).expect("configuration and gains");
-    let (config, tuning) = (&setup.config, setup.gains.clone());
-    assert!(tuning.law.l_u.iter().flatten().any(|v| *v != 0.0), "the shipped design feeds back the previous command");
-    let kin = config.kinematics.clone();
+    let mut tuning = setup.gains.clone();
+    if let Some(points) = schedule {
+        let designed = tau_setup::schedule::design(&setup.config, points).expect("schedule");
+        tuning.schedule = Some(std::sync::Arc::new(designed));
+    }
+    let kin = setup.config.kinematics.clone();
     let ws = kin.geometry().workspace.clone();
-    let model = Dynamics::new(kin.clone(), config.dynamics.clone()).unwrap();
+    let model = Dynamics::new(kin.clone(), setup.config.dynamics.clone()).unwrap();
     let wall = Wall::new(ws.center_m + Vector3::new(0.01, 0.0, 0.0), -Vector3::x()).unwrap();
     let home = kin.geometry().home;
     let cycle = Cycle::build(
@@ -53,10 +78,10 @@ fn ten_thousand_cycles_of_the_shipped_controller_allocate_nothing() {
         &home,
     )
     .expect("cycle");
-    run_without_allocating(cycle, &kin);
+    (setup, cycle)
 }
 
-fn run_without_allocating(mut cycle: Cycle, kin: &Kinematics) {
+fn run_without_allocating(mut cycle: Cycle, kin: &Kinematics) -> Cycle {
     let home = kin.geometry().home;
     let (mut contacts, mut checksum) = (0, 0.0);
     let ((), allocations) = tau_testkit::count_allocations(|| {
@@ -76,4 +101,5 @@ fn run_without_allocating(mut cycle: Cycle, kin: &Kinematics) {
     assert!(checksum.is_finite());
     assert!(contacts > 1000 && contacts < 9000, "the run visits both modes: {contacts} contact cycles");
     assert_eq!(allocations, 0, "the cycle allocated {allocations} times in 10 000 cycles");
+    cycle
 }

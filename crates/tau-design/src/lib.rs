@@ -7,7 +7,7 @@
 //! Not here: file I/O (the `tau` tool writes the files), the runtime control law.
 
 use nalgebra::{DMatrix, SMatrix};
-use tau_config::{Config, GainFile, OperatingPoint, gains::GAIN_FILE_VERSION, model_hash};
+use tau_config::{Config, GainFile, GainSchedule, OperatingPoint, ScheduleNode, gains::GAIN_FILE_VERSION, model_hash};
 use tau_control::{ControlError, DareOptions, Discrete, InputCost, LqiDesign};
 use tau_dynamics::{Dynamics, DynamicsError, LinearModel, LinearizeOptions};
 use tau_kinematics::Pose;
@@ -225,21 +225,45 @@ pub fn spectral_radius_max(period_s: f64) -> f64 {
 /// # Errors
 /// [`DesignError::Control`]: the ZOH fails, a matrix has the wrong shape, or the eigenvalues do not converge.
 pub fn gain_file_spectral_radius(linear: &LinearModel, file: &GainFile) -> Result<f64, DesignError> {
-    let discrete = tau_control::zoh(&dyn_matrix(&linear.a_tilde), &dyn_matrix(&linear.b_tilde), file.period_s)?;
     let matrix = |rows: &[Vec<f64>]| {
         let cols = rows.first().map_or(0, Vec::len);
         DMatrix::from_fn(rows.len(), cols, |i, j| rows[i].get(j).copied().unwrap_or(f64::NAN))
     };
+    gains_spectral_radius(
+        linear,
+        file.period_s,
+        &matrix(&file.l),
+        &matrix(&file.l_i),
+        &matrix(&file.l_u),
+        file.transport_delay_periods,
+    )
+}
+
+/// The spectral radius of the loop `L` (6 × 12), `l_i`, `l_u` (6 × 6) close on `linear` sampled by ZOH at
+/// `period_s` with `transport_delay_periods` of delay (what [`gain_file_spectral_radius`] computes for a file;
+/// also for a schedule's node or its blend between nodes).
+///
+/// # Errors
+/// As [`gain_file_spectral_radius`].
+pub fn gains_spectral_radius(
+    linear: &LinearModel,
+    period_s: f64,
+    l: &DMatrix<f64>,
+    l_i: &DMatrix<f64>,
+    l_u: &DMatrix<f64>,
+    transport_delay_periods: u32,
+) -> Result<f64, DesignError> {
+    let discrete = tau_control::zoh(&dyn_matrix(&linear.a_tilde), &dyn_matrix(&linear.b_tilde), period_s)?;
     let c_q = DMatrix::from_fn(6, 12, |i, j| if j == i + 6 { 1.0 } else { 0.0 });
     Ok(tau_control::lqi_spectral_radius(
         &discrete.phi,
         &discrete.gamma,
         &c_q,
-        file.period_s,
-        &matrix(&file.l),
-        &matrix(&file.l_i),
-        &matrix(&file.l_u),
-        file.transport_delay_periods > 0,
+        period_s,
+        l,
+        l_i,
+        l_u,
+        transport_delay_periods > 0,
     )?)
 }
 
@@ -250,12 +274,102 @@ pub fn design(config: &Config) -> Result<Design, DesignError> {
     design_at(&model, &home, &Weights::of(config))
 }
 
+/// The grid of a gain schedule with `points` per axis: x, y, z positions across the configuration's workspace box
+/// (`tau_config::schedule_axis`).
+pub fn schedule_axes(config: &Config, points: usize) -> [Vec<f64>; 3] {
+    let w = &config.kinematics.geometry().workspace;
+    std::array::from_fn(|a| tau_config::schedule_axis(w.center_m[a], w.half_extent_m[a], points))
+}
+
+/// The TCP pose of schedule node `index` (x fastest): the grid position at the operating point's orientation.
+pub fn schedule_node_pose(config: &Config, axes: &[Vec<f64>; 3], index: usize) -> Pose {
+    let (nx, ny) = (axes[0].len(), axes[1].len());
+    let at = [index % nx, (index / nx) % ny, index / (nx * ny)];
+    let home = config.kinematics.geometry().home;
+    Pose::new(nalgebra::Vector3::new(axes[0][at[0]], axes[1][at[1]], axes[2][at[2]]), home.orientation)
+}
+
+/// One design per node of the configuration's schedule grid (`control.schedule_points_per_axis`; none for 0),
+/// x fastest, with the configuration's weights; the nodes are designed on `threads` threads.
+///
+/// # Errors
+/// The first node whose linearization or design fails, with its index.
+pub fn design_schedule(config: &Config, model: &Dynamics, threads: usize) -> Result<Vec<Design>, (usize, DesignError)> {
+    let points = config.control.schedule_points_per_axis as usize;
+    if points == 0 {
+        return Ok(Vec::new());
+    }
+    let axes = schedule_axes(config, points);
+    let count = points * points * points;
+    let weights = Weights::of(config);
+    let threads = threads.clamp(1, count);
+    let mut results: Vec<Option<Result<Design, DesignError>>> = (0..count).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        let chunks: Vec<_> = results.chunks_mut(count.div_ceil(threads)).enumerate().collect();
+        let chunk_len = count.div_ceil(threads);
+        for (c, chunk) in chunks {
+            let (axes, weights) = (&axes, &weights);
+            scope.spawn(move || {
+                for (k, slot) in chunk.iter_mut().enumerate() {
+                    let pose = schedule_node_pose(config, axes, c * chunk_len + k);
+                    *slot = Some(design_at(model, &model.platform_pose(&pose), weights));
+                }
+            });
+        }
+    });
+    results
+        .into_iter()
+        .enumerate()
+        .map(|(i, r)| r.unwrap_or_else(|| unreachable!("every node is designed")).map_err(|e| (i, e)))
+        .collect()
+}
+
 impl Design {
-    /// The gain file of this design for `config`.
-    pub fn gain_file(&self, config: &Config) -> GainFile {
-        let tcp = config.kinematics.geometry().home;
+    /// The gain file of this design for `config` with the schedule `nodes` (from [`design_schedule`]; empty:
+    /// none).
+    pub fn scheduled_gain_file(&self, config: &Config, nodes: &[Design]) -> GainFile {
+        let mut file = self.gain_file(config);
+        let points = config.control.schedule_points_per_axis as usize;
+        if points > 0 && nodes.len() == points * points * points {
+            let axes = schedule_axes(config, points);
+            let [x_m, y_m, z_m] = axes.clone();
+            file.schedule = Some(GainSchedule {
+                x_m,
+                y_m,
+                z_m,
+                nodes: nodes
+                    .iter()
+                    .enumerate()
+                    .map(|(i, d)| ScheduleNode {
+                        operating_point: d.operating_point(&schedule_node_pose(config, &axes, i)),
+                        l: rows(&d.lqi.l),
+                        l_i: rows(&d.lqi.l_i),
+                        l_u: rows(&d.lqi.l_u),
+                        observer_phi: rows(&d.observer.phi),
+                        observer_gamma: rows(&d.observer.gamma),
+                        observer_k: rows(&d.observer.k),
+                        spectral_radius: d.lqi.spectral_radius,
+                    })
+                    .collect(),
+            });
+        }
+        file
+    }
+
+    /// Where this design was made: the TCP pose `tcp` and the linearization's joint angles.
+    fn operating_point(&self, tcp: &Pose) -> OperatingPoint {
         let rpy = tcp.rpy_rad();
         let q = self.linear.joints_rad;
+        OperatingPoint {
+            tcp_position_m: [tcp.position_m.x, tcp.position_m.y, tcp.position_m.z],
+            rpy_rad: [rpy.x, rpy.y, rpy.z],
+            joints_rad: std::array::from_fn(|i| q[i]),
+        }
+    }
+
+    /// The gain file of this design for `config` (one operating point, no schedule).
+    pub fn gain_file(&self, config: &Config) -> GainFile {
+        let tcp = config.kinematics.geometry().home;
         GainFile {
             version: GAIN_FILE_VERSION,
             model_hash: model_hash(config),
@@ -276,11 +390,8 @@ impl Design {
             spectral_radius: self.lqi.spectral_radius,
             closed_loop_eigenvalues: self.lqi.closed_loop_eigenvalues.iter().map(|z| [z.re, z.im]).collect(),
             riccati_residual_rel: self.lqi.residual_rel,
-            operating_point: OperatingPoint {
-                tcp_position_m: [tcp.position_m.x, tcp.position_m.y, tcp.position_m.z],
-                rpy_rad: [rpy.x, rpy.y, rpy.z],
-                joints_rad: std::array::from_fn(|i| q[i]),
-            },
+            operating_point: self.operating_point(&tcp),
+            schedule: None,
         }
     }
 }

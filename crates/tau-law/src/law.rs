@@ -272,13 +272,33 @@ impl ControlLaw {
             return Err(self.stiffness_scale);
         }
         self.stiffness_scale = scale;
+        self.scale_angle_columns();
+        Ok(())
+    }
+
+    /// Replaces the designed gains (a gain schedule's blend, `crate::Schedule::apply`): `L` at the present
+    /// stiffness scale, `l_i`, `l_u`. The integral torque `z` and the previous command are kept, so the torque
+    /// moves only by `ΔL` times the present error: bumpless. Call it between cycles; no allocation. A non-finite
+    /// matrix is not taken (the gains in force stay).
+    pub fn set_matrices(&mut self, l: &SMatrix<f64, JOINTS, STATES>, l_i: &Matrix6<f64>, l_u: &Matrix6<f64>) {
+        let finite = l.iter().chain(l_i.iter()).chain(l_u.iter()).all(|v| v.is_finite());
+        if !finite {
+            return;
+        }
+        self.l_designed = *l;
+        self.l_i = *l_i;
+        self.l_u = *l_u;
+        self.scale_angle_columns();
+    }
+
+    /// `l` from `l_designed` at the stiffness scale: the angle columns scaled.
+    fn scale_angle_columns(&mut self) {
         self.l = self.l_designed;
         for c in JOINTS..STATES {
             for r in 0..JOINTS {
-                self.l[(r, c)] *= scale;
+                self.l[(r, c)] *= self.stiffness_scale;
             }
         }
-        Ok(())
     }
 
     /// The joint-angle gain in force, `∂u/∂q_ref` (N·m/rad): the angle columns of `L` at the present stiffness

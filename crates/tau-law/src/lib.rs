@@ -53,8 +53,10 @@ mod gains;
 mod law;
 mod observer;
 mod prefilter;
+mod schedule;
 
 pub use gains::{Gains, GainsError, JOINTS, STATES};
 pub use law::{ControlLaw, JointReference, JointState, LawFault, Saturation, Signal, Torques};
 pub use observer::{OBSERVER_STATES, Observer, ObserverGains};
 pub use prefilter::{Prefilter, PrefilterError};
+pub use schedule::{Blend, NodeGains, SCHEDULE_AXIS_MAX, Schedule, ScheduleError};

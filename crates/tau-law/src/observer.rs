@@ -120,6 +120,19 @@ impl Observer {
         (self.x_hat.fixed_rows::<JOINTS>(JOINTS).into_owned(), self.x_hat.fixed_rows::<JOINTS>(0).into_owned())
     }
 
+    /// Replaces `Φ`, `Γ`, `K` (a gain schedule's blend, `crate::Schedule::apply`), keeping the estimate and the
+    /// torque history. A non-finite matrix is not taken. No allocation.
+    pub fn set_matrices(
+        &mut self,
+        phi: &SMatrix<f64, OBSERVER_STATES, OBSERVER_STATES>,
+        gamma: &SMatrix<f64, OBSERVER_STATES, JOINTS>,
+        k: &SMatrix<f64, OBSERVER_STATES, JOINTS>,
+    ) {
+        if phi.iter().chain(gamma.iter()).chain(k.iter()).all(|v| v.is_finite()) {
+            (self.phi, self.gamma, self.k) = (*phi, *gamma, *k);
+        }
+    }
+
     /// Tells the observer the torque deviation (command − feed-forward, N·m) this cycle sent.
     pub fn commanded(&mut self, deviation_nm: &Vector6<f64>) {
         self.commanded_2_nm = self.commanded_1_nm;

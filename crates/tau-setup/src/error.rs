@@ -48,6 +48,24 @@ pub enum SetupError {
         /// The file's `spectral_radius`.
         claimed: f64,
     },
+    /// A design of the gain file's schedule is refused: its closed loop on the model's own linearization at its
+    /// node is not stable enough, the node cannot be linearized, or its matrices are refused.
+    #[error(
+        "{}: schedule node {node}: {reason}; regenerate the file with `tau design --config {} --out {}`",
+        path.display(),
+        config.display(),
+        path.display()
+    )]
+    Schedule {
+        /// The gain file.
+        path: PathBuf,
+        /// The configuration.
+        config: PathBuf,
+        /// The node (x fastest).
+        node: usize,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// The loaded gains' closed loop could not be analysed.
     #[error("{}: `L`, `l_i`, `l_u`: cannot compute the closed loop's spectral radius: {source}", path.display())]
     Check {

@@ -10,6 +10,7 @@
 //! - [`HapticCycle`] (`cycle.rs`): the control cycle (`tau-cycle`) as the loop's cycle function, and the
 //!   [`CycleCommand`]s it applies at a cycle boundary.
 //! - [`build`] (`rig.rs`): configuration → [`Rig`]: the cycle, its walls and the device `[device] kind` chose.
+//! - [`schedule`]: a gain schedule's check between its nodes (cell centres: stability, blend vs direct design).
 //! - [`replay`] (`replay.rs`): a recording of `taud --record` through the same loop and cycle, bit for bit;
 //!   [`hash`]: the configuration hash a recording carries. [`TimeDilation`] (`dilation.rs`): `taud
 //!   --time-dilation` as loop settings.
@@ -25,6 +26,7 @@ pub mod hash;
 pub mod replay;
 pub mod rig;
 pub mod scenario;
+pub mod schedule;
 mod setup;
 
 pub use config::DaemonConfig;

@@ -8,14 +8,15 @@
 //! (`rig.rs`).
 
 use std::path::Path;
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
-use tau_config::{Config, GainFile};
+use nalgebra::DMatrix;
+use tau_config::{Config, GainFile, GainSchedule};
 use tau_cycle::{DesignMatrices, GainRows, Tuning};
 use tau_design::Weights;
 use tau_dynamics::{Dynamics, LinearModel, LinearizeOptions};
 use tau_kinematics::{JOINTS, Pose};
-use tau_law::GainsError;
+use tau_law::{GainsError, Schedule};
 
 use crate::SetupError;
 
@@ -71,8 +72,11 @@ impl Setup {
                 claimed: file.spectral_radius,
             });
         }
-        let gains =
-            tuning_from_file(&file, config.torque_nm_max).map_err(|source| SetupError::Gains { path, source })?;
+        let mut gains = tuning_from_file(&file, config.torque_nm_max)
+            .map_err(|source| SetupError::Gains { path: path.clone(), source })?;
+        if let Some(schedule) = &file.schedule {
+            gains.schedule = Some(Arc::new(checked_schedule(&config, &model, &file, schedule, &path)?));
+        }
         Ok(Setup { config, model, gains, linear: OnceLock::from(linear) })
     }
 
@@ -114,17 +118,7 @@ impl Setup {
             q_angle,
             source,
         })?;
-        let matrices = DesignMatrices {
-            l: &design.lqi.l,
-            l_i: &design.lqi.l_i,
-            l_u: &design.lqi.l_u,
-            observer_phi: &design.observer.phi,
-            observer_gamma: &design.observer.gamma,
-            observer_k: &design.observer.k,
-            period_s,
-            delay_periods: weights.transport_delay_periods,
-        };
-        Tuning::from_matrices(&matrices, self.config.torque_nm_max).map_err(SetupError::DesignedGains)
+        tuning_of_design(&design, self.config.torque_nm_max).map_err(SetupError::DesignedGains)
     }
 
     /// The operating point (TCP at the workspace centre, platform level).
@@ -148,6 +142,29 @@ pub struct WeightOverrides {
     pub r_torque_rate: Option<f64>,
 }
 
+/// The runtime gains of a fresh design under the torque limits `torque_nm_max`.
+///
+/// # Errors
+/// As [`Tuning::from_matrices`].
+pub(crate) fn tuning_of_design(
+    design: &tau_design::Design,
+    torque_nm_max: [f64; JOINTS],
+) -> Result<Tuning, GainsError> {
+    Tuning::from_matrices(
+        &DesignMatrices {
+            l: &design.lqi.l,
+            l_i: &design.lqi.l_i,
+            l_u: &design.lqi.l_u,
+            observer_phi: &design.observer.phi,
+            observer_gamma: &design.observer.gamma,
+            observer_k: &design.observer.k,
+            period_s: design.weights.period_s,
+            delay_periods: design.weights.transport_delay_periods,
+        },
+        torque_nm_max,
+    )
+}
+
 /// The runtime gains of a loaded (hash-checked) gain file under the configuration's torque limits.
 ///
 /// # Errors
@@ -166,4 +183,84 @@ pub fn tuning_from_file(file: &GainFile, torque_nm_max: [f64; JOINTS]) -> Result
         },
         torque_nm_max,
     )
+}
+
+/// The runtime schedule of a loaded gain file, each node's closed loop recomputed on the model's own
+/// linearization at that node (as [`Setup::new`] does for the operating point), on two threads.
+///
+/// # Errors
+/// [`SetupError::Schedule`] naming the first node that cannot be linearized, is not stable enough, or is refused.
+fn checked_schedule(
+    config: &Config,
+    model: &Dynamics,
+    file: &GainFile,
+    schedule: &GainSchedule,
+    path: &Path,
+) -> Result<Schedule, SetupError> {
+    let fail = |node: usize, reason: String| SetupError::Schedule {
+        path: path.to_path_buf(),
+        config: config.source.clone(),
+        node,
+        reason,
+    };
+    let max = tau_design::spectral_radius_max(file.period_s);
+    let home = config.kinematics.geometry().home;
+    let matrix = |rows: &[Vec<f64>]| DMatrix::from_fn(rows.len(), rows[0].len(), |i, j| rows[i][j]);
+    let check = |index: usize| -> Result<tau_cycle::Tuning, SetupError> {
+        let node = &schedule.nodes[index];
+        let p = node.operating_point.tcp_position_m;
+        let pose = Pose::new(nalgebra::Vector3::new(p[0], p[1], p[2]), home.orientation);
+        let linear = tau_dynamics::linearize(model, &model.platform_pose(&pose), &LinearizeOptions::default())
+            .map_err(|e| fail(index, format!("cannot linearize the model at {p:?} m: {e}")))?;
+        let radius = tau_design::gains_spectral_radius(
+            &linear,
+            file.period_s,
+            &matrix(&node.l),
+            &matrix(&node.l_i),
+            &matrix(&node.l_u),
+            file.transport_delay_periods,
+        )
+        .map_err(|e| fail(index, format!("cannot compute its closed loop: {e}")))?;
+        if !(radius <= max) {
+            return Err(fail(
+                index,
+                format!(
+                    "the loop its gains close on the model's linearization at {p:?} m has spectral radius {}, \
+                     above {} (the file claims {})",
+                    tau_config::num(radius),
+                    tau_config::num(max),
+                    tau_config::num(node.spectral_radius)
+                ),
+            ));
+        }
+        Tuning::from_rows(
+            &GainRows {
+                l: &node.l,
+                l_i: &node.l_i,
+                l_u: &node.l_u,
+                observer_phi: &node.observer_phi,
+                observer_gamma: &node.observer_gamma,
+                observer_k: &node.observer_k,
+                period_s: file.period_s,
+                delay_periods: file.transport_delay_periods,
+            },
+            config.torque_nm_max,
+        )
+        .map_err(|e| fail(index, e.to_string()))
+    };
+    let count = schedule.nodes.len();
+    let (even, odd) = std::thread::scope(|scope| {
+        let odd = scope.spawn(|| (1..count).step_by(2).map(check).collect::<Result<Vec<_>, _>>());
+        let even = (0..count).step_by(2).map(check).collect::<Result<Vec<_>, _>>();
+        (even, odd.join())
+    });
+    let odd = odd.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+    let (even, odd) = (even?, odd?);
+    let mut tunings = Vec::with_capacity(count);
+    for i in 0..count {
+        tunings.push(if i % 2 == 0 { &even[i / 2] } else { &odd[i / 2] });
+    }
+    let nodes: Vec<_> = tunings.iter().map(|t| (t.law.clone(), t.observer.clone())).collect();
+    let axes = [schedule.x_m.clone(), schedule.y_m.clone(), schedule.z_m.clone()];
+    Schedule::new(axes, &nodes).map_err(|e| fail(0, e.to_string()))
 }

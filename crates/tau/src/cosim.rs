@@ -30,6 +30,11 @@ pub struct CosimArgs {
     /// Prints its summary; with --out, writes matrix.md, matrix.json and matrix.svg (heat maps).
     #[arg(long)]
     matrix: bool,
+    /// Gain schedule to run with instead of the gain file's: N design points per axis of the workspace box (N³
+    /// designs, made now with the configuration's weights, blended at the measured position every cycle), or 0
+    /// for the operating point's single design everywhere. Compares one-point and scheduled control.
+    #[arg(long, value_name = "N")]
+    schedule: Option<u32>,
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> Result<(), Failure> {
@@ -40,7 +45,22 @@ fn write(dir: &Path, name: &str, text: &str) -> Result<(), Failure> {
 
 /// Runs `tau cosim`.
 pub fn run(args: CosimArgs) -> Result<(), Failure> {
-    let setup = Setup::load(&args.config.path).map_err(|e| Failure::Input(e.to_string()))?;
+    let mut setup = Setup::load(&args.config.path).map_err(|e| Failure::Input(e.to_string()))?;
+    match args.schedule {
+        None => {}
+        Some(0) => setup.gains.schedule = None,
+        Some(n @ 2..=tau_config::SCHEDULE_POINTS_PER_AXIS_MAX) => {
+            let schedule =
+                tau_setup::schedule::design(&setup.config, n).map_err(|e| Failure::Other(anyhow::anyhow!(e)))?;
+            setup.gains.schedule = Some(std::sync::Arc::new(schedule));
+        }
+        Some(n) => {
+            return Err(Failure::Input(format!(
+                "--schedule {n}: give 0 (one design) or 2..={} design points per axis",
+                tau_config::SCHEDULE_POINTS_PER_AXIS_MAX
+            )));
+        }
+    }
     if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }

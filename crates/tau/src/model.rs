@@ -129,6 +129,46 @@ fn write_csv(path: &Path, m: &DMatrix<f64>) -> Result<(), Failure> {
     Ok(())
 }
 
+/// The cell-centre check of a freshly designed schedule (none without one).
+fn schedule_cells(
+    config: &Config,
+    model: &Dynamics,
+    design: &tau_design::Design,
+    nodes: &[tau_design::Design],
+    threads: usize,
+) -> Result<Vec<tau_setup::schedule::CellCheck>, Failure> {
+    if nodes.is_empty() {
+        return Ok(Vec::new());
+    }
+    let schedule = tau_setup::schedule::from_designs(config, nodes).map_err(|e| Failure::Other(anyhow::anyhow!(e)))?;
+    let one_point =
+        tau_setup::schedule::from_designs_one(config, design).map_err(|e| Failure::Other(anyhow::anyhow!(e)))?;
+    tau_setup::schedule::check_cells(config, model, &schedule, &one_point, threads)
+        .map_err(|e| Failure::Other(anyhow::anyhow!("{e}")))
+}
+
+/// Lines on a schedule: its nodes' radii and, at the cell centres, the blend's radius and distance from a design
+/// made there against the single design's.
+fn schedule_summary(nodes: &[tau_design::Design], cells: &[tau_setup::schedule::CellCheck]) -> String {
+    if nodes.is_empty() {
+        return "no gain schedule (control.schedule_points_per_axis = 0): one design everywhere\n".to_string();
+    }
+    let max = |f: &dyn Fn(&tau_setup::schedule::CellCheck) -> f64| cells.iter().map(f).fold(f64::NAN, f64::max);
+    format!(
+        "gain schedule: {} designs (node spectral radius ≤ {:.6}); at the {} cell centres the blended gains' \
+         spectral radius ≤ {:.6} (limit {:.7}; the single design's there ≤ {:.6}), their L within {:.1} % of a design \
+         made there (the single design's: within {:.1} %)\n",
+        nodes.len(),
+        nodes.iter().map(|d| d.lqi.spectral_radius).fold(f64::NAN, f64::max),
+        cells.len(),
+        max(&|c| c.spectral_radius),
+        max(&|c| c.spectral_radius_max),
+        max(&|c| c.one_point_spectral_radius),
+        100.0 * max(&|c| c.blend_error_rel),
+        100.0 * max(&|c| c.one_point_error_rel),
+    )
+}
+
 fn design_error(e: tau_design::DesignError) -> Failure {
     Failure::Other(anyhow::anyhow!("{e}"))
 }
@@ -186,10 +226,25 @@ pub fn run(cmd: ModelCommand) -> Result<(), Failure> {
         ModelCommand::Design { config, out, json } => {
             let config = config.load()?;
             let design = tau_design::design(&config).map_err(design_error)?;
-            let gains = design.gain_file(&config);
+            let model = tau_design::model(&config).map_err(design_error)?;
+            let threads = std::thread::available_parallelism().map_or(1, usize::from);
+            let nodes = tau_design::design_schedule(&config, &model, threads)
+                .map_err(|(i, e)| Failure::Other(anyhow::anyhow!("schedule node {i}: {e}")))?;
+            let gains = design.scheduled_gain_file(&config, &nodes);
+            let cells = schedule_cells(&config, &model, &design, &nodes, threads)?;
             let text = serde_json::to_string_pretty(&gains).map_err(|e| Failure::Other(e.into()))?;
             std::fs::write(&out, text + "\n").with_context(|| format!("cannot write {}", out.display()))?;
+            let schedule_text = schedule_summary(&nodes, &cells);
             let summary = json!({
+                "schedule_nodes": nodes.len(),
+                "schedule_node_spectral_radius_max": nodes.iter().map(|d| d.lqi.spectral_radius).fold(f64::NAN, f64::max),
+                "schedule_cells": cells.iter().map(|c| json!({
+                    "position_m": c.position_m.as_slice(),
+                    "spectral_radius": c.spectral_radius,
+                    "one_point_spectral_radius": c.one_point_spectral_radius,
+                    "blend_error_rel": c.blend_error_rel,
+                    "one_point_error_rel": c.one_point_error_rel,
+                })).collect::<Vec<_>>(),
                 "gain_file": out.display().to_string(),
                 "model_hash": gains.model_hash,
                 "spectral_radius": design.lqi.spectral_radius,
@@ -205,7 +260,7 @@ pub fn run(cmd: ModelCommand) -> Result<(), Failure> {
                 print_json(&summary)
             } else {
                 say(&format!(
-                    "wrote {}\nclosed-loop spectral radius {:.9} (< 1: stable)\nrelative Riccati residual {:.2e} after {} iterations\nmodel hash {}\n",
+                    "wrote {}\nclosed-loop spectral radius {:.9} (< 1: stable)\nrelative Riccati residual {:.2e} after {} iterations\nmodel hash {}\n{schedule_text}",
                     out.display(),
                     design.lqi.spectral_radius,
                     design.lqi.residual_rel,
