@@ -79,6 +79,9 @@ pub struct MatrixSettings {
     pub hands: Vec<HandModel>,
     /// Worker threads (at least 1).
     pub threads: usize,
+    /// Control period to run every case at (s; `None`: the gain file's). Another period than the file's is
+    /// designed on the spot at the operating point (`Setup::gains_for`), with the configuration's weights.
+    pub period_s: Option<f64>,
 }
 
 impl Default for MatrixSettings {
@@ -96,6 +99,7 @@ impl Default for MatrixSettings {
             tilts: TILTS.to_vec(),
             hands: HANDS.to_vec(),
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            period_s: None,
         }
     }
 }
@@ -238,7 +242,7 @@ impl CaseResult {
     }
 }
 
-fn run_case(setup: &Setup, case: &Case) -> CaseResult {
+fn run_case(setup: &Setup, case: &Case, period_s: Option<f64>) -> CaseResult {
     let origin = setup.origin().position_m;
     let ws = &setup.model.kinematics().geometry().workspace;
     let arr = |v: &nalgebra::Vector3<f64>| [v.x, v.y, v.z];
@@ -250,10 +254,13 @@ fn run_case(setup: &Setup, case: &Case) -> CaseResult {
         first_fault: None,
         error: Some(error),
     };
-    let scenario = match Scenario::parse(&text, std::path::Path::new("matrix-case.toml")) {
+    let mut scenario = match Scenario::parse(&text, std::path::Path::new("matrix-case.toml")) {
         Ok(s) => s,
         Err(e) => return failed(e.to_string()),
     };
+    if period_s.is_some() {
+        scenario.simulation.period_s = period_s;
+    }
     match run(setup, &scenario, None) {
         Ok(r) => {
             let metrics = evaluate(&scenario, &r, &arr(&origin));
@@ -277,7 +284,7 @@ pub fn run_matrix(setup: &Setup, settings: &MatrixSettings) -> Vec<CaseResult> {
                     loop {
                         let i = next.fetch_add(1, Ordering::Relaxed);
                         let Some(case) = all.get(i) else { break };
-                        mine.push((i, run_case(setup, case)));
+                        mine.push((i, run_case(setup, case, settings.period_s)));
                     }
                     mine
                 })

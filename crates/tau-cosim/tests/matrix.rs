@@ -12,7 +12,7 @@
 
 use std::path::Path;
 
-use tau_cosim::matrix::{MatrixSettings, heatmap, run_matrix, summarize, summary_lines};
+use tau_cosim::matrix::{HANDS, MatrixSettings, TILTS, heatmap, run_matrix, summarize, summary_lines};
 use tau_setup::Setup;
 
 #[test]
@@ -60,4 +60,33 @@ fn the_workspace_matrix_runs_and_holds_its_ground() {
     }
     let softest = summary.spreads.iter().find(|s| s.key == "stiffness_dynamic_n_per_m").expect("spread");
     assert!(softest.min >= 1.2e4, "softest case {} at {:.3e} N/m", softest.worst, softest.min);
+}
+
+/// `MatrixSettings::period_s` runs every case at another period with gains designed for it: at the centre, in
+/// all six directions, 0.5 ms raises each case's physical bound (half the free flight) and the median rendered
+/// stiffness.
+#[test]
+fn the_matrix_runs_at_another_period_with_gains_designed_for_it() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let setup = Setup::load(&root.join("config/tau.toml")).expect("configuration and gains load");
+    let base = MatrixSettings {
+        places: vec![[0, 0, 0]],
+        tilts: vec![TILTS[0]],
+        hands: vec![HANDS[1]],
+        ..MatrixSettings::default()
+    };
+    let at_1ms = run_matrix(&setup, &base);
+    let at_half = run_matrix(&setup, &MatrixSettings { period_s: Some(5e-4), ..base.clone() });
+    assert_eq!((at_1ms.len(), at_half.len()), (6, 6));
+    let median = |rs: &[tau_cosim::matrix::CaseResult]| {
+        let mut k: Vec<f64> = rs.iter().map(|r| r.number("stiffness_dynamic_n_per_m")).collect();
+        k.sort_by(f64::total_cmp);
+        0.5 * (k[2] + k[3])
+    };
+    for (one, half) in at_1ms.iter().zip(&at_half) {
+        assert!(one.error.is_none() && half.error.is_none(), "{:?} {:?}", one.error, half.error);
+        let (b1, b2) = (one.number("stiffness_dynamic_bound_n_per_m"), half.number("stiffness_dynamic_bound_n_per_m"));
+        assert!(b2 > 1.3 * b1, "{}: bound {b1:.3e} at 1 ms, {b2:.3e} at 0.5 ms", one.case.name());
+    }
+    assert!(median(&at_half) > 1.5 * median(&at_1ms), "{:.3e} vs {:.3e}", median(&at_half), median(&at_1ms));
 }

@@ -35,6 +35,10 @@ pub struct CosimArgs {
     /// for the operating point's single design everywhere. Compares one-point and scheduled control.
     #[arg(long, value_name = "N")]
     schedule: Option<u32>,
+    /// With --matrix: run every case at this control period (s) instead of the gain file's, with gains designed
+    /// now for it at the operating point (e.g. 0.0005 for 2 kHz).
+    #[arg(long, value_name = "S", requires = "matrix")]
+    period_s: Option<f64>,
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> Result<(), Failure> {
@@ -65,7 +69,7 @@ pub fn run(args: CosimArgs) -> Result<(), Failure> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     if args.matrix {
-        return matrix(&setup, args.out.as_deref());
+        return matrix(&setup, args.out.as_deref(), args.period_s);
     }
     let scenario = Scenario::load(&args.scenario).map_err(|e| Failure::Input(e.to_string()))?;
     if args.sweep {
@@ -93,8 +97,8 @@ pub fn run(args: CosimArgs) -> Result<(), Failure> {
 }
 
 /// `tau cosim --matrix`: the summary lines on stderr, its JSON on stdout, the files in `out`.
-fn matrix(setup: &Setup, out: Option<&Path>) -> Result<(), Failure> {
-    let settings = tau_cosim::matrix::MatrixSettings::default();
+fn matrix(setup: &Setup, out: Option<&Path>, period_s: Option<f64>) -> Result<(), Failure> {
+    let settings = tau_cosim::matrix::MatrixSettings { period_s, ..tau_cosim::matrix::MatrixSettings::default() };
     let started = std::time::Instant::now();
     let results = tau_cosim::matrix::run_matrix(setup, &settings);
     let summary = tau_cosim::matrix::summarize(&results);
