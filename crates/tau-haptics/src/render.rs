@@ -291,9 +291,12 @@ impl Renderer {
             return out;
         }
 
-        // The force only matters to walls in contact; free space skips the 6 × 6 solve.
+        // J⁻ᵀ, factored once per cycle: the holding force and the torque projectors share it. The force only
+        // matters to walls in contact; free space skips the 6 × 6 inverse.
+        let mut inverse_transpose = None;
         if !previous.is_empty() {
-            match m.forward_jacobian.transpose().lu().solve(interaction_nm) {
+            inverse_transpose = m.forward_jacobian.transpose().try_inverse();
+            match inverse_transpose.map(|inv| inv * interaction_nm) {
                 Some(w) => out.force_n = Vector3::new(w[0], w[1], w[2]),
                 None => out.error = Some(RenderError::SingularJacobian),
             }
@@ -319,14 +322,22 @@ impl Renderer {
 
         match self.reference(kin, m, contact, &orientation, &out.force_n) {
             Ok((reference, projection, friction)) => {
+                // Entering from free space, J⁻ᵀ was not needed for the force.
+                let inverse_transpose = inverse_transpose.or_else(|| m.forward_jacobian.transpose().try_inverse());
+                let project = |moments: &Matrix3<f64>| {
+                    inverse_transpose.and_then(|inv| {
+                        wrench_projector(&m.forward_jacobian, &inv, &projection.tangent_projector, moments)
+                    })
+                };
                 if !out.released.is_empty() {
-                    out.integral_projector = integral_projector(&m.forward_jacobian, &projection.tangent_projector);
+                    // The integral keeps only the force along the walls still held: no moments.
+                    out.integral_projector = project(&Matrix3::zeros());
                 }
                 // Sticking, the wall holds the tool in every direction (its tangential force is the static
                 // friction); otherwise only along the normals.
                 out.torque_projector = match friction {
                     FrictionState::Stick { .. } => None,
-                    _ => wrench_projector(&m.forward_jacobian, &projection.tangent_projector, &Matrix3::identity()),
+                    _ => project(&Matrix3::identity()),
                 };
                 if let FrictionState::Slip { force_n } = friction {
                     let w = Vector6::new(force_n.x, force_n.y, force_n.z, 0.0, 0.0, 0.0);
@@ -437,19 +448,15 @@ impl Renderer {
     }
 }
 
-/// `Jᵀ · diag(I − Z, 0) · J⁻ᵀ`: a joint torque's TCP wrench reduced to its force along the constrained
-/// directions (`I − Z` with `Z` the tangent projector), back to joint torque. `None` if J is singular.
-fn integral_projector(forward_jacobian: &Matrix6<f64>, tangent_projector: &Matrix3<f64>) -> Option<Matrix6<f64>> {
-    wrench_projector(forward_jacobian, tangent_projector, &Matrix3::zeros())
-}
-
-/// `Jᵀ · diag(I − Z, moments) · J⁻ᵀ`. `None` if J is singular.
+/// `Jᵀ · diag(I − Z, moments) · J⁻ᵀ` (`Z` the tangent projector): a joint torque's TCP wrench reduced to its
+/// force along the constrained directions (and the moments kept by `moments`: `I` for the contact torque, `0` for
+/// the integral at a release), back to joint torque. `inverse_transpose` is `J⁻ᵀ`. `None` if not finite.
 fn wrench_projector(
     forward_jacobian: &Matrix6<f64>,
+    inverse_transpose: &Matrix6<f64>,
     tangent_projector: &Matrix3<f64>,
     moments: &Matrix3<f64>,
 ) -> Option<Matrix6<f64>> {
-    let inverse_transpose = forward_jacobian.transpose().try_inverse()?;
     let mut keep = Matrix6::zeros();
     keep.fixed_view_mut::<3, 3>(0, 0).copy_from(&(Matrix3::identity() - tangent_projector));
     keep.fixed_view_mut::<3, 3>(3, 3).copy_from(moments);
