@@ -7,6 +7,8 @@
 //!   (the numbers in `docs/performance.md`).
 //! - `cargo xtask explore [ROUNDS]`: the property tests with fresh random seeds, ROUNDS times (CI runs them with
 //!   one fixed seed); a failing case is saved by proptest in the crate's `tests/proptest-regressions/`.
+//! - `cargo xtask mutants [--min-score P] [CRATE…] [-- CARGO-MUTANTS-ARGS]`: mutation testing of the core crates
+//!   (`cargo-mutants`, installed first) with the score per crate; `docs/testing.md` has the scores and times.
 //! - `cargo xtask hil-smoke`: boots the HIL guest (qemu, Debian's kernel, `vcan0`) and proves that CAN and
 //!   host-built binaries work in it (see `hil`).
 //! - `cargo xtask hil`: the HIL tests in that guest (conformance over vcan, faults, watchdog, flood, bus load).
@@ -29,10 +31,13 @@ fn main() -> ExitCode {
         Some("demo") => demo(),
         Some("bench") => bench(args.get(1).map(String::as_str)),
         Some("explore") => explore(args.get(1).map(String::as_str)),
+        Some("mutants") => mutants(&args[1..]),
         Some("hil-smoke") => hil::smoke::main(&args[1..]),
         Some("hil") => hil::suite::main(&args[1..]),
         _ => {
-            eprintln!("usage: cargo xtask <test|demo|bench [FILTER]|explore [ROUNDS]|hil-smoke|hil>");
+            eprintln!(
+                "usage: cargo xtask <test|demo|bench [FILTER]|explore [ROUNDS]|mutants [--min-score P] [CRATE…] [-- ARGS]|hil-smoke|hil>"
+            );
             return ExitCode::from(2);
         }
     };
@@ -210,6 +215,143 @@ fn explore(rounds: Option<&str>) -> Result<()> {
     Ok(())
 }
 
+/// cargo-mutants' version (pinned: its output files are read below).
+const MUTANTS_VERSION: &str = "27.1.0";
+
+/// The core crates `cargo xtask mutants` tests by default (the tests issue's list).
+const MUTANT_CRATES: [&str; 9] = [
+    "tau-kinematics",
+    "tau-control",
+    "tau-design",
+    "tau-law",
+    "tau-haptics",
+    "tau-loop",
+    "tau-protocol",
+    "tau-cosim",
+    "tau-dynamics",
+];
+
+/// Mutation outcomes of one crate.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct MutantCounts {
+    caught: usize,
+    missed: usize,
+    timeout: usize,
+    unviable: usize,
+}
+
+impl MutantCounts {
+    /// Caught among the viable mutants (missed and timed out count against), in %; `None` without any.
+    fn score_percent(&self) -> Option<f64> {
+        let viable = self.caught + self.missed + self.timeout;
+        (viable > 0).then(|| 100.0 * self.caught as f64 / viable as f64)
+    }
+}
+
+/// Per crate (`crates/NAME/…` in each line of cargo-mutants' `caught.txt`, `missed.txt`, `timeout.txt`,
+/// `unviable.txt`), the outcome counts.
+fn mutant_counts(out: &std::path::Path) -> Result<std::collections::BTreeMap<String, MutantCounts>> {
+    let mut counts = std::collections::BTreeMap::<String, MutantCounts>::new();
+    for file in ["caught", "missed", "timeout", "unviable"] {
+        let path = out.join(format!("{file}.txt"));
+        let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+        for line in text.lines().filter(|l| !l.trim().is_empty()) {
+            let krate = line.strip_prefix("crates/").and_then(|l| l.split('/').next()).unwrap_or("(other)");
+            let c = counts.entry(krate.to_string()).or_default();
+            match file {
+                "caught" => c.caught += 1,
+                "missed" => c.missed += 1,
+                "timeout" => c.timeout += 1,
+                _ => c.unviable += 1,
+            }
+        }
+    }
+    Ok(counts)
+}
+
+/// `cargo xtask mutants [--min-score P] [CRATE…] [-- ARGS]`: runs cargo-mutants (installed first, pinned) on the
+/// crates (default [`MUTANT_CRATES`]) in a scratch copy of the tree, prints caught / missed / timeout / unviable and
+/// the score per crate and every missed mutant, and fails if a crate scores below `P` % (default: report only).
+/// Mutants that are equivalent to the original are excluded in `.cargo/mutants.toml`, each with its reason. ARGS go
+/// to cargo-mutants (e.g. `--file crates/tau-law/src/prefilter.rs`, `--shard 0/4`, `-j 2`).
+fn mutants(args: &[String]) -> Result<()> {
+    let (ours, passed) = match args.iter().position(|a| a == "--") {
+        Some(i) => (&args[..i], &args[i + 1..]),
+        None => (args, &args[args.len()..]),
+    };
+    let mut min_score = None;
+    let mut crates = Vec::new();
+    let mut it = ours.iter();
+    while let Some(a) = it.next() {
+        if a == "--min-score" {
+            let v = it.next().context("--min-score needs a percentage")?;
+            min_score = Some(
+                v.parse::<f64>()
+                    .ok()
+                    .filter(|p| (0.0..=100.0).contains(p))
+                    .with_context(|| format!("--min-score must be a percentage in 0..=100, got `{v}`"))?,
+            );
+        } else if a.starts_with('-') {
+            bail!("mutants: unknown option `{a}`; give cargo-mutants' own options after `--`");
+        } else {
+            crates.push(a.as_str());
+        }
+    }
+    if crates.is_empty() {
+        crates.extend(MUTANT_CRATES);
+    }
+    let cargo_bin = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let installed = Command::new(&cargo_bin)
+        .args(["mutants", "--version"])
+        .output()
+        .is_ok_and(|o| o.status.success() && String::from_utf8_lossy(&o.stdout).contains(MUTANTS_VERSION));
+    if !installed {
+        cargo(&["install", "cargo-mutants", "--version", MUTANTS_VERSION, "--locked"])?;
+    }
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let out = root.join("target/mutants");
+    let out_arg = out.display().to_string();
+    let mut all: Vec<&str> = vec!["mutants", "--no-shuffle", "--timeout", "300", "-o", &out_arg];
+    for c in &crates {
+        all.extend(["-p", c]);
+    }
+    all.extend(passed.iter().map(String::as_str));
+    let started = std::time::Instant::now();
+    eprintln!("xtask: $ {cargo_bin} {}", all.join(" "));
+    // Exit 2 (missed mutants) and 3 (timeouts) are results, read below; anything else is a failure to run.
+    let status = Command::new(&cargo_bin)
+        .args(&all)
+        .current_dir(&root)
+        .status()
+        .with_context(|| format!("cannot start {cargo_bin} mutants"))?;
+    if !matches!(status.code(), Some(0 | 2 | 3)) {
+        bail!("`cargo mutants` could not run ({status}): see {}/mutants.out/debug.log", out.display());
+    }
+    let counts = mutant_counts(&out.join("mutants.out"))?;
+    println!("| crate | caught | missed | timeout | unviable | score |");
+    println!("|---|---|---|---|---|---|");
+    let mut low = Vec::new();
+    for (krate, c) in &counts {
+        let score = c.score_percent();
+        let shown = score.map_or("—".to_string(), |s| format!("{s:.1} %"));
+        println!("| {krate} | {} | {} | {} | {} | {shown} |", c.caught, c.missed, c.timeout, c.unviable);
+        if let (Some(min), Some(s)) = (min_score, score)
+            && s < min
+        {
+            low.push(format!("{krate} {s:.1} %"));
+        }
+    }
+    println!("{} s", started.elapsed().as_secs());
+    let missed = std::fs::read_to_string(out.join("mutants.out/missed.txt")).unwrap_or_default();
+    for line in missed.lines() {
+        println!("missed: {line}");
+    }
+    if !low.is_empty() {
+        bail!("mutation score below {} %: {}", min_score.unwrap_or_default(), low.join(", "));
+    }
+    Ok(())
+}
+
 /// `cargo run --release -p tau -- ARGS`.
 fn tau(args: &[&str]) -> Result<()> {
     let mut all = vec!["run", "--release", "--locked", "-p", "tau", "--"];
@@ -369,4 +511,36 @@ fn collect_medians(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mutant_outcomes_are_counted_per_crate_and_scored_over_the_viable_ones() {
+        let dir = std::env::temp_dir().join(format!("xtask-mutants-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let write = |name: &str, lines: &[&str]| std::fs::write(dir.join(name), lines.join("\n")).unwrap();
+        write(
+            "caught.txt",
+            &[
+                "crates/tau-law/src/law.rs:1:1: a",
+                "crates/tau-law/src/law.rs:2:1: b",
+                "crates/tau-loop/src/mode.rs:3:1: c",
+            ],
+        );
+        write("missed.txt", &["crates/tau-law/src/gains.rs:137:45: replace > with >= in Gains::validate"]);
+        write("timeout.txt", &["crates/tau-loop/src/mode.rs:9:1: d"]);
+        write("unviable.txt", &["crates/tau-law/src/law.rs:5:1: e", ""]);
+        let counts = mutant_counts(&dir).unwrap();
+        let law = counts["tau-law"];
+        assert_eq!(law, MutantCounts { caught: 2, missed: 1, timeout: 0, unviable: 1 });
+        assert!((law.score_percent().unwrap() - 200.0 / 3.0).abs() < 1e-12);
+        assert_eq!(counts["tau-loop"].score_percent(), Some(50.0));
+        assert_eq!(MutantCounts::default().score_percent(), None);
+        std::fs::remove_file(dir.join("missed.txt")).unwrap();
+        assert!(mutant_counts(&dir).is_err(), "a missing outcome file is an error, not zero");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

@@ -42,8 +42,17 @@ fn check(setup: &Setup, name: &str) -> Vec<String> {
 #[test]
 fn shipped_scenarios_meet_their_expectations_and_plots_are_current() {
     let setup = setup();
-    let names =
-        ["wall-push-10n", "step-response", "slide", "slide-friction", "release", "corner", "free-space", "touch-fast"];
+    let names = [
+        "wall-push-10n",
+        "step-response",
+        "step-response-2khz",
+        "slide",
+        "slide-friction",
+        "release",
+        "corner",
+        "free-space",
+        "touch-fast",
+    ];
     let problems: Vec<String> = names.iter().flat_map(|n| check(&setup, n)).collect();
     assert!(problems.is_empty(), "{problems:#?}");
 }
@@ -57,7 +66,17 @@ fn every_scenario_file_is_tested() {
     found.sort();
     assert_eq!(
         found,
-        ["corner", "free-space", "release", "slide", "slide-friction", "step-response", "touch-fast", "wall-push-10n"]
+        [
+            "corner",
+            "free-space",
+            "release",
+            "slide",
+            "slide-friction",
+            "step-response",
+            "step-response-2khz",
+            "touch-fast",
+            "wall-push-10n"
+        ]
     );
 }
 
@@ -98,4 +117,18 @@ fn a_prefilter_too_fast_for_the_period_is_refused_with_its_key() {
     let err = tau_cosim::run(&setup, &scenario, None).expect_err("600 Hz is above the 500 Hz Nyquist rate");
     let message = err.to_string();
     assert!(message.contains("servo.prefilter_hz") && message.contains("below π / period"), "{message}");
+}
+
+/// Thesis Table 2 at 2 kHz: every acceptance row of `step-response-2khz` (overshoot, rise, settling, joint, TCP and
+/// orientation deviation) is met; at 1 kHz the joint deviation is not (docs/rendering.md).
+#[test]
+fn table_2_is_met_at_2_khz() {
+    let setup = setup();
+    let scenario = Scenario::load(&root().join("config/scenarios/step-response-2khz.toml")).expect("scenario parses");
+    assert_eq!(scenario.period_s(1e-3), 5e-4);
+    assert_eq!(scenario.acceptance.len(), 7, "all of Table 2 and no divergence");
+    let run = tau_cosim::run(&setup, &scenario, None).expect("scenario runs");
+    let metrics = tau_cosim::metrics::evaluate(&scenario, &run, &origin(&setup));
+    let unmet = tau_cosim::metrics::check(&scenario.acceptance, &metrics);
+    assert!(unmet.is_empty(), "Table 2 at 2 kHz: {unmet:#?}");
 }

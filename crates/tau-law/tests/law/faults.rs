@@ -95,6 +95,10 @@ fn invalid_gains_are_rejected_with_the_offending_value() {
     let mut g = simple_gains(1.0);
     g.torque_nm_max[4] = -1.0;
     check(g, GainsError::InvalidTorqueLimit { joint: 4, value: -1.0 }, "torque_nm_max[4]");
+    // A zero limit is refused too: the drive could never be commanded (a `>=` there would pass it).
+    let mut g = simple_gains(1.0);
+    g.torque_nm_max[3] = 0.0;
+    check(g, GainsError::InvalidTorqueLimit { joint: 3, value: 0.0 }, "torque_nm_max[3]");
     let mut g = simple_gains(1.0);
     g.torque_nm_max[0] = f64::NAN;
     assert!(matches!(ControlLaw::new(&g), Err(GainsError::InvalidTorqueLimit { joint: 0, .. })));
