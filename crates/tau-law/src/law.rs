@@ -403,7 +403,8 @@ fn direction_preserving(
         if ff.abs() > limit || d == 0.0 || !d.is_finite() {
             continue;
         }
-        let room = if d > 0.0 { limit - ff } else { -limit - ff };
+        // The limit on the side the deviation pushes towards (d is neither zero nor NaN here).
+        let room = limit.copysign(d) - ff;
         scale = scale.min((room / d).max(0.0));
     }
     (deviation_nm * scale, scale)

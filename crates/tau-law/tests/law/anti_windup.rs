@@ -95,3 +95,48 @@ fn saturated_step_overshoots_no_more_than_without_integral_action() {
     assert!(ours <= baseline + 0.01, "anti-windup overshoot {ours} vs {baseline} without integral");
     assert!(naive > ours + 0.2, "the naive integrator should wind up: {naive} vs {ours}");
 }
+
+/// The mirror at the lower limit, joint by joint: saturated low, a step that would push further down is not taken
+/// (the integral stays exactly where it was) and a step that pulls back up is (by exactly `−l_i h (q_ref − q)`).
+/// Both directions occur below: held under a reference 1 mrad down (the angle gain saturates the torque, and the
+/// integral, a hundredth of the limit per step, would take many cycles to reach its own bound), and moving up fast just below the reference
+/// (the damping saturates the torque low while the integral error pulls up).
+#[test]
+fn at_the_lower_limit_the_integrator_stops_pushing_down_and_still_pulls_back() {
+    let (_, design) = designed();
+    let limit_nm = 0.5;
+    let l_i = nalgebra::Matrix6::from_fn(|a, b| design.l_i[(a, b)]);
+    let cases = [
+        (
+            JointState { q_rad: Vector6::zeros(), qd_rad_per_s: Vector6::zeros() },
+            JointReference { q_rad: Vector6::repeat(-1e-3), qd_rad_per_s: Vector6::zeros() },
+        ),
+        (
+            JointState { q_rad: Vector6::zeros(), qd_rad_per_s: Vector6::repeat(20.0) },
+            JointReference { q_rad: Vector6::repeat(1e-3), qd_rad_per_s: Vector6::zeros() },
+        ),
+    ];
+    let (mut held, mut pulled) = (0, 0);
+    for (measured, reference) in cases {
+        let mut ctl = law(&design, limit_nm);
+        for cycle in 0..50 {
+            let before = ctl.integral_nm();
+            let out = ctl.update(&measured, Some(&reference), &Vector6::zeros(), 1.0);
+            let step = -(l_i * (reference.q_rad - measured.q_rad)) * design.period_s;
+            let z = ctl.integral_nm();
+            for j in 0..JOINTS {
+                if out.saturation[j] != Saturation::Lower {
+                    continue;
+                }
+                if step[j] < 0.0 {
+                    assert_eq!(z[j], before[j], "cycle {cycle} joint {j}: wound further into the lower limit");
+                    held += 1;
+                } else if step[j] > 0.0 && (before[j] + step[j]).abs() < limit_nm {
+                    assert!((z[j] - (before[j] + step[j])).abs() < 1e-15, "cycle {cycle} joint {j}: did not pull back");
+                    pulled += 1;
+                }
+            }
+        }
+    }
+    assert!(held > 100 && pulled > 10, "both directions exercised: {held} held, {pulled} pulled back");
+}

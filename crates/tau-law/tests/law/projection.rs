@@ -114,3 +114,39 @@ fn a_projected_torque_beyond_the_limits_is_shortened_not_turned() {
     let s = a.dot(&b) / b.norm_squared();
     assert!((a - b * s).amax() > 1e-3, "the per-joint clamp keeps the direction here: the case shows nothing");
 }
+
+/// Projected and saturated, the deviation is shortened as a whole by the largest scale that keeps every joint
+/// within its limit (the binding one here pushes down: its room is `−limit − u_ff`), skipping a joint whose
+/// feed-forward alone is beyond its limit (the clamp cuts it) and one the deviation does not move (even at its
+/// limit); a joint exactly at its limit with the deviation pushing further allows no deviation at all.
+#[test]
+fn saturation_shortens_the_projected_torque_without_turning_it() {
+    let limit = 1.0;
+    let gains = simple_gains(limit);
+    let identity = Matrix6::identity();
+    // With q = q̇ = 0 on entry (no integral yet) the deviation is 300 · q_ref.
+    let deviation = |d: Vector6<f64>| {
+        let m = JointState { q_rad: Vector6::zeros(), qd_rad_per_s: Vector6::zeros() };
+        (m, JointReference { q_rad: d / 300.0, qd_rad_per_s: Vector6::zeros() })
+    };
+    let d = Vector6::new(0.5, -3.0, 0.0, 0.1, 0.1, -0.4);
+    let ff = Vector6::new(0.3, 0.4, 1.0, 2.0, 0.0, -0.2);
+    let (m, r) = deviation(d);
+    let mut law = ControlLaw::new(&gains).expect("valid");
+    assert_eq!(law.period_s(), gains.period_s);
+    let out = law.update_projected(&m, Some(&r), &ff, 1.0, Some(&identity));
+    let scale = 1.4 / 3.0; // joint 1: (−1 − 0.4) / −3
+    for j in [0, 1, 2, 4, 5] {
+        assert!((out.command_nm[j] - (ff[j] + scale * d[j])).abs() < 1e-12, "joint {j}: {:?}", out.command_nm);
+    }
+    assert!((out.command_nm[1] + limit).abs() < 1e-12, "the binding joint ends at −limit: {}", out.command_nm[1]);
+    assert_eq!(out.command_nm[3], limit, "the joint beyond its limit is cut by the clamp");
+
+    // A joint exactly at its limit from the feed-forward, with the deviation pushing it further: no deviation.
+    let d = Vector6::new(0.5, -0.3, 0.2, 0.0, 0.1, 0.0);
+    let ff = Vector6::new(0.0, 0.0, 1.0, 0.0, 0.0, 0.0);
+    let (m, r) = deviation(d);
+    let mut law = ControlLaw::new(&gains).expect("valid");
+    let out = law.update_projected(&m, Some(&r), &ff, 1.0, Some(&identity));
+    assert!((out.command_nm - ff).amax() < 1e-15, "{:?}", out.command_nm);
+}
