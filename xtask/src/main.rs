@@ -241,10 +241,11 @@ struct MutantCounts {
 }
 
 impl MutantCounts {
-    /// Caught among the viable mutants (missed and timed out count against), in %; `None` without any.
+    /// Detected among the viable mutants, in %: caught by a failing test, or by the tests not finishing (a mutant
+    /// that makes a bounded loop spin forever: the suite fails on its timeout); `None` without any.
     fn score_percent(&self) -> Option<f64> {
         let viable = self.caught + self.missed + self.timeout;
-        (viable > 0).then(|| 100.0 * self.caught as f64 / viable as f64)
+        (viable > 0).then(|| 100.0 * (self.caught + self.timeout) as f64 / viable as f64)
     }
 }
 
@@ -537,7 +538,7 @@ mod tests {
         let law = counts["tau-law"];
         assert_eq!(law, MutantCounts { caught: 2, missed: 1, timeout: 0, unviable: 1 });
         assert!((law.score_percent().unwrap() - 200.0 / 3.0).abs() < 1e-12);
-        assert_eq!(counts["tau-loop"].score_percent(), Some(50.0));
+        assert_eq!(counts["tau-loop"].score_percent(), Some(100.0), "a timeout is detected");
         assert_eq!(MutantCounts::default().score_percent(), None);
         std::fs::remove_file(dir.join("missed.txt")).unwrap();
         assert!(mutant_counts(&dir).is_err(), "a missing outcome file is an error, not zero");

@@ -418,7 +418,8 @@ fn direction_preserving(
 fn mark_scaled_saturation(out: &mut Torques, deviation_nm: &Vector6<f64>) {
     for j in 0..JOINTS {
         if out.saturation[j] == Saturation::Within && deviation_nm[j] != 0.0 {
-            out.saturation[j] = if deviation_nm[j] > 0.0 { Saturation::Upper } else { Saturation::Lower };
+            // Not zero here: its sign is the side it pushes towards.
+            out.saturation[j] = if deviation_nm[j].is_sign_positive() { Saturation::Upper } else { Saturation::Lower };
         }
     }
 }

@@ -116,6 +116,18 @@ mod tests {
     }
 
     #[test]
+    fn reset_puts_the_filter_at_rest_at_the_given_angles() {
+        let mut f = Prefilter::new(100.0, 1e-3).expect("valid");
+        for _ in 0..10 {
+            f.step(&Vector6::repeat(1e-3));
+        }
+        assert!(f.reference().qd_rad_per_s[0] > 0.0, "moving before the reset");
+        let q = Vector6::new(0.1, -0.2, 0.3, 0.0, 0.5, -0.6);
+        f.reset(&q);
+        assert_eq!(f.reference(), JointReference { q_rad: q, qd_rad_per_s: Vector6::zeros() });
+    }
+
+    #[test]
     fn bad_settings_and_inputs_are_refused() {
         assert!(matches!(Prefilter::new(0.0, 1e-3), Err(PrefilterError::Bandwidth { .. })));
         assert!(matches!(Prefilter::new(f64::NAN, 1e-3), Err(PrefilterError::Bandwidth { .. })));

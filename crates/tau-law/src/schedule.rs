@@ -114,7 +114,8 @@ pub struct Schedule {
     nodes: Vec<NodeGains>,
 }
 
-/// Where a position falls in a [`Schedule`]'s grid: the cell's eight corner nodes and their weights (sum 1).
+/// Where a position falls in a [`Schedule`]'s grid: the cell's eight corner nodes and their weights (sum 1). Corner
+/// `c` lies on the cell's upper side along axis `k` when bit `k` of `c` is set (x = bit 0).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Blend {
     /// Node indices of the cell's corners.
@@ -195,7 +196,8 @@ impl Schedule {
         let (nx, ny) = (self.axes_m[0].len(), self.axes_m[1].len());
         let mut blend = Blend { nodes: [0; 8], weights: [0.0; 8] };
         for corner in 0..8 {
-            let (dx, dy, dz) = (corner & 1, (corner >> 1) & 1, (corner >> 2) & 1);
+            // Bit k of the corner's index: the upper side along axis k (corner 0 the lowest, 7 the highest).
+            let (dx, dy, dz) = (corner & 1, (corner >> 1) & 1, corner >> 2);
             blend.nodes[corner] = (cell[0] + dx) + nx * ((cell[1] + dy) + ny * (cell[2] + dz));
             let w = |d: usize, t: f64| if d == 1 { t } else { 1.0 - t };
             blend.weights[corner] = w(dx, t[0]) * w(dy, t[1]) * w(dz, t[2]);
@@ -251,6 +253,8 @@ mod tests {
         }
         for i in 0..OBSERVER_STATES {
             observer.phi[i][i] = scale;
+            observer.gamma[i][i % JOINTS] = 2.0 * scale;
+            observer.k[i][i % JOINTS] = 3.0 * scale;
         }
         (law, observer)
     }
@@ -286,8 +290,27 @@ mod tests {
         // x 0.01 → grid 1.5, y 0.125 → 0.25, z −0.25 → 0.25.
         let v = value(&s, Vector3::new(0.01, 0.125, -0.25));
         assert!((v - (1.0 + 1.5 + 2.5 + 25.0)).abs() < 1e-9, "{v}");
+        // Every matrix is blended with the same weights.
+        let b = s.blend(&Vector3::new(0.01, 0.125, -0.25)).expect("finite");
+        let expected = NodeGains::of(&node(v).0, &node(v).1);
+        for (got, want, what) in [
+            (b.l.as_slice(), expected.l.as_slice(), "L"),
+            (b.l_i.as_slice(), expected.l_i.as_slice(), "l_i"),
+            (b.l_u.as_slice(), expected.l_u.as_slice(), "l_u"),
+            (b.observer_phi.as_slice(), expected.observer_phi.as_slice(), "Φ"),
+            (b.observer_gamma.as_slice(), expected.observer_gamma.as_slice(), "Γ"),
+            (b.observer_k.as_slice(), expected.observer_k.as_slice(), "K"),
+        ] {
+            let error = got.iter().zip(want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            assert!(error < 1e-9 * want.iter().fold(1.0, |m: f64, x| m.max(x.abs())), "{what}: off by {error}");
+        }
         let blend = s.locate(&Vector3::new(0.013, 0.17, -0.11)).expect("finite");
         assert!((blend.weights.iter().sum::<f64>() - 1.0).abs() < 1e-15);
+        // The upper x cell (i = 1), the only y and z cells: corner bits select the upper side per axis.
+        assert_eq!(blend.nodes, [1, 2, 4, 5, 7, 8, 10, 11]);
+        let (tx, ty, tz) = (0.65, 0.7, 0.95);
+        assert!((blend.weights[0] - (1.0 - tx) * (1.0 - ty) * (1.0 - tz)).abs() < 1e-12);
+        assert!((blend.weights[6] - (1.0 - tx) * ty * tz).abs() < 1e-12, "{:?}", blend.weights);
         assert!(blend.weights.iter().all(|w| (0.0..=1.0).contains(w)));
     }
 

@@ -102,3 +102,54 @@ fn a_non_finite_measurement_leaves_the_estimate_unchanged_and_bad_gains_are_name
     bad.delay_periods = 2;
     assert!(matches!(Observer::new(&bad), Err(GainsError::InvalidDelay { delay_periods: 2 })));
 }
+
+/// The first measurement starts the estimate there, at rest (not at zero); `reset` starts it again wherever it is.
+#[test]
+fn the_estimate_starts_at_the_first_measurement_at_rest_and_reset_starts_it_again() {
+    let (_, _, gains) = model(1);
+    let mut obs = Observer::new(&gains).expect("valid");
+    let q0 = Vector6::new(0.3, -0.2, 0.1, 0.4, -0.5, 0.6);
+    assert_eq!(obs.update(&q0), (q0, Vector6::zeros()));
+    for k in 0..50 {
+        obs.update(&(q0 + Vector6::repeat(1e-3 * f64::from(k))));
+        obs.commanded(&Vector6::repeat(0.05));
+    }
+    assert!(obs.update(&(q0 + Vector6::repeat(0.05))).1.amax() > 0.1, "moving before the reset");
+    let q1 = Vector6::new(-0.1, 0.2, 0.0, 0.1, 0.0, -0.3);
+    obs.reset(&q1);
+    assert_eq!(obs.disturbance_nm(), Vector6::zeros());
+    assert_eq!(obs.update(&q1), (q1, Vector6::zeros()), "at rest at q1 with nothing in flight");
+}
+
+/// `set_matrices` replaces Φ, Γ, K (a schedule's blend): an observer built with other matrices and given these
+/// behaves from then on exactly as one built with them; one that is not given them does not.
+#[test]
+fn set_matrices_makes_an_observer_run_on_the_new_matrices() {
+    let (_, _, ours) = model(0);
+    let mut other = ours.clone();
+    for row in &mut other.k {
+        for v in row.iter_mut() {
+            *v *= 0.5;
+        }
+    }
+    let matrix =
+        |rows: &[[f64; 6]; OBSERVER_STATES]| nalgebra::SMatrix::<f64, OBSERVER_STATES, 6>::from_fn(|r, c| rows[r][c]);
+    let phi = nalgebra::SMatrix::<f64, OBSERVER_STATES, OBSERVER_STATES>::from_fn(|r, c| ours.phi[r][c]);
+    let mut reference = Observer::new(&ours).expect("valid");
+    let mut switched = Observer::new(&other).expect("valid");
+    let mut unswitched = Observer::new(&other).expect("valid");
+    switched.set_matrices(&phi, &matrix(&ours.gamma), &matrix(&ours.k));
+    let mut differs = false;
+    for k in 0..30 {
+        let q = Vector6::repeat(0.01 * (f64::from(k) * 0.3).sin());
+        let a = reference.update(&q);
+        assert_eq!(switched.update(&q), a, "cycle {k}");
+        differs |= unswitched.update(&q) != a;
+    }
+    assert!(differs, "the other matrices do give another estimate");
+    // A non-finite matrix is not taken.
+    let mut bad = phi;
+    bad[(0, 0)] = f64::NAN;
+    switched.set_matrices(&bad, &matrix(&ours.gamma), &matrix(&ours.k));
+    assert!(switched.update(&Vector6::repeat(0.01)).0.iter().all(|v| v.is_finite()));
+}

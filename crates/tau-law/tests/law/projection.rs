@@ -129,7 +129,7 @@ fn saturation_shortens_the_projected_torque_without_turning_it() {
         let m = JointState { q_rad: Vector6::zeros(), qd_rad_per_s: Vector6::zeros() };
         (m, JointReference { q_rad: d / 300.0, qd_rad_per_s: Vector6::zeros() })
     };
-    let d = Vector6::new(0.5, -3.0, 0.0, 0.1, 0.1, -0.4);
+    let d = Vector6::new(0.5, -3.0, 0.0, -0.1, 0.1, -0.4);
     let ff = Vector6::new(0.3, 0.4, 1.0, 2.0, 0.0, -0.2);
     let (m, r) = deviation(d);
     let mut law = ControlLaw::new(&gains).expect("valid");
@@ -141,6 +141,10 @@ fn saturation_shortens_the_projected_torque_without_turning_it() {
     }
     assert!((out.command_nm[1] + limit).abs() < 1e-12, "the binding joint ends at −limit: {}", out.command_nm[1]);
     assert_eq!(out.command_nm[3], limit, "the joint beyond its limit is cut by the clamp");
+    // Every joint taking part is flagged by the side its share pushes; the clamped one keeps the clamp's flag
+    // (its share pulls back, but its torque is cut at the upper limit), the unmoved one none.
+    use tau_law::Saturation::{Lower, Upper, Within};
+    assert_eq!(out.saturation, [Upper, Lower, Within, Upper, Upper, Lower]);
 
     // A joint exactly at its limit from the feed-forward, with the deviation pushing it further: no deviation.
     let d = Vector6::new(0.5, -0.3, 0.2, 0.0, 0.1, 0.0);
@@ -149,4 +153,23 @@ fn saturation_shortens_the_projected_torque_without_turning_it() {
     let mut law = ControlLaw::new(&gains).expect("valid");
     let out = law.update_projected(&m, Some(&r), &ff, 1.0, Some(&identity));
     assert!((out.command_nm - ff).amax() < 1e-15, "{:?}", out.command_nm);
+}
+
+/// A torque exactly at its limit is not cut and not flagged (the anti-windup then keeps integrating); just beyond,
+/// it is cut and flagged, on either side. Gains of a power of two make the torques exact.
+#[test]
+fn a_torque_exactly_at_its_limit_is_within() {
+    let mut gains = simple_gains(1.5);
+    for j in 0..6 {
+        gains.l[j] = [0.0; 12];
+        gains.l[j][6 + j] = 256.0;
+    }
+    let m = JointState { q_rad: Vector6::zeros(), qd_rad_per_s: Vector6::zeros() };
+    let at = 1.5 / 256.0; // exact: 3 / 512
+    let beyond = at * (1.0 + 1e-12);
+    let r = JointReference { q_rad: Vector6::new(at, -at, beyond, -beyond, 0.0, 0.0), qd_rad_per_s: Vector6::zeros() };
+    let out = ControlLaw::new(&gains).expect("valid").update(&m, Some(&r), &Vector6::zeros(), 1.0);
+    use tau_law::Saturation::{Lower, Upper, Within};
+    assert_eq!(out.saturation, [Within, Within, Upper, Lower, Within, Within]);
+    assert_eq!(out.command_nm, Vector6::new(1.5, -1.5, 1.5, -1.5, 0.0, 0.0));
 }
