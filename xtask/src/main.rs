@@ -173,8 +173,22 @@ fn test() -> Result<()> {
     if failed > 0 {
         bail!("{failed} tests failed");
     }
-    Ok(())
+    // One small mutation pass, so that the tooling cannot rot: every viable mutant of the law's gain validation and
+    // reference prefilter must be detected (≈ 2 min with the scratch build; the whole crates: docs/testing.md).
+    mutants(&CI_MUTANTS.iter().map(|a| (*a).to_string()).collect::<Vec<_>>())
 }
+
+/// The mutation pass `cargo xtask test` runs.
+const CI_MUTANTS: [&str; 8] = [
+    "--min-score",
+    "100",
+    "tau-law",
+    "--",
+    "--file",
+    "crates/tau-law/src/gains.rs",
+    "--file",
+    "crates/tau-law/src/prefilter.rs",
+];
 
 /// The crates whose tests hold property tests (`proptest!`).
 const PROPTEST_CRATES: [&str; 6] =
@@ -312,7 +326,9 @@ fn mutants(args: &[String]) -> Result<()> {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let out = root.join("target/mutants");
     let out_arg = out.display().to_string();
-    let mut all: Vec<&str> = vec!["mutants", "--no-shuffle", "--timeout", "300", "-o", &out_arg];
+    // No fixed timeout: cargo-mutants sets it from the baseline's test time (at least 20 s), so a mutant that makes
+    // a bounded loop spin is stopped soon.
+    let mut all: Vec<&str> = vec!["mutants", "--no-shuffle", "-o", &out_arg];
     for c in &crates {
         all.extend(["-p", c]);
     }
