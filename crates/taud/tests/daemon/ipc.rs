@@ -178,14 +178,17 @@ fn first_line(child: &mut Child) -> serde_json::Value {
 
 #[test]
 fn monitors_attaching_and_detaching_leave_the_overrun_count_and_a_killed_monitor_is_replaced() {
-    const SECONDS: f64 = 8.0;
+    const SECONDS: f64 = 10.0;
+    // Attach/detach cycles: enough that a loop which waits on a monitor at each (≥ 1 overrun per attach) is
+    // separated from the host's own overrun noise (0–10 per run on this shared VM) by the bound below.
+    const ATTACHES: usize = 50;
     let inst = instance("mon");
     let (taud, tau_monitor) = (release_exe("taud", "taud"), release_exe("tau-monitor", "tau-monitor"));
     let baseline = Daemon::start_exe(&taud, "ipc-mon-base", &format!("{inst}b"), SECONDS, &[]).finish();
     let daemon = Daemon::start_exe(&taud, "ipc-mon", &inst, SECONDS, &[]);
     let _ = reader(&inst, "mon-test-wait"); // the services exist
     let started = Instant::now();
-    for k in 0..20 {
+    for k in 0..ATTACHES {
         let mut m = monitor_with(&tau_monitor, &inst, Some(20));
         let v = first_line(&mut m);
         assert!(v["cycle"].as_u64().unwrap() > 0, "monitor {k} reads states");
@@ -203,16 +206,19 @@ fn monitors_attaching_and_detaching_leave_the_overrun_count_and_a_killed_monitor
     let with = daemon.finish();
     let (base, mon) = (baseline["overruns"].as_u64().unwrap(), with["overruns"].as_u64().unwrap());
     eprintln!(
-        "overruns over {SECONDS} s: {base} without monitors, {mon} with 21 attach/detach + 1 SIGKILL; cycle max {} / {} ns, wake-up max {} / {} ns",
+        "overruns over {SECONDS} s: {base} without monitors, {mon} with {} attach/detach + 1 SIGKILL; cycle max {} / {} ns, wake-up max {} / {} ns",
+        ATTACHES + 1,
         baseline["timing"]["cycle"]["max_ns"],
         with["timing"]["cycle"]["max_ns"],
         baseline["timing"]["wakeup"]["max_ns"],
         with["timing"]["wakeup"]["max_ns"]
     );
-    // Counts, not timings. On this shared 2-core VM the baseline alone varies (measured 0 and 10 in two runs of
-    // 8 s, with-monitor runs 6 and 3), so the bound is twice the baseline plus that spread; a loop that waited on a
-    // monitor (a send opening connections on the loop thread) would overrun at every one of the 22 attaches.
-    assert!(mon <= 2 * base + 10, "overruns {mon} with monitors vs {base} without");
+    // Counts, not timings. On this shared 2-core VM a run's own overruns vary (measured 0 and 10 in two runs of
+    // 8 s without monitors, 6 and 3 with them); a loop that waited on a monitor (a send opening connections on the
+    // loop thread) would overrun at every one of the 52 attaches: at least base + 52 against at most base + ~10.
+    // The bound sits between, half-way: it passes the noise and fails the defect whatever the baseline.
+    let bound = base + ATTACHES as u64 / 2;
+    assert!(mon <= bound, "overruns {mon} with monitors vs {base} without (bound {bound})");
 }
 
 fn send(c: &mut CommandClient, req: CommandRequest) -> CommandResponse {

@@ -13,11 +13,17 @@ use tau_setup::{Scenario, Setup, SimPlan};
 
 use crate::rig::Rig;
 
-/// Penetration tolerance daemon vs co-simulation (m), over the contact phase of the scenario: a few encoder
-/// counts at the TCP (one count ≈ 11 µm at the 0.14 m lever).
-const PENETRATION_TOLERANCE_M: f64 = 50e-6;
+/// Penetration tolerance daemon vs co-simulation (m), over the contact phase of the scenario. Both run the same
+/// cycle on the same plant, in-process and deterministic: they agree to 4.3e-15 m (max) and 1.5e-15 m (mean) today,
+/// rounding in the order the two sides sum the plant's inputs. 1 nm is six orders above that and four below an
+/// encoder count (6.5 µm at the tool): any difference in what the daemon computes shows (a tolerance of a few
+/// counts passed a daemon that differed from the co-simulation by that much).
+const PENETRATION_TOLERANCE_M: f64 = 1e-9;
 /// Mean |difference| tolerance (m).
-const PENETRATION_MEAN_TOLERANCE_M: f64 = 10e-6;
+const PENETRATION_MEAN_TOLERANCE_M: f64 = 1e-10;
+/// Deepest penetration while the daemon holds the 10 N push for 4 s more (m): 16 µm today (the count-level limit
+/// cycle on top of a zero mean); 25 µm is under four counts.
+const HOLDING_PENETRATION_MAX_M: f64 = 25e-6;
 
 #[test]
 fn the_daemons_loop_matches_the_cosimulation_of_its_scenario() {
@@ -53,7 +59,7 @@ fn the_daemons_loop_matches_the_cosimulation_of_its_scenario() {
         sum / n as f64
     );
     assert!(contact_at.is_some_and(|c| c < 500), "reaches Contact: {contact_at:?}");
-    // The daemon keeps holding the 10 N push for 4 s more: no fault, the penetration within a count or two.
+    // The daemon keeps holding the 10 N push for 4 s more: no fault, the penetration within a few counts.
     let mut deepest = 0.0_f64;
     for _ in 0..4000 {
         rig.step();
@@ -61,7 +67,7 @@ fn the_daemons_loop_matches_the_cosimulation_of_its_scenario() {
         deepest = deepest.max(SimPlan::true_penetration_m(&rig.dev.sim, &rig.walls).unwrap());
     }
     eprintln!("held 4 s more: deepest penetration {deepest:e} m");
-    assert!(deepest < 50e-6, "deepest penetration {deepest} m while holding");
+    assert!(deepest < HOLDING_PENETRATION_MAX_M, "deepest penetration {deepest} m while holding");
     assert!(
         worst <= PENETRATION_TOLERANCE_M && sum / n as f64 <= PENETRATION_MEAN_TOLERANCE_M,
         "{worst} / {}",
