@@ -20,17 +20,24 @@ use crate::plan::{BusKind, FrameLayout, Plan, SYNC_LEN};
 /// Worst-case length of a classic frame with an 11-bit id and `len` data bytes (bits, stuff bits included).
 pub fn classic_frame_bits(len: u8) -> u32 {
     let n = u32::from(len.min(8));
-    47 + 8 * n + (34 + 8 * n - 1) / 4
+    // 47 fixed bits and 8n data bits; the 34 + 8n bits from SOF to the CRC are stuffed, at worst one stuff bit per
+    // four after the first: ⌊(33 + 8n) / 4⌋ = 8 + 2n (8n is a multiple of 4). Written as the sum so that no term
+    // is a no-op (the `− 1` of the general formula changes nothing here).
+    47 + 8 * n + (8 + 2 * n)
 }
 
 /// Worst-case bits of a CAN FD frame (11-bit id, bit-rate switch) with `len` data bytes:
 /// `(nominal-rate bits, data-rate bits)`.
 pub fn fd_frame_bits(len: u8) -> (u32, u32) {
     let n = u32::from(len.min(64));
-    let arbitration = 17 + (17 - 1) / 4 + 13;
+    // Nominal rate: SOF, the 11-bit id, RRS, IDE, FDF, res, BRS (17 bits, at worst ⌊16 / 4⌋ = 4 stuff bits), then
+    // the ACK slot and delimiter, EOF and the 3-bit intermission (13 bits, not stuffed): 34.
+    let arbitration = 17 + 4 + 13;
     let crc: u32 = if n <= 16 { 17 } else { 21 };
     let fixed_stuff = (4 + crc).div_ceil(4);
-    let dynamic_stuff = (22 + 8 * n - 1) / 4 - (17 - 1) / 4;
+    // Dynamic stuffing runs from SOF to the data's end (22 + 8n bits, ⌊(21 + 8n) / 4⌋ = 5 + 2n at worst); the 4
+    // of the arbitration bits are counted above: 1 + 2n in the data phase.
+    let dynamic_stuff = 1 + 2 * n;
     let data = 1 + 4 + 8 * n + dynamic_stuff + 4 + crc + fixed_stuff;
     (arbitration, data)
 }

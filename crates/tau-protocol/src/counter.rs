@@ -123,6 +123,15 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_expected_counter_is_the_last_syncs() {
+        let mut a = SampleAssembler::new(0x3F);
+        for counter in [7, 200, 0, 255] {
+            a.start(counter);
+            assert_eq!(a.expected(), counter);
+        }
+    }
+
+    #[test]
     fn counters_classify_modulo_their_width() {
         let cases = [
             (3, 3, 4, CounterStep::Expected),

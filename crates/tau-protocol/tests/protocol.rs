@@ -362,3 +362,121 @@ fn nan_torque_goes_on_the_wire_as_zero_and_is_flagged() {
     let Ok(Message::Torque(f)) = decode_frame(&plan, &frames[0]) else { panic!() };
     assert_eq!((f.raw[0], f.raw[1]), (0, 10000));
 }
+
+/// Every range check is closed where its message says: the limit itself is accepted, one step beyond is refused
+/// with its key (and an FD-only check is not applied to classic CAN, nor skipped for FD).
+#[test]
+fn every_range_is_closed_where_its_message_says() {
+    let classic = classic_text();
+    let fd = std::fs::read_to_string(repo().join("config/can-fd.toml")).unwrap();
+    let cases: [(&str, &str, &str, &str, &str); 9] = [
+        (
+            &classic,
+            "interface = \"can0\"",
+            "interface = \"abcdefghijklmno\"",
+            "interface = \"abcdefghijklmnop\"",
+            "interface",
+        ),
+        (&classic, "interface = \"can0\"", "interface = \"c\"", "interface = \"\"", "interface"),
+        (
+            &fd,
+            "data_bitrate_bps = 5_000_000",
+            "data_bitrate_bps = 12_000_000",
+            "data_bitrate_bps = 12_000_001",
+            "data_bitrate_bps",
+        ),
+        (
+            &classic,
+            "bus_load_budget_pct = 70.0",
+            "bus_load_budget_pct = 100.0",
+            "bus_load_budget_pct = 100.000001",
+            "bus_load_budget_pct",
+        ),
+        (
+            &classic,
+            "bus_load_budget_pct = 70.0",
+            "bus_load_budget_pct = 60.0",
+            "bus_load_budget_pct = 0.0",
+            "bus_load_budget_pct",
+        ),
+        (
+            &classic,
+            "write_failures_max = 3",
+            "write_failures_max = 1000",
+            "write_failures_max = 1001",
+            "write_failures_max",
+        ),
+        (
+            &classic,
+            "drive_watchdog_s = 0.02",
+            "drive_watchdog_s = 0.0010001",
+            "drive_watchdog_s = 0.001",
+            "drive_watchdog_s",
+        ),
+        (
+            &classic,
+            "drive_watchdog_s = 0.02",
+            "drive_watchdog_s = 1.0",
+            "drive_watchdog_s = 1.0001",
+            "drive_watchdog_s",
+        ),
+        (
+            &classic,
+            "frames_per_read_max = 64",
+            "frames_per_read_max = 4096",
+            "frames_per_read_max = 4097",
+            "frames_per_read_max",
+        ),
+    ];
+    for (base, from, at_limit, beyond, key) in cases {
+        let text = |to: &str| {
+            assert!(base.contains(from), "fixture lacks {from}");
+            base.replacen(from, to, 1)
+        };
+        settings_from(&text(at_limit)).unwrap_or_else(|e| panic!("{at_limit} must be accepted: {e:?}"));
+        let errors = settings_from(&text(beyond)).expect_err(beyond);
+        assert!(errors.iter().any(|e| e.key == format!("device.can.{key}")), "{beyond}: {errors:?}");
+    }
+    // A budget exactly at the plan's load is enough.
+    let load = classic_plan_load();
+    let at = [load * 100.0, (load * 100.0).next_up(), (load * 100.0).next_down()]
+        .into_iter()
+        .find(|p| p / 100.0 == load)
+        .expect("a percentage that is the load exactly");
+    let text = with(&classic, "bus_load_budget_pct = 70.0", &format!("bus_load_budget_pct = {at:?}"));
+    settings_from(&text).unwrap_or_else(|e| panic!("a budget of exactly the load ({at} %) must be enough: {e:?}"));
+}
+
+fn classic_plan_load() -> f64 {
+    classic().bus_load().fraction()
+}
+
+/// An encoder offset and a reversed axis reach the DBC: physical = raw · factor + offset is the plan's own
+/// `q = direction · (counts − offset) · 2π / counts_per_rev` at both ends of the raw range, and the range is
+/// shifted with it (the shipped plans have no offsets, so their DBC files cannot show this).
+#[test]
+fn the_dbc_scaling_carries_the_offset_and_direction() {
+    let text = with(&classic_text(), "offset_counts = 0", "offset_counts = 1000");
+    let text = with(&text, "direction = 1", "direction = -1");
+    let plan = settings_from(&text).expect("valid").plan;
+    let dbc = dbc::dbc(&plan, "t");
+    let line = dbc.lines().find(|l| l.starts_with(" SG_ q1_rad :")).expect("q1's signal");
+    // " SG_ q1_rad : 0|20@1- (factor,offset) [min|max] ..."
+    let inner = |open: char, close: char| {
+        let from = line.find(open).unwrap() + 1;
+        let to = from + line[from..].find(close).unwrap();
+        line[from..to].to_string()
+    };
+    let parse = |pair: String, sep: char| {
+        let (a, b) = pair.split_once(sep).unwrap();
+        (a.parse::<f64>().unwrap(), b.parse::<f64>().unwrap())
+    };
+    let (factor, offset) = parse(inner('(', ')'), ',');
+    let (min, max) = parse(inner('[', ']'), '|');
+    let q = |counts: f64| -(counts - 1000.0) * std::f64::consts::TAU / 81920.0;
+    let (raw_min, raw_max) = (-(1_i64 << 19) as f64, ((1_i64 << 19) - 1) as f64);
+    for raw in [raw_min, 0.0, raw_max] {
+        assert!((raw * factor + offset - q(raw)).abs() < 1e-12, "raw {raw}: {line}");
+    }
+    assert!((min - q(raw_max)).abs() < 1e-12 && (max - q(raw_min)).abs() < 1e-12, "{line}");
+}
