@@ -222,6 +222,20 @@ impl GainFile {
         if g.version != GAIN_FILE_VERSION {
             return Err(err("version", format!("is {}, this program reads version {GAIN_FILE_VERSION}", g.version)));
         }
+        // A schedule missing or unexpected: said as such, before the hash (which differs then too).
+        let points = config.control.schedule_points_per_axis as usize;
+        if (points > 0) != g.schedule.is_some() {
+            return Err(err(
+                if g.schedule.is_some() { "schedule" } else { "model_hash" },
+                format!(
+                    "the configuration's control.schedule_points_per_axis is {points} but the file has {} gain \
+                     schedule; run `tau design --config {} --out {}`",
+                    if g.schedule.is_some() { "a" } else { "no" },
+                    config.source.display(),
+                    path.display()
+                ),
+            ));
+        }
         let expected = model_hash(config);
         if g.model_hash != expected {
             return Err(err(
@@ -271,21 +285,8 @@ impl GainFile {
         bounded("observer_phi", &g.observer_phi, 18, 18)?;
         bounded("observer_gamma", &g.observer_gamma, 18, 6)?;
         bounded("observer_k", &g.observer_k, 18, 6)?;
-        let points = config.control.schedule_points_per_axis as usize;
         match (&g.schedule, points) {
-            (None, 0) => {}
-            (Some(_), 0) | (None, _) => {
-                return Err(err(
-                    if g.schedule.is_some() { "schedule" } else { "model_hash" },
-                    format!(
-                        "the configuration's control.schedule_points_per_axis is {points} but the file has {} gain \
-                         schedule; run `tau design --config {} --out {}`",
-                        if g.schedule.is_some() { "a" } else { "no" },
-                        config.source.display(),
-                        path.display()
-                    ),
-                ));
-            }
+            (None, _) | (Some(_), 0) => {}
             (Some(schedule), n) => {
                 let expected = &config.kinematics.geometry().workspace;
                 for (axis, values, centre, half) in [
@@ -311,9 +312,10 @@ impl GainFile {
                     return Err(err(
                         "nodes",
                         format!(
-                            "has {} designs, the grid needs {}; run `tau design --out {}`",
+                            "has {} designs, the grid needs {}; run `tau design --config {} --out {}`",
                             schedule.nodes.len(),
                             n * n * n,
+                            config.source.display(),
                             path.display()
                         ),
                     ));
@@ -324,7 +326,11 @@ impl GainFile {
                     let node_err = |what: String| {
                         err(
                             "nodes",
-                            format!("node {index} (grid {at:?}): {what}; run `tau design --out {}`", path.display()),
+                            format!(
+                                "node {index} (grid {at:?}): {what}; run `tau design --config {} --out {}`",
+                                config.source.display(),
+                                path.display()
+                            ),
                         )
                     };
                     if node.operating_point.tcp_position_m.iter().zip(&want).any(|(a, b)| !((a - b).abs() <= 1e-12)) {

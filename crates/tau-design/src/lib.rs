@@ -289,26 +289,29 @@ pub fn schedule_node_pose(config: &Config, axes: &[Vec<f64>; 3], index: usize) -
     Pose::new(nalgebra::Vector3::new(axes[0][at[0]], axes[1][at[1]], axes[2][at[2]]), home.orientation)
 }
 
-/// One design per node of the configuration's schedule grid (`control.schedule_points_per_axis`; none for 0),
-/// x fastest, with the configuration's weights; the nodes are designed on `threads` threads.
+/// One design per node of a schedule grid of `points` per axis over the configuration's workspace box (none for
+/// 0), x fastest, with `weights` (period included); the nodes are designed on `threads` threads.
 ///
 /// # Errors
 /// The first node whose linearization or design fails, with its index.
-pub fn design_schedule(config: &Config, model: &Dynamics, threads: usize) -> Result<Vec<Design>, (usize, DesignError)> {
-    let points = config.control.schedule_points_per_axis as usize;
+pub fn design_schedule(
+    config: &Config,
+    model: &Dynamics,
+    weights: &Weights,
+    points: usize,
+    threads: usize,
+) -> Result<Vec<Design>, (usize, DesignError)> {
     if points == 0 {
         return Ok(Vec::new());
     }
     let axes = schedule_axes(config, points);
     let count = points * points * points;
-    let weights = Weights::of(config);
     let threads = threads.clamp(1, count);
+    let chunk_len = count.div_ceil(threads);
     let mut results: Vec<Option<Result<Design, DesignError>>> = (0..count).map(|_| None).collect();
     std::thread::scope(|scope| {
-        let chunks: Vec<_> = results.chunks_mut(count.div_ceil(threads)).enumerate().collect();
-        let chunk_len = count.div_ceil(threads);
-        for (c, chunk) in chunks {
-            let (axes, weights) = (&axes, &weights);
+        for (c, chunk) in results.chunks_mut(chunk_len).enumerate() {
+            let axes = &axes;
             scope.spawn(move || {
                 for (k, slot) in chunk.iter_mut().enumerate() {
                     let pose = schedule_node_pose(config, axes, c * chunk_len + k);
@@ -325,12 +328,23 @@ pub fn design_schedule(config: &Config, model: &Dynamics, threads: usize) -> Res
 }
 
 impl Design {
-    /// The gain file of this design for `config` with the schedule `nodes` (from [`design_schedule`]; empty:
-    /// none).
-    pub fn scheduled_gain_file(&self, config: &Config, nodes: &[Design]) -> GainFile {
+    /// The gain file of this design for `config` with the schedule `nodes` (from [`design_schedule`] at the
+    /// configuration's `schedule_points_per_axis`; empty for 0).
+    ///
+    /// # Errors
+    /// The node count is not the configuration's grid's: the file would carry the scheduled hash without its
+    /// schedule (or the other way round).
+    pub fn scheduled_gain_file(&self, config: &Config, nodes: &[Design]) -> Result<GainFile, String> {
         let mut file = self.gain_file(config);
         let points = config.control.schedule_points_per_axis as usize;
-        if points > 0 && nodes.len() == points * points * points {
+        if nodes.len() != points * points * points {
+            return Err(format!(
+                "{} schedule designs for control.schedule_points_per_axis = {points} ({} expected)",
+                nodes.len(),
+                points * points * points
+            ));
+        }
+        if points > 0 {
             let axes = schedule_axes(config, points);
             let [x_m, y_m, z_m] = axes.clone();
             file.schedule = Some(GainSchedule {
@@ -353,7 +367,7 @@ impl Design {
                     .collect(),
             });
         }
-        file
+        Ok(file)
     }
 
     /// Where this design was made: the TCP pose `tcp` and the linearization's joint angles.

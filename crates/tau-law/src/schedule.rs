@@ -338,6 +338,32 @@ mod tests {
         assert_eq!(law.angle_gain_nm_per_rad()[(0, 0)], 100.0 * (1.0 + 2.0 + 10.0 + 100.0));
     }
 
+    /// New matrices change neither the integral torque nor the previous command (bumpless): with the error at
+    /// zero the torque moves only by the change of `l_u` times the previous command; a non-finite matrix is not
+    /// taken.
+    #[test]
+    fn new_matrices_keep_the_integral_and_refuse_non_finite_entries() {
+        let (gains, _) = node(1.0);
+        let mut law = ControlLaw::new(&gains).expect("valid");
+        let measured =
+            crate::JointState { q_rad: nalgebra::Vector6::zeros(), qd_rad_per_s: nalgebra::Vector6::zeros() };
+        let off =
+            crate::JointReference { q_rad: nalgebra::Vector6::repeat(1e-4), qd_rad_per_s: nalgebra::Vector6::zeros() };
+        for _ in 0..20 {
+            law.update(&measured, Some(&off), &nalgebra::Vector6::zeros(), 1.0);
+        }
+        let z = law.integral_nm();
+        assert!(z.amax() > 0.0, "an integral built up");
+        let other = NodeGains::of(&node(2.0).0, &node(2.0).1);
+        law.set_matrices(&other.l, &other.l_i, &other.l_u);
+        assert_eq!(law.integral_nm(), z, "the integral torque is kept");
+        assert_eq!(law.designed_angle_gain_nm_per_rad()[(0, 0)], 200.0);
+        let mut bad = other.l;
+        bad[(3, 4)] = f64::INFINITY;
+        law.set_matrices(&(bad * 2.0), &(other.l_i * 2.0), &(other.l_u * 2.0));
+        assert_eq!(law.designed_angle_gain_nm_per_rad()[(0, 0)], 200.0, "a non-finite L is not taken, nor the rest");
+    }
+
     #[test]
     fn applying_keeps_the_stiffness_scale() {
         let s = schedule();

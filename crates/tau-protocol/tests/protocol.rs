@@ -369,21 +369,24 @@ fn nan_torque_goes_on_the_wire_as_zero_and_is_flagged() {
 fn every_range_is_closed_where_its_message_says() {
     let classic = classic_text();
     let fd = std::fs::read_to_string(repo().join("config/can-fd.toml")).unwrap();
-    let cases: [(&str, &str, &str, &str, &str); 9] = [
+    // (base, from, the limit itself, one step beyond, key, the refusal's words)
+    let cases: [(&str, &str, &str, &str, &str, &str); 9] = [
         (
             &classic,
             "interface = \"can0\"",
             "interface = \"abcdefghijklmno\"",
             "interface = \"abcdefghijklmnop\"",
             "interface",
+            "1 to 15 characters",
         ),
-        (&classic, "interface = \"can0\"", "interface = \"c\"", "interface = \"\"", "interface"),
+        (&classic, "interface = \"can0\"", "interface = \"c\"", "interface = \"\"", "interface", "1 to 15 characters"),
         (
             &fd,
             "data_bitrate_bps = 5_000_000",
             "data_bitrate_bps = 12_000_000",
             "data_bitrate_bps = 12_000_001",
             "data_bitrate_bps",
+            "above 12000000",
         ),
         (
             &classic,
@@ -391,6 +394,7 @@ fn every_range_is_closed_where_its_message_says() {
             "bus_load_budget_pct = 100.0",
             "bus_load_budget_pct = 100.000001",
             "bus_load_budget_pct",
+            "outside (0, 100]",
         ),
         (
             &classic,
@@ -398,6 +402,7 @@ fn every_range_is_closed_where_its_message_says() {
             "bus_load_budget_pct = 60.0",
             "bus_load_budget_pct = 0.0",
             "bus_load_budget_pct",
+            "outside (0, 100]",
         ),
         (
             &classic,
@@ -405,6 +410,7 @@ fn every_range_is_closed_where_its_message_says() {
             "write_failures_max = 1000",
             "write_failures_max = 1001",
             "write_failures_max",
+            "above 1000",
         ),
         (
             &classic,
@@ -412,6 +418,7 @@ fn every_range_is_closed_where_its_message_says() {
             "drive_watchdog_s = 0.0010001",
             "drive_watchdog_s = 0.001",
             "drive_watchdog_s",
+            "longer than one period",
         ),
         (
             &classic,
@@ -419,6 +426,7 @@ fn every_range_is_closed_where_its_message_says() {
             "drive_watchdog_s = 1.0",
             "drive_watchdog_s = 1.0001",
             "drive_watchdog_s",
+            "at most 1 s",
         ),
         (
             &classic,
@@ -426,16 +434,20 @@ fn every_range_is_closed_where_its_message_says() {
             "frames_per_read_max = 4096",
             "frames_per_read_max = 4097",
             "frames_per_read_max",
+            "outside 1..=4096",
         ),
     ];
-    for (base, from, at_limit, beyond, key) in cases {
+    for (base, from, at_limit, beyond, key, words) in cases {
         let text = |to: &str| {
             assert!(base.contains(from), "fixture lacks {from}");
             base.replacen(from, to, 1)
         };
         settings_from(&text(at_limit)).unwrap_or_else(|e| panic!("{at_limit} must be accepted: {e:?}"));
         let errors = settings_from(&text(beyond)).expect_err(beyond);
-        assert!(errors.iter().any(|e| e.key == format!("device.can.{key}")), "{beyond}: {errors:?}");
+        assert!(
+            errors.iter().any(|e| e.key == format!("device.can.{key}") && e.message.contains(words)),
+            "{beyond}: {errors:?}"
+        );
     }
     // A budget exactly at the plan's load is enough.
     let load = classic_plan_load();

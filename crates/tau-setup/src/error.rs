@@ -66,6 +66,14 @@ pub enum SetupError {
         /// What is wrong with it.
         reason: String,
     },
+    /// A redesign of the gain schedule (for another period or other weights) failed.
+    #[error("redesigning the gain schedule at h = {period_s} s: {reason}")]
+    ScheduleDesign {
+        /// The period designed for (s).
+        period_s: f64,
+        /// Why.
+        reason: String,
+    },
     /// The loaded gains' closed loop could not be analysed.
     #[error("{}: `L`, `l_i`, `l_u`: cannot compute the closed loop's spectral radius: {source}", path.display())]
     Check {

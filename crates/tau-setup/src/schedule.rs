@@ -108,19 +108,18 @@ pub fn check_cells(
     })
 }
 
-/// The runtime schedule of freshly designed nodes (`tau_design::design_schedule`), under the configuration's
-/// torque limits: what the cycle would load from the file they make.
+/// The runtime schedule of freshly designed nodes (`tau_design::design_schedule` at `points` per axis), under the
+/// configuration's torque limits: what the cycle would load from the file they make.
 ///
 /// # Errors
 /// The node the law or the observer refuses, or a grid `tau_law::Schedule` refuses, as text.
-pub fn from_designs(config: &Config, designs: &[tau_design::Design]) -> Result<Schedule, String> {
-    let points = config.control.schedule_points_per_axis as usize;
+pub fn from_designs(config: &Config, points: u32, designs: &[tau_design::Design]) -> Result<Schedule, String> {
     let mut nodes = Vec::with_capacity(designs.len());
     for (i, d) in designs.iter().enumerate() {
         let tuning = from_designs_one(config, d).map_err(|e| format!("schedule node {i}: {e}"))?;
         nodes.push((tuning.law, tuning.observer));
     }
-    Schedule::new(tau_design::schedule_axes(config, points), &nodes).map_err(|e| e.to_string())
+    Schedule::new(tau_design::schedule_axes(config, points as usize), &nodes).map_err(|e| e.to_string())
 }
 
 /// The runtime tuning of one design (the operating point's), under the configuration's torque limits.
@@ -138,11 +137,17 @@ pub fn from_designs_one(config: &Config, design: &tau_design::Design) -> Result<
 /// # Errors
 /// A node's design failure or refusal, as text.
 pub fn design(config: &Config, points: u32) -> Result<Schedule, String> {
-    let mut config = config.clone();
-    config.control.schedule_points_per_axis = points;
-    let model = tau_design::model(&config).map_err(|e| e.to_string())?;
+    design_with(config, points, &Weights::of(config))
+}
+
+/// [`design`] with other weights (and period): the schedule a redesign (`Setup::gains_for`) carries along.
+///
+/// # Errors
+/// As [`design`].
+pub fn design_with(config: &Config, points: u32, weights: &Weights) -> Result<Schedule, String> {
+    let model = tau_design::model(config).map_err(|e| e.to_string())?;
     let threads = std::thread::available_parallelism().map_or(1, usize::from);
-    let designs =
-        tau_design::design_schedule(&config, &model, threads).map_err(|(i, e)| format!("schedule node {i}: {e}"))?;
-    from_designs(&config, &designs)
+    let designs = tau_design::design_schedule(config, &model, weights, points as usize, threads)
+        .map_err(|(i, e)| format!("schedule node {i}: {e}"))?;
+    from_designs(config, points, &designs)
 }

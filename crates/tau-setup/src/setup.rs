@@ -81,7 +81,8 @@ impl Setup {
     }
 
     /// The gains for a period and joint-angle weight: the committed ones when they match the configuration,
-    /// otherwise a redesign on the (cached) linearization at the operating point.
+    /// otherwise a redesign on the (cached) linearization at the operating point — and, when the gains in force
+    /// are scheduled, of every node of the same grid.
     ///
     /// # Errors
     /// [`SetupError::Linearize`] or [`SetupError::Design`] when the linearization or the LQR design fails.
@@ -118,7 +119,15 @@ impl Setup {
             q_angle,
             source,
         })?;
-        tuning_of_design(&design, self.config.torque_nm_max).map_err(SetupError::DesignedGains)
+        let mut tuning = tuning_of_design(&design, self.config.torque_nm_max).map_err(SetupError::DesignedGains)?;
+        // A scheduled tuning stays scheduled: the same grid, redesigned with these weights at this period.
+        if let Some(schedule) = &self.gains.schedule {
+            let points = schedule.axes_m()[0].len() as u32;
+            let redesigned = crate::schedule::design_with(&self.config, points, &weights)
+                .map_err(|reason| SetupError::ScheduleDesign { period_s, reason })?;
+            tuning.schedule = Some(Arc::new(redesigned));
+        }
+        Ok(tuning)
     }
 
     /// The operating point (TCP at the workspace centre, platform level).
@@ -262,5 +271,24 @@ fn checked_schedule(
     }
     let nodes: Vec<_> = tunings.iter().map(|t| (t.law.clone(), t.observer.clone())).collect();
     let axes = [schedule.x_m.clone(), schedule.y_m.clone(), schedule.z_m.clone()];
-    Schedule::new(axes, &nodes).map_err(|e| fail(0, e.to_string()))
+    let runtime = Schedule::new(axes, &nodes).map_err(|e| fail(0, e.to_string()))?;
+    // Between the nodes too: at every cell centre the blend of its corners' designs must close a stable loop on
+    // the model's linearization there (nodes each stable on their own can still blend into an unstable loop).
+    let centre = &tunings[count / 2];
+    let cells = crate::schedule::check_cells(config, model, &runtime, centre, 2)
+        .map_err(|e| fail(0, format!("cannot check the cells between the nodes: {e}")))?;
+    if let Some(c) = cells.iter().find(|c| !(c.spectral_radius <= c.spectral_radius_max)) {
+        let node = runtime.locate(&c.position_m).map_or(0, |b| b.nodes[0]);
+        return Err(fail(
+            node,
+            format!(
+                "between this node and its cell's other corners, at {:?} m, the blended gains' loop has spectral \
+                 radius {} on the model's linearization there, above {}",
+                c.position_m.as_slice(),
+                tau_config::num(c.spectral_radius),
+                tau_config::num(c.spectral_radius_max)
+            ),
+        ));
+    }
+    Ok(runtime)
 }

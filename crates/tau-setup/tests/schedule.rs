@@ -32,8 +32,8 @@ fn fixture(dir: &Path, points: u32, edit: impl FnOnce(&mut Value)) -> PathBuf {
     if let Ok(config) = Config::load(&path) {
         let design = tau_design::design(&config).unwrap();
         let model = tau_design::model(&config).unwrap();
-        let nodes = tau_design::design_schedule(&config, &model, 2).unwrap();
-        let mut gains = serde_json::to_value(design.scheduled_gain_file(&config, &nodes)).unwrap();
+        let nodes = tau_design::design_schedule(&config, &model, &design.weights, points as usize, 2).unwrap();
+        let mut gains = serde_json::to_value(design.scheduled_gain_file(&config, &nodes).unwrap()).unwrap();
         edit(&mut gains);
         std::fs::write(dir.join("gains.json"), serde_json::to_string_pretty(&gains).unwrap()).unwrap();
     }
@@ -60,6 +60,15 @@ fn a_scheduled_gain_file_loads_and_its_blend_is_stable_and_closer_to_local_desig
         assert!(c.blend_error_rel < 0.01, "the blend is within 1 % of a design at the cell centre: {c:?}");
         assert!(c.blend_error_rel < c.one_point_error_rel / 3.0, "closer than the single design: {c:?}");
     }
+    // A redesign for another period keeps the schedule: the same grid, every node redesigned for 0.5 ms.
+    let faster = setup.gains_for(5e-4, &tau_setup::WeightOverrides::default()).expect("redesign");
+    assert_eq!(faster.law.period_s, 5e-4);
+    let redesigned = faster.schedule.expect("still scheduled");
+    // (The file's axes went through JSON: serde_json's default float parsing may differ from them by an ulp.)
+    for (a, b) in redesigned.axes_m().iter().flatten().zip(schedule.axes_m().iter().flatten()) {
+        assert!((a - b).abs() < 1e-15, "{:?} vs {:?}", redesigned.axes_m(), schedule.axes_m());
+    }
+    assert!(redesigned.nodes()[13].l != schedule.nodes()[13].l, "the nodes are redesigned for the new period");
     let _ = std::fs::remove_dir_all(&root);
 }
 

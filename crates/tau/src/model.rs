@@ -140,7 +140,9 @@ fn schedule_cells(
     if nodes.is_empty() {
         return Ok(Vec::new());
     }
-    let schedule = tau_setup::schedule::from_designs(config, nodes).map_err(|e| Failure::Other(anyhow::anyhow!(e)))?;
+    let points = config.control.schedule_points_per_axis;
+    let schedule =
+        tau_setup::schedule::from_designs(config, points, nodes).map_err(|e| Failure::Other(anyhow::anyhow!(e)))?;
     let one_point =
         tau_setup::schedule::from_designs_one(config, design).map_err(|e| Failure::Other(anyhow::anyhow!(e)))?;
     tau_setup::schedule::check_cells(config, model, &schedule, &one_point, threads)
@@ -228,9 +230,10 @@ pub fn run(cmd: ModelCommand) -> Result<(), Failure> {
             let design = tau_design::design(&config).map_err(design_error)?;
             let model = tau_design::model(&config).map_err(design_error)?;
             let threads = std::thread::available_parallelism().map_or(1, usize::from);
-            let nodes = tau_design::design_schedule(&config, &model, threads)
+            let points = config.control.schedule_points_per_axis as usize;
+            let nodes = tau_design::design_schedule(&config, &model, &design.weights, points, threads)
                 .map_err(|(i, e)| Failure::Other(anyhow::anyhow!("schedule node {i}: {e}")))?;
-            let gains = design.scheduled_gain_file(&config, &nodes);
+            let gains = design.scheduled_gain_file(&config, &nodes).map_err(|e| Failure::Other(anyhow::anyhow!(e)))?;
             let cells = schedule_cells(&config, &model, &design, &nodes, threads)?;
             let text = serde_json::to_string_pretty(&gains).map_err(|e| Failure::Other(e.into()))?;
             std::fs::write(&out, text + "\n").with_context(|| format!("cannot write {}", out.display()))?;

@@ -119,6 +119,10 @@ fn the_estimate_starts_at_the_first_measurement_at_rest_and_reset_starts_it_agai
     obs.reset(&q1);
     assert_eq!(obs.disturbance_nm(), Vector6::zeros());
     assert_eq!(obs.update(&q1), (q1, Vector6::zeros()), "at rest at q1 with nothing in flight");
+    // Nothing in flight: with one period of delay the next update acts on the torque commanded before the reset,
+    // which the reset must have cleared too.
+    obs.commanded(&Vector6::zeros());
+    assert_eq!(obs.update(&q1), (q1, Vector6::zeros()), "still at rest: no torque from before the reset");
 }
 
 /// `set_matrices` replaces Φ, Γ, K (a schedule's blend): an observer built with other matrices and given these
@@ -147,9 +151,13 @@ fn set_matrices_makes_an_observer_run_on_the_new_matrices() {
         differs |= unswitched.update(&q) != a;
     }
     assert!(differs, "the other matrices do give another estimate");
-    // A non-finite matrix is not taken.
+    // A non-finite matrix is not taken: the observer goes on exactly as the reference (a taken NaN would reset it
+    // to the measurement, finite but not the same estimate).
     let mut bad = phi;
     bad[(0, 0)] = f64::NAN;
     switched.set_matrices(&bad, &matrix(&ours.gamma), &matrix(&ours.k));
-    assert!(switched.update(&Vector6::repeat(0.01)).0.iter().all(|v| v.is_finite()));
+    for k in 0..10 {
+        let q = Vector6::repeat(0.02 * (f64::from(k) * 0.7).cos());
+        assert_eq!(switched.update(&q), reference.update(&q), "cycle {k} after a refused matrix");
+    }
 }
