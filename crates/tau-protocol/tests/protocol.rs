@@ -115,6 +115,9 @@ fn the_wire_range_is_the_largest_torque_that_does_not_saturate() {
     assert_eq!(plan.encode_torques(&max, 0, &mut frames), 0, "+max fits");
     assert_eq!(plan.encode_torques(&max.map(|t| -t), 0, &mut frames), 0, "-max fits");
     assert_eq!(plan.encode_torques(&max.map(|t| t + 1e-4), 0, &mut frames), 0b11_1111, "one unit more saturates");
+    // The field's most negative value (−32768 units) is on the wire too; one unit below saturates.
+    assert_eq!(plan.encode_torques(&[-3.2768; 6], 0, &mut frames), 0, "−32768 units fit");
+    assert_eq!(plan.encode_torques(&[-3.2769; 6], 0, &mut frames), 0b11_1111, "−32769 units saturate");
 }
 
 #[test]
