@@ -21,6 +21,13 @@ use crate::rig::Rig;
 const PENETRATION_TOLERANCE_M: f64 = 1e-9;
 /// Mean |difference| tolerance (m).
 const PENETRATION_MEAN_TOLERANCE_M: f64 = 1e-10;
+/// The binary's last second in contact against the co-simulation's steady push (m). Not the same quantity, so
+/// not the in-process bound: the daemon's contact window averages its own penetration estimate (forward
+/// kinematics of the quantized encoders, clamped at zero outside the wall), the co-simulation the true plant's
+/// signed penetration, whose mean the integral drives to zero; the clamp keeps the positive half of the
+/// count-level limit cycle (a fresh-clone CI run: 4.77 µm against 0.72 µm). Two encoder counts at the tool (6.5 µm
+/// each) pass that and fail a daemon that does not hold the wall where the co-simulation does.
+const BINARY_PENETRATION_TOLERANCE_M: f64 = 13e-6;
 /// Deepest penetration while the daemon holds the 10 N push for 4 s more (m): 16 µm today (the count-level limit
 /// cycle on top of a zero mean); 25 µm is under four counts.
 const HOLDING_PENETRATION_MAX_M: f64 = 25e-6;
@@ -114,7 +121,7 @@ fn the_binary_reaches_contact_and_ends_on_sigterm_with_zero_torque() {
     let torques: Vec<f64> = s["final_torques_nm"].as_array().unwrap().iter().map(|t| t.as_f64().unwrap()).collect();
     assert_eq!(torques, vec![0.0; 6], "the last torque command is zero");
     // The binary's last second in contact against the co-simulation's steady push (its last 0.2 s): the same
-    // penetration within PENETRATION_TOLERANCE_M, the force the controller renders within 10 % of the hand's.
+    // penetration within BINARY_PENETRATION_TOLERANCE_M, the force the controller renders within 10 % of the hand's.
     let w = &s["contact_window"];
     let pen = w["penetration_m"].as_f64().expect("a second with contact");
     let force = w["force_n"].as_f64().unwrap();
@@ -124,6 +131,9 @@ fn the_binary_reaches_contact_and_ends_on_sigterm_with_zero_torque() {
     let cosim_pen = tail.iter().map(|x| x.penetration_m.unwrap()).sum::<f64>() / tail.len() as f64;
     let cosim_force = tail.iter().map(|x| x.force_normal_n.unwrap()).sum::<f64>() / tail.len() as f64;
     eprintln!("binary: penetration {pen:e} m, force {force} N; co-simulation: {cosim_pen:e} m, {cosim_force} N");
-    assert!((pen - cosim_pen).abs() <= PENETRATION_TOLERANCE_M, "penetration {pen} vs co-simulation {cosim_pen}: {w}");
+    assert!(
+        (pen - cosim_pen).abs() <= BINARY_PENETRATION_TOLERANCE_M,
+        "penetration {pen} vs co-simulation {cosim_pen}: {w}"
+    );
     assert!((force - cosim_force).abs() <= 0.1 * cosim_force, "force {force} N vs co-simulation {cosim_force} N");
 }
