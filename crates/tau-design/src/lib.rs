@@ -305,26 +305,28 @@ pub fn design_schedule(
         return Ok(Vec::new());
     }
     let axes = schedule_axes(config, points);
-    let count = points * points * points;
-    let threads = threads.clamp(1, count);
-    let chunk_len = count.div_ceil(threads);
-    let mut results: Vec<Option<Result<Design, DesignError>>> = (0..count).map(|_| None).collect();
+    let nodes: Vec<usize> = (0..points * points * points).collect();
+    parallel_map(&nodes, threads, |&i| {
+        let pose = schedule_node_pose(config, &axes, i);
+        design_at(model, &model.platform_pose(&pose), weights).map_err(|e| (i, e))
+    })
+    .into_iter()
+    .collect()
+}
+
+/// `f` over `items` on up to `threads` scoped threads (contiguous chunks), the results in the items' order; a
+/// panic in `f` is resumed on the caller. For the schedule's designs and checks (each a few milliseconds).
+pub fn parallel_map<T: Sync, R: Send>(items: &[T], threads: usize, f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    if items.is_empty() {
+        return Vec::new();
+    }
+    let chunk = items.len().div_ceil(threads.clamp(1, items.len()));
+    let f = &f;
     std::thread::scope(|scope| {
-        for (c, chunk) in results.chunks_mut(chunk_len).enumerate() {
-            let axes = &axes;
-            scope.spawn(move || {
-                for (k, slot) in chunk.iter_mut().enumerate() {
-                    let pose = schedule_node_pose(config, axes, c * chunk_len + k);
-                    *slot = Some(design_at(model, &model.platform_pose(&pose), weights));
-                }
-            });
-        }
-    });
-    results
-        .into_iter()
-        .enumerate()
-        .map(|(i, r)| r.unwrap_or_else(|| unreachable!("every node is designed")).map_err(|e| (i, e)))
-        .collect()
+        let parts: Vec<_> =
+            items.chunks(chunk).map(|part| scope.spawn(move || part.iter().map(f).collect::<Vec<R>>())).collect();
+        parts.into_iter().flat_map(|h| h.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))).collect()
+    })
 }
 
 impl Design {
@@ -407,5 +409,18 @@ impl Design {
             operating_point: self.operating_point(&tcp),
             schedule: None,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn parallel_map_keeps_the_order_for_any_thread_count() {
+        let items: Vec<u32> = (0..27).collect();
+        let squares: Vec<u32> = items.iter().map(|i| i * i).collect();
+        for threads in [0, 1, 2, 4, 27, 100] {
+            assert_eq!(super::parallel_map(&items, threads, |i| i * i), squares, "{threads} threads");
+        }
+        assert!(super::parallel_map(&[] as &[u32], 2, |i| *i).is_empty());
     }
 }

@@ -39,8 +39,8 @@ pub struct CellCheckError {
     pub source: DesignError,
 }
 
-/// Checks every cell of `schedule` for `config` (its weights, period and delay); `one_point_l` is the operating
-/// point's `L` (6 × 12). Cells run on `threads` threads.
+/// Checks every cell of `schedule` for `config` (its weights, period and delay) against `one_point`, the
+/// operating point's single design. Cells run on `threads` threads.
 ///
 /// # Errors
 /// The first cell whose linearization, design or analysis fails.
@@ -95,17 +95,7 @@ pub fn check_cells(
             one_point_error_rel: (&one_l - &direct.lqi.l).norm() / norm,
         })
     };
-    let threads = threads.clamp(1, centres.len().max(1));
-    let chunk = centres.len().div_ceil(threads).max(1);
-    std::thread::scope(|scope| {
-        let handles: Vec<_> =
-            centres.chunks(chunk).map(|part| scope.spawn(move || part.iter().map(check).collect::<Vec<_>>())).collect();
-        let mut out = Vec::with_capacity(centres.len());
-        for handle in handles {
-            out.extend(handle.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)));
-        }
-        out.into_iter().collect()
-    })
+    tau_design::parallel_map(&centres, threads, check).into_iter().collect()
 }
 
 /// The runtime schedule of freshly designed nodes (`tau_design::design_schedule` at `points` per axis), under the

@@ -195,7 +195,8 @@ pub fn tuning_from_file(file: &GainFile, torque_nm_max: [f64; JOINTS]) -> Result
 }
 
 /// The runtime schedule of a loaded gain file, each node's closed loop recomputed on the model's own
-/// linearization at that node (as [`Setup::new`] does for the operating point), on two threads.
+/// linearization at that node (as [`Setup::new`] does for the operating point), on two threads, and the blend at
+/// every cell centre.
 ///
 /// # Errors
 /// [`SetupError::Schedule`] naming the first node that cannot be linearized, is not stable enough, or is refused.
@@ -258,17 +259,9 @@ fn checked_schedule(
         .map_err(|e| fail(index, e.to_string()))
     };
     let count = schedule.nodes.len();
-    let (even, odd) = std::thread::scope(|scope| {
-        let odd = scope.spawn(|| (1..count).step_by(2).map(check).collect::<Result<Vec<_>, _>>());
-        let even = (0..count).step_by(2).map(check).collect::<Result<Vec<_>, _>>();
-        (even, odd.join())
-    });
-    let odd = odd.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
-    let (even, odd) = (even?, odd?);
-    let mut tunings = Vec::with_capacity(count);
-    for i in 0..count {
-        tunings.push(if i % 2 == 0 { &even[i / 2] } else { &odd[i / 2] });
-    }
+    let indices: Vec<usize> = (0..count).collect();
+    // The first node in order that fails is the one reported.
+    let tunings = tau_design::parallel_map(&indices, 2, |&i| check(i)).into_iter().collect::<Result<Vec<_>, _>>()?;
     let nodes: Vec<_> = tunings.iter().map(|t| (t.law.clone(), t.observer.clone())).collect();
     let axes = [schedule.x_m.clone(), schedule.y_m.clone(), schedule.z_m.clone()];
     let runtime = Schedule::new(axes, &nodes).map_err(|e| fail(0, e.to_string()))?;

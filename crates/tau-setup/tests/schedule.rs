@@ -114,3 +114,24 @@ fn an_edited_schedule_or_a_bad_grid_is_refused_naming_the_node_or_key() {
     assert!(err.contains("control.schedule_points_per_axis") && err.contains("got 1"), "{err}");
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// The cell check sees an unstable blend: a schedule whose every node feeds the angles back with the wrong sign
+/// (the committed design, its angle columns negated) fails at every cell centre, where the good one passes.
+#[test]
+fn the_cell_check_fails_a_blend_that_does_not_stabilise() {
+    let setup = Setup::load(&repo().join("config/tau.toml")).expect("committed configuration");
+    let axes = tau_design::schedule_axes(&setup.config, 2);
+    let good = (setup.gains.law.clone(), setup.gains.observer.clone());
+    let mut flipped = good.clone();
+    for row in &mut flipped.0.l {
+        for v in &mut row[6..12] {
+            *v = -*v;
+        }
+    }
+    for (nodes, stable) in [(vec![good; 8], true), (vec![flipped; 8], false)] {
+        let schedule = tau_law::Schedule::new(axes.clone(), &nodes).expect("valid tables");
+        let cells = tau_setup::schedule::check_cells(&setup.config, &setup.model, &schedule, &setup.gains, 2).unwrap();
+        assert_eq!(cells.len(), 1);
+        assert_eq!(cells[0].spectral_radius <= cells[0].spectral_radius_max, stable, "{:?}", cells[0]);
+    }
+}
