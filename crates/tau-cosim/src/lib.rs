@@ -1,6 +1,6 @@
 //! Co-simulation of the TAU haptic device rendering stiff walls by position control: the daemon's own control
-//! cycle (`tau-cycle`) at the control rate against the nonlinear plant (`tau-sim`) integrated at ≥ 10 kHz with
-//! zero-order-hold torques, with the realism the thesis's model lacks (encoder quantization, estimated velocity,
+//! cycle (`tau-cycle`) at the control rate against the nonlinear plant (`tau-sim`) integrated by RK4 (one step per period
+//! of 1 ms or less, finer for a stiff hand: `tau_sim::substeps_for`) with zero-order-hold torques, with the realism the thesis's model lacks (encoder quantization, estimated velocity,
 //! transport delay, torque saturation; each switchable), scripted hands, metrics, plots and the stiffness sweep
 //! against a classic spring–damper wall.
 //!

@@ -1,5 +1,5 @@
 //! The co-simulation loop: the daemon's own control cycle (`tau-cycle`) sampled once per control period against
-//! the nonlinear plant (`tau-sim`) integrated at the fine step with the torques held (ZOH), with quantizing
+//! the nonlinear plant (`tau-sim`) integrated with the torques held (ZOH), with quantizing
 //! encoders, the α–β velocity estimate, one period of transport delay and saturating drives, each switchable.
 //! Every cycle is recorded as a [`Sample`]; penetration and force are measured on the TRUE plant (what the user
 //! feels), while the controller sees only the encoders.
@@ -18,7 +18,7 @@ use tau_kinematics::{Joints, Kinematics, Pose};
 use tau_law::JointReference;
 use tau_sim::{Hand, Plant, PlantSettings, Realism};
 
-use tau_setup::scenario::{Controller, STEP_S_MAX, Scenario};
+use tau_setup::scenario::{Controller, Scenario};
 use tau_setup::{Setup, SetupError};
 
 use crate::spring_damper::SpringDamper;
@@ -172,8 +172,6 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
         None => setup.gains_for(period_s, &scenario.simulation.weight_overrides())?,
     };
     let sim = &scenario.simulation;
-    // Keep the integration step at 10 kHz or finer whatever the period.
-    let substeps = sim.substeps.max((period_s / STEP_S_MAX - 1e-9).ceil() as u32);
     let origin = setup.origin();
     let origin_m = arr3(&origin.position_m);
     let kin = setup.model.kinematics().clone();
@@ -188,7 +186,7 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
     let hand: Hand = scenario.hand.to_world(&origin_m);
     let settings = PlantSettings {
         period_s,
-        substeps,
+        substeps: tau_sim::substeps_for(period_s, sim.substeps, &hand),
         counts_per_rev: [sim.counts_per_rev; 6],
         torque_nm_max: setup.config.torque_nm_max,
         realism: Realism {

@@ -60,6 +60,17 @@ impl Dynamics {
     where
         F: FnMut(&State, &Joints, &Vector6<f64>) -> (Vector6<f64>, Vector3<f64>),
     {
+        self.step_with_timed_inputs(state, |_, stage, q, qdot| inputs(stage, q, qdot), dt_s)
+    }
+
+    /// As [`Dynamics::step_with_inputs`], with the stage's time within the step (s: 0, h/2, h/2, h) passed
+    /// first, for inputs that also depend on time (a hand following a trajectory, a force ramp): evaluated at
+    /// the stage's own time, they keep the scheme's order, where holding them over the step makes it first
+    /// order.
+    pub fn step_with_timed_inputs<F>(&self, state: &State, mut inputs: F, dt_s: f64) -> Result<State, DynamicsError>
+    where
+        F: FnMut(f64, &State, &Joints, &Vector6<f64>) -> (Vector6<f64>, Vector3<f64>),
+    {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return Err(DynamicsError::InvalidArgument {
                 what: "step dt_s",
@@ -69,22 +80,23 @@ impl Dynamics {
         let p0 = state.platform.position_m;
         let r0 = state.platform.orientation;
         let nu0 = state.twist;
-        let mut rates = |xi: &Vector3<f64>, p: Vector3<f64>, nu: Vector6<f64>| -> Result<Rates, DynamicsError> {
-            let stage = State { platform: Pose::new(p, exp(xi) * r0), twist: nu };
-            let eom = self.equations_of_motion(&stage)?;
-            let (tau, force) = inputs(&stage, &eom.joints_rad, &eom.joint_rates_rad_per_s);
-            let omega = nu.fixed_rows::<3>(3).into_owned();
-            Ok(Rates {
-                position: nu.fixed_rows::<3>(0).into_owned(),
-                rotation: dexp_inv(xi, &omega),
-                twist: eom.twist_rate(&tau, &force)?,
-            })
-        };
+        let mut rates =
+            |t_s: f64, xi: &Vector3<f64>, p: Vector3<f64>, nu: Vector6<f64>| -> Result<Rates, DynamicsError> {
+                let stage = State { platform: Pose::new(p, exp(xi) * r0), twist: nu };
+                let eom = self.equations_of_motion(&stage)?;
+                let (tau, force) = inputs(t_s, &stage, &eom.joints_rad, &eom.joint_rates_rad_per_s);
+                let omega = nu.fixed_rows::<3>(3).into_owned();
+                Ok(Rates {
+                    position: nu.fixed_rows::<3>(0).into_owned(),
+                    rotation: dexp_inv(xi, &omega),
+                    twist: eom.twist_rate(&tau, &force)?,
+                })
+            };
         let h = dt_s;
-        let k1 = rates(&Vector3::zeros(), p0, nu0)?;
-        let k2 = rates(&(k1.rotation * (0.5 * h)), p0 + k1.position * (0.5 * h), nu0 + k1.twist * (0.5 * h))?;
-        let k3 = rates(&(k2.rotation * (0.5 * h)), p0 + k2.position * (0.5 * h), nu0 + k2.twist * (0.5 * h))?;
-        let k4 = rates(&(k3.rotation * h), p0 + k3.position * h, nu0 + k3.twist * h)?;
+        let k1 = rates(0.0, &Vector3::zeros(), p0, nu0)?;
+        let k2 = rates(0.5 * h, &(k1.rotation * (0.5 * h)), p0 + k1.position * (0.5 * h), nu0 + k1.twist * (0.5 * h))?;
+        let k3 = rates(0.5 * h, &(k2.rotation * (0.5 * h)), p0 + k2.position * (0.5 * h), nu0 + k2.twist * (0.5 * h))?;
+        let k4 = rates(h, &(k3.rotation * h), p0 + k3.position * h, nu0 + k3.twist * h)?;
         let sixth = h / 6.0;
         let p = p0 + (k1.position + (k2.position + k3.position) * 2.0 + k4.position) * sixth;
         let xi = (k1.rotation + (k2.rotation + k3.rotation) * 2.0 + k4.rotation) * sixth;

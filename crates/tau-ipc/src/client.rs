@@ -1,8 +1,9 @@
 //! The client side, for monitors and tools: [`Reader`] (the state or statistics stream), [`FaultListener`]
 //! (both iceoryx2) and [`CommandClient`] (the daemon's command socket). Clients only *open* services; until the daemon has created them, `connect` says
-//! "not yet" and can be retried. An opened service outlives a daemon restart (this client keeps it), and the
-//! restarted daemon's publisher joins it, so a reader keeps reading; a reader tells the daemon is away by
-//! [`Reader::publishers`] being 0.
+//! "not yet" and can be retried. A daemon (its gateway) creates its services anew each time it starts, so a
+//! [`Reader`] whose service has had no publisher for a second lets it go and opens the new one: it reads on
+//! across a restart; it tells the daemon is away by [`Reader::publishers`] being 0. A [`FaultListener`] does not
+//! follow a restart: open it again.
 //!
 //! Not here: creating services (`publisher.rs`, `server.rs`).
 

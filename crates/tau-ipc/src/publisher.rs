@@ -156,30 +156,39 @@ pub fn spawn<S: StateSource>(source: S, settings: PublisherSettings) -> Result<P
     Ok(PublisherHandle { stop, counters, thread: Some(thread) })
 }
 
-/// Opens or creates a service with `build`; if that fails — a service left damaged (another user scribbled on
-/// its segments: `VersionMismatch`, `ServiceInCorruptedState`), or one somebody else created first with other
-/// settings — removes it by force and builds it once more. Clients that still hold the old one see no publisher
-/// and open the new one (`Reader` does that by itself).
+/// Creates a service anew with `build` (a `create`, never an `open`): whatever of that name exists is removed by
+/// force first. The publisher never trusts what it finds: another local user may have scribbled on the segments
+/// of an earlier service (its management data damaged where a plain `open` still succeeds, so that the gateway
+/// would publish into it while every monitor that opens it dies in iceoryx2), or created one first with other
+/// settings. If the creation still fails (somebody created it again in between), it removes and creates once
+/// more. Clients that still hold the old service see no publisher and open the new one (`Reader` does that by
+/// itself).
 #[allow(unsafe_code)]
-pub(crate) fn create_or_replace<T, E: std::fmt::Debug>(
+pub(crate) fn create_anew<T, E: std::fmt::Debug>(
     node: &Node<ipc::Service>,
     name: &ServiceName,
     pattern: MessagingPattern,
     mut build: impl FnMut() -> Result<T, E>,
 ) -> Result<T, IpcError> {
+    let remove = || {
+        // SAFETY: iceoryx2 asks that no other process use the service. The daemon's instance lock makes this
+        // gateway its only publisher (an earlier gateway has exited or been killed before this one starts);
+        // clients may still map the old segments (their mappings stay valid after the files are removed, they
+        // just carry no more data).
+        match unsafe { node.force_remove_service(name, pattern) } {
+            Ok(true) => tracing::info!("{name}: an earlier service of this name removed"),
+            Ok(false) => {}
+            Err(e) => tracing::warn!("{name}: removing an earlier service of this name failed: {e:?}"),
+        }
+    };
+    remove();
     let first = match build() {
         Ok(t) => return Ok(t),
         Err(e) => e,
     };
-    tracing::warn!("{name}: cannot open or create it ({first:?}); removing it and creating it anew");
-    // SAFETY: iceoryx2 asks that no other process use the service. The daemon's instance lock makes this
-    // gateway its only publisher; clients may still map the old segments (their mappings stay valid after the
-    // files are removed, they just carry no more data), and the service is unusable as it is.
-    match unsafe { node.force_remove_service(name, pattern) } {
-        Ok(_) => {}
-        Err(e) => tracing::warn!("{name}: removing it failed: {e:?}"),
-    }
-    build().map_err(|e| IpcError::ice(format!("creating {name} (after removing the old one)"), e))
+    tracing::warn!("{name}: cannot create it ({first:?}); removing what is there and creating it once more");
+    remove();
+    build().map_err(|e| IpcError::ice(format!("creating {name} (after removing what was there)"), e))
 }
 
 /// A service (kept alive with its port) and its publisher.
@@ -192,17 +201,17 @@ fn daemon_publisher<T: std::fmt::Debug + ZeroCopySend>(
     name: &ServiceName,
     buffer_max: usize,
 ) -> Result<ServiceAndPublisher<T>, IpcError> {
-    let svc = create_or_replace(node, name, MessagingPattern::PublishSubscribe, || {
+    let svc = create_anew(node, name, MessagingPattern::PublishSubscribe, || {
         node.service_builder(name)
             .publish_subscribe::<T>()
             .history_size(HISTORY)
             .subscriber_max_buffer_size(buffer_max)
             .subscriber_max_borrowed_samples(4)
             .max_subscribers(STATE_SUBSCRIBERS_MAX)
-            .max_publishers(2)
+            .max_publishers(1)
             .max_nodes(NODES_MAX)
             .enable_safe_overflow(true)
-            .open_or_create()
+            .create()
     })?;
     let publisher = svc
         .publisher_builder()
@@ -226,14 +235,14 @@ impl Ports {
     fn open(node: &Node<ipc::Service>, names: &ServiceNames) -> Result<Ports, IpcError> {
         let (state_svc, state_pub) = daemon_publisher::<State>(node, &names.state(), STATE_BUFFER_MAX)?;
         let (stats_svc, stats_pub) = daemon_publisher::<Stats>(node, &names.stats(), 16)?;
-        let fault_svc = create_or_replace(node, &names.faults(), MessagingPattern::Event, || {
+        let fault_svc = create_anew(node, &names.faults(), MessagingPattern::Event, || {
             node.service_builder(&names.faults())
                 .event()
-                .max_notifiers(2)
+                .max_notifiers(1)
                 .max_listeners(STATE_SUBSCRIBERS_MAX)
                 .max_nodes(NODES_MAX)
                 .event_id_max_value(FAULT_EVENT_ID_MAX)
-                .open_or_create()
+                .create()
         })?;
         let notifier =
             fault_svc.notifier_builder().create().map_err(|e| IpcError::ice("creating the fault notifier", e))?;

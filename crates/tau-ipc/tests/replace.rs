@@ -1,6 +1,7 @@
 //! A state service that somebody else created first — with other settings, as a careless client or a hostile
 //! group member could, which made the daemon's start fail (`DoesNotSupportRequestedMinBufferSize`) — is replaced
-//! by the publisher, and a reader that still held the old one finds the new one by itself.
+//! by the publisher, and a reader that still held the old one finds the new one by itself. One with the same
+//! settings is replaced too, never joined.
 
 use std::time::{Duration, Instant};
 
@@ -63,4 +64,55 @@ fn a_service_created_first_with_other_settings_is_replaced_and_its_reader_moves_
     );
     assert!(got.windows(2).all(|w| w[1] > w[0]), "{got:?}");
     drop(node);
+}
+
+/// A service with exactly the daemon's settings, created first by somebody else who publishes on it (fake states,
+/// or a service whose management data they scribbled on where an `open` still works): the publisher does not join
+/// it but creates its own, so a reader that opens the service afterwards receives the publisher's states only; and
+/// nobody can add a publisher of their own to the new one.
+#[test]
+fn a_compatible_service_somebody_else_created_and_publishes_on_is_not_joined_but_replaced() {
+    use tau_ipc::services::{HISTORY, NODES_MAX, STATE_BUFFER_MAX, STATE_SUBSCRIBERS_MAX};
+    const FAKE_CYCLE: u64 = 1 << 40;
+    let names = ServiceNames::new(&format!("tau-test-{}-compatible", std::process::id())).unwrap();
+    let node = tau_ipc::services::node("forger").unwrap();
+    let forged = node
+        .service_builder(&names.state())
+        .publish_subscribe::<State>()
+        .history_size(HISTORY)
+        .subscriber_max_buffer_size(STATE_BUFFER_MAX)
+        .subscriber_max_borrowed_samples(4)
+        .max_subscribers(STATE_SUBSCRIBERS_MAX)
+        .max_publishers(1)
+        .max_nodes(NODES_MAX)
+        .enable_safe_overflow(true)
+        .create()
+        .unwrap();
+    let forger = forged.publisher_builder().create().unwrap();
+    let fake = State { version: STATE_VERSION, cycle: FAKE_CYCLE, ..State::default() };
+
+    let p = publisher::spawn(Counting(0, false), PublisherSettings::new(names.clone())).expect("the publisher starts");
+    let mut reader = Reader::<State>::new(names.clone(), "late-reader", 64).unwrap();
+    let t = Instant::now();
+    let mut got = Vec::new();
+    while got.len() < 200 && t.elapsed() < Duration::from_secs(20) {
+        // The forger publishes all along, on what it created.
+        forger.send_copy(fake).unwrap();
+        reader.connect().unwrap();
+        while let Some(s) = reader.receive().unwrap() {
+            got.push(s.cycle);
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    // (Another node: the forger's still holds its registration on the removed service of this name.)
+    let joiner = tau_ipc::services::node("joiner").unwrap();
+    let joined = joiner.service_builder(&names.state()).publish_subscribe::<State>().open().unwrap();
+    assert!(joined.publisher_builder().create().is_err(), "a second publisher on the daemon's service is refused");
+    drop(joined);
+    let r = p.stop().unwrap();
+    assert!(got.len() >= 200, "the reader reads the publisher: {} states ({r:?})", got.len());
+    assert!(!got.contains(&FAKE_CYCLE), "no forged state reaches the reader: {got:?}");
+    assert!(got.windows(2).all(|w| w[1] > w[0]), "{got:?}");
+    drop(forger);
+    drop(forged);
 }

@@ -104,17 +104,25 @@ fn the_monitor_keeps_reading_across_a_daemon_restart() {
     let inst = instance("restart");
     let first = daemon(&inst);
     let m = Monitor::start(&inst, &[]);
-    while m.next_cycle() < 200 {}
+    // Long enough that the restarted daemon's cycles, counting from 1 at 1 kHz, are still below the first's
+    // when the monitor has moved over (the new daemon creates its services anew; the monitor gives up the old
+    // one after 1 s without a publisher).
+    while m.next_cycle() < 5000 {}
     first.stop().unwrap();
     std::thread::sleep(Duration::from_millis(200));
-    while m.lines.try_recv().is_ok() {}
+    let mut last_of_first = 5000;
+    while let Ok(line) = m.lines.try_recv() {
+        let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+        last_of_first = last_of_first.max(v["cycle"].as_u64().unwrap());
+    }
     let _second = daemon(&inst); // counts from 1 again
-    let deadline = Instant::now() + Duration::from_secs(20);
+    let restart = Instant::now();
     let mut restarted = false;
     while !restarted {
-        assert!(Instant::now() < deadline, "no state from the restarted daemon");
-        restarted = m.next_cycle() < 150;
+        assert!(restart.elapsed() < Duration::from_secs(20), "no state from the restarted daemon");
+        restarted = m.next_cycle() < last_of_first;
     }
+    eprintln!("the monitor reads the restarted daemon {:?} after its start", restart.elapsed());
     let a = m.next_cycle();
     assert!(m.next_cycle() > a, "the new daemon's states keep coming");
 }

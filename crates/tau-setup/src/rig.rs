@@ -21,7 +21,7 @@ use tau_sim::{Hand, Plant, PlantSettings, Realism, SimDevice};
 
 use crate::config::DaemonConfig;
 use crate::cycle::{CommandRamp, HapticCycle};
-use crate::scenario::{STEP_S_MAX, Scenario, Simulation};
+use crate::scenario::{Scenario, Simulation};
 use crate::{Setup, SetupError};
 
 /// What the daemon runs: the cycle, its walls and the device.
@@ -80,8 +80,8 @@ pub fn build(cfg: &DaemonConfig) -> Result<Rig, SetupError> {
             let period_s = cfg.period_ns as f64 * 1e-9;
             let start_tcp = scenario.as_ref().map_or(origin, |s| s.start_tcp(&origin));
             let hand = scenario.as_ref().map_or_else(Hand::default, |s| s.hand.to_world(&origin.position_m.into()));
-            // Keep the integration step at STEP_S_MAX or finer whatever the period (as the co-simulator does).
-            let substeps = dev.substeps.unwrap_or(sim.substeps).max((period_s / STEP_S_MAX - 1e-9).ceil() as u32);
+            // The integration step as the co-simulator chooses it.
+            let substeps = tau_sim::substeps_for(period_s, dev.substeps.unwrap_or(sim.substeps), &hand);
             let settings = PlantSettings {
                 period_s,
                 substeps,

@@ -1,5 +1,5 @@
 //! [`SimDevice`]: the simulated TAU behind the daemon's [`Device`] boundary, in-process. Each `sync` latches the
-//! written torques and advances the nonlinear plant by one control period (ZOH, fine steps, the hand pushing);
+//! written torques and advances the nonlinear plant by one control period (ZOH, RK4 steps, the hand pushing);
 //! the next `read` returns the encoder angles at the end of that period. What the drives do with the command —
 //! transport delay and saturation — is the plant's [`crate::Realism`].
 //!

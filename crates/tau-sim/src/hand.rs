@@ -102,7 +102,7 @@ impl Trajectory {
             0 => (Vector3::zeros(), Vector3::zeros()),
             1 => (point(0), Vector3::zeros()),
             n => {
-                if t_s <= w[0][0] {
+                if t_s < w[0][0] {
                     return (point(0), Vector3::zeros());
                 }
                 for i in 0..n - 1 {

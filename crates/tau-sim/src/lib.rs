@@ -1,4 +1,4 @@
-//! The simulated TAU device: the nonlinear plant of `tau-dynamics` integrated at a fine step with the motor
+//! The simulated TAU device: the nonlinear plant of `tau-dynamics` integrated by RK4 ([`substeps_for`] steps per period) with the motor
 //! torques held constant over each control period (zero-order hold, as the thesis's ADAMS–Simulink
 //! co-simulation did), and the imperfections of a real rig, each switchable: encoders that quantize the joint
 //! angles, drives that saturate the torque, and one control period of transport delay. A scripted hand pushes on
@@ -17,4 +17,6 @@ mod plant;
 
 pub use device::SimDevice;
 pub use hand::{ForceProfile, Hand, SpringHand, Trajectory};
-pub use plant::{Plant, PlantSettings, Realism};
+pub use plant::{
+    HAND_REFERENCE_N_PER_M, HAND_REFERENCE_N_S_PER_M, Plant, PlantSettings, Realism, STEP_S_MAX, substeps_for,
+};

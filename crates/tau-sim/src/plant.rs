@@ -1,6 +1,6 @@
 //! The plant as the controller sees it: one call per control period applies the torques (after the transport
-//! delay and the drive's saturation, if on), integrates the nonlinear model over the period in fine steps with the
-//! torques held (ZOH) and the hand's force re-evaluated at every step, and returns what the encoders read.
+//! delay and the drive's saturation, if on), integrates the nonlinear model over the period in RK4 steps with the
+//! torques held (ZOH) and the hand's force evaluated at every stage of every step, at the stage's time and TCP, and returns what the encoders read.
 //!
 //! Not here: the equations of motion and the integrator (`tau-dynamics`), the controller.
 
@@ -32,7 +32,7 @@ impl Default for Realism {
 pub struct PlantSettings {
     /// Control period (s): torques are held over it.
     pub period_s: f64,
-    /// Integration steps per control period (≥ 10 gives ≥ 10 kHz at a 1 ms period).
+    /// Integration steps per control period ([`substeps_for`] chooses them).
     pub substeps: u32,
     /// Encoder counts per joint revolution, joints 1..6.
     pub counts_per_rev: [f64; 6],
@@ -40,6 +40,27 @@ pub struct PlantSettings {
     pub torque_nm_max: [f64; 6],
     /// Which imperfections are on.
     pub realism: Realism,
+}
+
+/// The longest integration step (s) with a hand of at most [`HAND_REFERENCE_N_PER_M`] and
+/// [`HAND_REFERENCE_N_S_PER_M`]: one RK4 step per 1 ms period then stays within 6e-9 rad of a 40 times finer
+/// step over `wall-push-10n` with such a hand (and within 1e-8 rad over every shipped scenario; docs/modelling.md).
+pub const STEP_S_MAX: f64 = 1e-3;
+/// The hand stiffness (N/m) up to which [`STEP_S_MAX`] holds; a stiffer hand scales the step by √(ref / k).
+pub const HAND_REFERENCE_N_PER_M: f64 = 1e4;
+/// The hand damping (N·s/m) up to which [`STEP_S_MAX`] holds; more damping scales the step by ref / c.
+pub const HAND_REFERENCE_N_S_PER_M: f64 = 100.0;
+
+/// Integration steps per control period: at least `requested`, and enough that the step stays at or below
+/// [`STEP_S_MAX`] scaled for the hand's spring (its time constant goes as 1/√k) and damper (as 1/c), so that a
+/// stiff grip is resolved as well as the reference one.
+pub fn substeps_for(period_s: f64, requested: u32, hand: &Hand) -> u32 {
+    let (k, c) = hand.spring.as_ref().map_or((0.0, 0.0), |s| (s.stiffness_n_per_m, s.damping_n_s_per_m));
+    let scale = (HAND_REFERENCE_N_PER_M / k.max(HAND_REFERENCE_N_PER_M))
+        .sqrt()
+        .min(HAND_REFERENCE_N_S_PER_M / c.max(HAND_REFERENCE_N_S_PER_M));
+    let step_s = STEP_S_MAX * scale;
+    requested.max((period_s / step_s - 1e-9).ceil() as u32).max(1)
 }
 
 /// The simulated device.
@@ -97,10 +118,7 @@ impl Plant {
 
     /// The true TCP velocity (m/s): v + ω × (R t).
     pub fn tcp_velocity_m_per_s(&self) -> Vector3<f64> {
-        let v = self.state.twist.fixed_rows::<3>(0).into_owned();
-        let w = self.state.twist.fixed_rows::<3>(3).into_owned();
-        let lever = self.state.platform.orientation * self.model.kinematics().geometry().tcp_in_platform_m;
-        v + w.cross(&lever)
+        tcp_motion(&self.model, &self.state).1
     }
 
     /// The true joint angles and rates.
@@ -147,12 +165,36 @@ impl Plant {
         }
         self.applied_nm = torque;
         let dt = self.step_s();
+        if !torque.iter().all(|x| x.is_finite()) {
+            return Err(DynamicsError::NonFinite { what: "torque input" });
+        }
         for _ in 0..s.substeps.max(1) {
-            let tcp = self.tcp();
-            self.hand_force_n = self.hand.force(self.time_s(), &tcp.position_m, &self.tcp_velocity_m_per_s());
-            self.state = self.model.step(&self.state, &torque, &self.hand_force_n, dt)?;
+            let t0_s = self.time_s();
+            let (model, hand) = (&self.model, &self.hand);
+            // The hand at every stage, at the stage's time: its spring and damper act on the stage's TCP. The
+            // last stage takes the profiles' value just before the step's end: a step in a force profile or in
+            // the target's velocity at a step boundary belongs to the next step, as when it was held.
+            let end_s = dt * (1.0 - 1e-9);
+            let stage_inputs = |dt_s: f64, stage: &State, _: &Joints, _: &Vector6<f64>| {
+                let (tcp_m, tcp_velocity) = tcp_motion(model, stage);
+                (torque, hand.force(t0_s + dt_s.min(end_s), &tcp_m, &tcp_velocity))
+            };
+            self.state = self.model.step_with_timed_inputs(&self.state, stage_inputs, dt)?;
             self.steps += 1;
+        }
+        let (tcp_m, tcp_velocity) = tcp_motion(&self.model, &self.state);
+        self.hand_force_n = self.hand.force(self.time_s(), &tcp_m, &tcp_velocity);
+        if !self.hand_force_n.iter().all(|x| x.is_finite()) {
+            return Err(DynamicsError::NonFinite { what: "hand force" });
         }
         Ok(())
     }
+}
+
+/// The TCP's position (m) and velocity (m/s: v + ω × (R t)) in `state`.
+fn tcp_motion(model: &Dynamics, state: &State) -> (Vector3<f64>, Vector3<f64>) {
+    let v = state.twist.fixed_rows::<3>(0).into_owned();
+    let w = state.twist.fixed_rows::<3>(3).into_owned();
+    let lever = state.platform.orientation * model.kinematics().geometry().tcp_in_platform_m;
+    (model.tcp_pose(&state.platform).position_m, v + w.cross(&lever))
 }

@@ -21,7 +21,6 @@ pub use drive::{DriveEvent, DriveStats, FLOOD_ID, SimDrive};
 use anyhow::{Context, Result};
 use tau_dynamics::State;
 use tau_protocol::Plan;
-use tau_setup::scenario::STEP_S_MAX;
 use tau_setup::{Scenario, Setup};
 use tau_sim::{Hand, Plant, PlantSettings, Realism};
 
@@ -40,7 +39,7 @@ pub fn plant(setup: &Setup, scenario: Option<&Scenario>, plan: &Plan) -> Result<
     let start = State::at_rest(setup.model.platform_pose(&start_tcp));
     let settings = PlantSettings {
         period_s,
-        substeps: sim.substeps.max((period_s / STEP_S_MAX - 1e-9).ceil() as u32),
+        substeps: tau_sim::substeps_for(period_s, sim.substeps, &hand),
         counts_per_rev: std::array::from_fn(|j| plan.axes()[j].counts_per_rev),
         torque_nm_max: setup.config.torque_nm_max,
         realism: Realism {

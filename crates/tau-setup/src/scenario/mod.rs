@@ -26,12 +26,11 @@ use tau_sim::{ForceProfile, Hand};
 /// Default encoder resolution (counts per joint revolution): a 2048-line quadrature encoder (×4 = 8192 counts)
 /// on the motor and the 10:1 capstan reduction.
 pub const COUNTS_PER_REV_DEFAULT: f64 = 81_920.0;
-/// Default integration steps per 1 ms control period (10 kHz).
-pub const SUBSTEPS_DEFAULT: u32 = 10;
+/// Default integration steps per control period: 1, made finer where the period or the hand asks for it
+/// ([`tau_sim::substeps_for`]).
+pub const SUBSTEPS_DEFAULT: u32 = 1;
 /// Default bandwidth of the α–β velocity estimator (Hz); see docs/rendering.md for the tuning.
 pub const VELOCITY_FILTER_HZ_DEFAULT: f64 = 800.0;
-/// Finest integration step the co-simulator accepts (s): 10 kHz or faster.
-pub const STEP_S_MAX: f64 = 1e-4;
 /// Most integration steps per control period (`[simulation] substeps`).
 pub const SUBSTEPS_MAX: u32 = 1000;
 /// Longest simulated time of a scenario (s).
@@ -118,7 +117,8 @@ pub enum Estimator {
 pub struct Simulation {
     /// Control period (s); the gain file's when absent (then the committed gains are used).
     pub period_s: Option<f64>,
-    /// Integration steps per control period (1 ..= [`SUBSTEPS_MAX`]); the step must be ≤ [`STEP_S_MAX`].
+    /// Integration steps per control period (1 ..= [`SUBSTEPS_MAX`]): at least this many, more where
+    /// [`tau_sim::substeps_for`] asks for a finer step.
     pub substeps: u32,
     /// Encoder counts per joint revolution (all joints).
     pub counts_per_rev: f64,

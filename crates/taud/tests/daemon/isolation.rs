@@ -150,7 +150,7 @@ fn a_monitor_reads(
 /// debug build's misaligned-pointer check) while the gateway, whose own view of that segment still works, keeps
 /// publishing into it; monitors are then started again. If none reads within 30 s, the recovery left is the
 /// gateway's replacement: it is killed, the daemon starts a new one, which replaces every damaged or foreign
-/// service (`tau_ipc::publisher::create_or_replace`), and a monitor must read within 30 s more. The loop is never
+/// service (`tau_ipc::publisher::create_anew`), and a monitor must read within 30 s more. The loop is never
 /// part of this (`loop_held` checks it).
 fn publishing_resumes(daemon: &Daemon, dir: &Path, instance: &str, n: usize) {
     let got = match a_monitor_reads(dir, instance, n, Duration::from_secs(30)) {
