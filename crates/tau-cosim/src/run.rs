@@ -12,7 +12,7 @@ use std::time::Instant;
 
 use nalgebra::{Vector3, Vector6};
 use tau_cycle::{Cycle, Tuning, VelocityEstimator};
-use tau_dynamics::State;
+use tau_dynamics::{State, Statics};
 use tau_haptics::{ContactMode, Wall};
 use tau_kinematics::{Joints, Kinematics, Pose};
 use tau_law::JointReference;
@@ -247,20 +247,13 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
     let started = Instant::now();
     for k in 0..cycles {
         let t_s = k as f64 * period_s;
-        let (q_true, _) = match plant.joints() {
-            Ok(j) => j,
-            Err(_) => {
-                diverged_at_s = Some(t_s);
-                break;
-            }
+        // The true pose's static terms: its joint angles, and (after the cycle) the device's force.
+        let Ok(statics) = plant.model().statics(&plant.state().platform) else {
+            diverged_at_s = Some(t_s);
+            break;
         };
-        let q_enc: Joints = match plant.encoders() {
-            Ok(q) => q,
-            Err(_) => {
-                diverged_at_s = Some(t_s);
-                break;
-            }
-        };
+        let q_true = statics.joints_rad;
+        let q_enc: Joints = plant.encoders_of(&q_true);
         let tcp = plant.tcp();
         let force = hand.force(t_s, &tcp.position_m, &plant.tcp_velocity_m_per_s());
         let mut sample = Sample {
@@ -334,7 +327,7 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
         sample.command_nm = arr6(&command);
         let advanced = plant.advance(&command);
         sample.applied_nm = arr6(&plant.applied_nm());
-        sample.device_force_n = device_force(&plant, &kin, &tcp, &q_true, &plant.applied_nm());
+        sample.device_force_n = device_force(&statics, &plant.applied_nm());
         samples.push(sample);
         if advanced.is_err() {
             diverged_at_s = Some(t_s + period_s);
@@ -348,14 +341,14 @@ pub fn run(setup: &Setup, scenario: &Scenario, gains: Option<&Tuning>) -> Result
     Ok(Run { samples, period_s, diverged_at_s, wall_clock_s, walls, first_fault, tool_count_m, contact_limits })
 }
 
-/// The force part of `J⁻ᵀ (τ − g(q))` at the true pose (zeros where the Jacobian or gravity is unavailable).
-fn device_force(plant: &Plant, kin: &Kinematics, tcp: &Pose, q: &Joints, applied_nm: &Vector6<f64>) -> [f64; 3] {
-    let Ok(gravity_nm) = plant.model().gravity_torques(&plant.state().platform) else { return [0.0; 3] };
-    let Some(j) = kin.forward_jacobian(tcp, q) else { return [0.0; 3] };
-    match j.transpose().lu().solve(&(applied_nm - gravity_nm)) {
-        Some(w) => [w[0], w[1], w[2]],
-        None => [0.0; 3],
-    }
+/// The force the applied torques put on the TCP beyond holding gravity, at the true pose of the sample (the
+/// cycle's start, whose static terms are `statics`): the force part of `J⁻ᵀ (τ − g(q))`.
+fn device_force(statics: &Statics, applied_nm: &Vector6<f64>) -> [f64; 3] {
+    // The platform wrench of the joint torques is J⁻ᵀ τ (power τᵀ q̇ = (J⁻ᵀ τ)ᵀ ν), and that of the gravity torques
+    // is G, so the net wrench is J⁻ᵀ τ − G: the static terms only, no solve. Its
+    // force part is the force at the TCP (a wrench's force does not depend on the point it is taken about).
+    let w = statics.inverse_jacobian.tr_mul(applied_nm) - statics.gravity;
+    [w[0], w[1], w[2]]
 }
 
 /// The sample at the event, its TCP pose, and the deepest wall's outward normal there.
@@ -400,4 +393,32 @@ fn tool_count(kin: &Kinematics, walls: &[Wall], samples: &[Sample], event_s: f64
     let j = kin.forward_jacobian(&tcp, &q)?;
     let count_rad = std::f64::consts::TAU / counts_per_rev;
     Some((0..6).map(|c| (n.x * j[(0, c)] + n.y * j[(1, c)] + n.z * j[(2, c)]).abs()).fold(0.0, f64::max) * count_rad)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tau_dynamics::{Dynamics, DynamicsParams};
+    use tau_kinematics::Geometry;
+
+    /// The one-evaluation form `J⁻ᵀ τ − G` agrees with solving `J_tcpᵀ w = τ − g(q)` through the TCP's forward
+    /// Jacobian, at poses away from home and with torques that are not gravity's.
+    #[test]
+    fn the_device_force_is_the_tcp_wrench_of_the_net_torques() {
+        let model = Dynamics::new(Kinematics::new(Geometry::g0()).unwrap(), DynamicsParams::default()).unwrap();
+        let home_tcp = model.tcp_pose(&model.home());
+        for (k, offset) in [[0.0, 0.0, 0.0], [0.02, -0.015, 0.01], [-0.02, 0.02, -0.02]].iter().enumerate() {
+            let tcp = Pose::new(home_tcp.position_m + Vector3::from(*offset), home_tcp.orientation);
+            let platform = model.platform_pose(&tcp);
+            let q = model.joints(&platform).unwrap();
+            let tau = Vector6::from_fn(|j, _| 0.1 * (j as f64 + 1.0) * if k % 2 == 0 { 1.0 } else { -1.0 });
+            let g = model.gravity_torques(&platform).unwrap();
+            let j = model.kinematics().forward_jacobian(&tcp, &q).unwrap();
+            let w = j.transpose().lu().solve(&(tau - g)).unwrap();
+            let f = device_force(&model.statics(&platform).unwrap(), &tau);
+            let err = (Vector3::from(f) - w.fixed_rows::<3>(0)).amax();
+            assert!(err < 1e-9 * w.amax().max(1.0), "at {offset:?}: {f:?} against {w:?}");
+            assert!(w.fixed_rows::<3>(0).amax() > 0.1, "a force worth comparing: {w:?}");
+        }
+    }
 }

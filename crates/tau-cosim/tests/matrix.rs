@@ -1,4 +1,4 @@
-//! The workspace matrix as CI runs it (648 co-simulations over the cores, ≈ 20 s on this 2-core machine): every
+//! The workspace matrix as CI runs it (648 co-simulations over the cores, ≈ 5 s on this 2-core machine): every
 //! case runs without divergence or fault, and the rendering issue's rows that hold today hold in every case (no
 //! sideways push: device tangential force < 0.1 N and slide < 0.5 mm; one contact entry per touch). The rows not yet met everywhere are
 //! guarded at today's counts so that a change that loses ground fails here; each guard is the count measured on
@@ -37,10 +37,10 @@ fn the_workspace_matrix_runs_and_holds_its_ground() {
             .collect();
         assert_eq!(met(row), 648, "{row}: {failing:#?}");
     }
-    // Guarded at today's counts (measured: stiffness_static 568, stiffness_dynamic 146, direction ratio within 1.5
+    // Guarded at today's counts (measured: stiffness_static 568, stiffness_dynamic 155, direction ratio within 1.5
     // at 12 of 162 places).
     assert!(met("stiffness_static_n_per_m") >= 540, "static met in {}", met("stiffness_static_n_per_m"));
-    assert!(met("stiffness_dynamic_n_per_m") >= 139, "dynamic met in {}", met("stiffness_dynamic_n_per_m"));
+    assert!(met("stiffness_dynamic_n_per_m") >= 147, "dynamic met in {}", met("stiffness_dynamic_n_per_m"));
     assert!(summary.direction_ratio_met >= 11, "direction ratio met at {}", summary.direction_ratio_met);
     // The physical bound holds: no case renders a dynamic stiffness above what the delay, the effective mass and the
     // drives' force capacity allow (a bound that a run beat would be wrong). Today 162 cases (the ±x pushes) have

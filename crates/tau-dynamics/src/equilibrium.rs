@@ -10,7 +10,7 @@
 use nalgebra::{Vector3, Vector6};
 use tau_kinematics::Pose;
 
-use crate::{Dynamics, DynamicsError, State};
+use crate::{Dynamics, DynamicsError};
 
 /// Thesis Table 4: the motor torques at the operating point computed by ADAMS (N·mm), motors 1…6.
 pub const TABLE4_NMM: [f64; 6] = [329.2573, -196.7850, -329.2573, -0.4797, 0.0000, 849.9554];
@@ -37,9 +37,9 @@ impl Dynamics {
     /// The motor torques (N·m) that hold the device at rest at a platform pose against gravity and a constant
     /// world-frame force at the TCP (N): `J⁻ᵀ τ = G − W f`.
     pub fn holding_torques(&self, platform: &Pose, tcp_force_n: &Vector3<f64>) -> Result<Vector6<f64>, DynamicsError> {
-        let eom = self.equations_of_motion(&State::at_rest(*platform))?;
-        let rhs = eom.gravity - eom.tcp_force_map * tcp_force_n;
-        eom.inverse_jacobian.transpose().lu().solve(&rhs).ok_or(DynamicsError::ParallelSingular)
+        let s = self.statics(platform)?;
+        let rhs = s.gravity - s.tcp_force_map * tcp_force_n;
+        s.inverse_jacobian.transpose().lu().solve(&rhs).ok_or(DynamicsError::ParallelSingular)
     }
 
     /// The holding torques at the operating point beside thesis Table 4, with the ratio per joint.

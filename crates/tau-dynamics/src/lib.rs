@@ -42,7 +42,7 @@ pub use linearize::{
     INPUT_NAMES, LinearModel, LinearizeOptions, Matrix12, Matrix12x6, OUTPUT_NAMES, STATE_NAMES, StepAgreement,
     linearize, to_joint_coordinates,
 };
-pub use model::{Dynamics, Energy, EquationsOfMotion};
+pub use model::{Dynamics, Energy, EquationsOfMotion, Statics};
 pub use params::{BodyParams, ChainParams, DynamicsParams, JointParams, ParamsError};
 pub use validate::{Pulse, ValidationReport, validate_linear};
 

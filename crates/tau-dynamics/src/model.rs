@@ -194,6 +194,20 @@ pub struct EquationsOfMotion {
     pub joint_acceleration_bias: Vector6<f64>,
 }
 
+/// The static part of the equations of motion at a pose (what holding, gravity compensation and a measured
+/// force need), without the mass matrix and the velocity terms: [`Dynamics::statics`].
+#[derive(Clone, Copy, Debug)]
+pub struct Statics {
+    /// Active joint angles q = IK(x) (rad).
+    pub joints_rad: Joints,
+    /// Gravity term G(x) = ∂V/∂x (N, N·m), as [`EquationsOfMotion::gravity`].
+    pub gravity: Vector6<f64>,
+    /// Inverse Jacobian J⁻¹, as [`EquationsOfMotion::inverse_jacobian`].
+    pub inverse_jacobian: Matrix6<f64>,
+    /// Map from a TCP force to generalized forces, as [`EquationsOfMotion::tcp_force_map`].
+    pub tcp_force_map: Matrix6x3<f64>,
+}
+
 impl EquationsOfMotion {
     /// The generalized force of motor torques (N·m) and a TCP force (N): `J⁻ᵀ τ + W f`.
     pub fn generalized_force(&self, torques_nm: &Vector6<f64>, tcp_force_n: &Vector3<f64>) -> Vector6<f64> {
@@ -477,6 +491,41 @@ impl Dynamics {
         Ok(jinv)
     }
 
+    /// The static terms at a platform pose (G, J⁻¹, the TCP force map): the same numbers as
+    /// [`Dynamics::equations_of_motion`] at rest, computed without the mass matrix and the velocity terms.
+    pub fn statics(&self, platform: &Pose) -> Result<Statics, DynamicsError> {
+        if !platform.position_m.iter().all(|x| x.is_finite()) {
+            return Err(DynamicsError::NonFinite { what: "state" });
+        }
+        let q = self.joints(platform)?;
+        let rot = *platform.orientation.to_rotation_matrix().matrix();
+        let p = platform.position_m;
+        let arms = self.arm_placements(&q);
+        let g = self.params.gravity_m_per_s2;
+        let mut out = Statics {
+            joints_rad: q,
+            gravity: Vector6::zeros(),
+            inverse_jacobian: Matrix6::zeros(),
+            tcp_force_map: Matrix6x3::zeros(),
+        };
+        for (k, (chain, arm)) in self.chains.iter().zip(&arms).enumerate() {
+            let (a, b, _) = constraint_rows(chain, arm, &p, &rot);
+            let jinv = -(invert_block(&b).ok_or(DynamicsError::SerialSingular { chain: k + 1 })? * a);
+            out.gravity += jinv.tr_mul(&arm_gravity(chain, arm, g));
+            out.inverse_jacobian.fixed_rows_mut::<2>(2 * k).copy_from(&jinv);
+        }
+        let pl = &self.platform;
+        let g_m = (rot * pl.first_moment_kg_m).cross(&E_Z) * g;
+        for i in 0..3 {
+            out.gravity[3 + i] += g_m[i];
+        }
+        out.gravity[2] += pl.mass_kg * g;
+        let lever = platform.orientation * self.kin.geometry().tcp_in_platform_m;
+        out.tcp_force_map.fixed_view_mut::<3, 3>(0, 0).fill_diagonal(1.0);
+        out.tcp_force_map.fixed_view_mut::<3, 3>(3, 0).copy_from(&skew(&lever));
+        Ok(out)
+    }
+
     /// Evaluates the equations of motion at `state` (M, h, G, friction, maps). About 1 µs (see the bench).
     pub fn equations_of_motion(&self, state: &State) -> Result<EquationsOfMotion, DynamicsError> {
         let nu = &state.twist;
@@ -594,15 +643,15 @@ impl Dynamics {
 
     /// The gravity term G(x) = ∂V/∂x in platform coordinates (N, N·m).
     pub fn gravity_wrench(&self, platform: &Pose) -> Result<Vector6<f64>, DynamicsError> {
-        Ok(self.equations_of_motion(&State::at_rest(*platform))?.gravity)
+        Ok(self.statics(platform)?.gravity)
     }
 
     /// The gravity torques ∂V/∂q in joint space (N·m), i.e. `Jᵀ G`: the motor torques that hold the device still
     /// against gravity (Table 4's quantity).
     pub fn gravity_torques(&self, platform: &Pose) -> Result<Vector6<f64>, DynamicsError> {
-        let eom = self.equations_of_motion(&State::at_rest(*platform))?;
+        let s = self.statics(platform)?;
         // J⁻ᵀ τ = G.
-        eom.inverse_jacobian.transpose().lu().solve(&eom.gravity).ok_or(DynamicsError::ParallelSingular)
+        s.inverse_jacobian.transpose().lu().solve(&s.gravity).ok_or(DynamicsError::ParallelSingular)
     }
 
     /// Kinetic and potential energy of a state.
@@ -760,10 +809,43 @@ fn chain_terms(
     Some(ChainTerms { jinv, qdot, qdd_bias, mass, coriolis, gravity })
 }
 
+/// The gravity torques of a chain's serial arm on its two joints (N·m): `J_cᵀ m g e_z`, as in [`chain_terms`].
+#[inline(always)]
+fn arm_gravity(chain: &ChainModel, arm: &ArmPlacement, g: f64) -> Vector2<f64> {
+    let body = &chain.arm;
+    let jc = point_jacobian(arm, &arm_point(arm, &body.com_m));
+    Vector2::new(jc[(2, 0)], jc[(2, 1)]) * (body.mass_kg * g)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use tau_kinematics::Geometry;
+
+    /// The static evaluation gives the numbers of the full one (at rest or moving: G and J⁻¹ do not depend on
+    /// the twist), bit for bit, at poses across the workspace.
+    #[test]
+    fn statics_are_the_full_equations_static_terms() {
+        let kin = Kinematics::new(Geometry::g0()).expect("G0");
+        let model = Dynamics::new(kin.clone(), DynamicsParams::default()).expect("defaults");
+        let home = kin.geometry().home;
+        for (d, rpy) in [
+            ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]),
+            ([0.02, -0.02, 0.015], [0.1, -0.05, 0.2]),
+            ([-0.025, 0.02, -0.02], [-0.2, 0.15, -0.1]),
+        ] {
+            let tcp = Pose::from_rpy(home.position_m + Vector3::from(d), Vector3::from(rpy));
+            let platform = model.platform_pose(&tcp);
+            let s = model.statics(&platform).expect("reachable");
+            let moving = State { platform, twist: Vector6::new(0.05, -0.04, 0.03, 0.2, -0.1, 0.15) };
+            let eom = model.equations_of_motion(&moving).expect("reachable");
+            assert_eq!(s.joints_rad, eom.joints_rad);
+            assert_eq!(s.gravity, eom.gravity, "at {d:?}");
+            assert_eq!(s.inverse_jacobian, eom.inverse_jacobian);
+            assert_eq!(s.tcp_force_map, eom.tcp_force_map);
+            assert!(s.gravity.amax() > 0.1, "a gravity worth comparing: {}", s.gravity);
+        }
+    }
 
     #[test]
     fn constraint_jacobians_match_the_kinematics_crate() {

@@ -34,6 +34,13 @@ impl StateSource for Paced {
     }
 }
 
+/// The tests that start monitors one at a time: each ends by killing its monitor (SIGKILL, a dead node), which the
+/// node census of the SIGKILL test would count if it overlapped.
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn instance(test: &str) -> String {
     format!("tau-test-{}-{test}", std::process::id())
 }
@@ -88,6 +95,7 @@ impl Drop for Monitor {
 
 #[test]
 fn the_monitor_waits_for_the_daemon_and_stops_after_count() {
+    let _serial = serial();
     let inst = instance("wait");
     let mut m = Monitor::start(&inst, &["--count", "5"]);
     std::thread::sleep(Duration::from_millis(300));
@@ -101,6 +109,7 @@ fn the_monitor_waits_for_the_daemon_and_stops_after_count() {
 
 #[test]
 fn the_monitor_keeps_reading_across_a_daemon_restart() {
+    let _serial = serial();
     let inst = instance("restart");
     let first = daemon(&inst);
     let m = Monitor::start(&inst, &[]);
@@ -129,6 +138,7 @@ fn the_monitor_keeps_reading_across_a_daemon_restart() {
 
 #[test]
 fn after_a_sigkill_a_new_monitor_attaches_and_the_dead_one_is_cleaned_up() {
+    let _serial = serial();
     let inst = instance("kill");
     let _daemon = daemon(&inst);
     // More rounds than the state service has subscriber slots (16): each dead subscriber must be freed.

@@ -128,14 +128,18 @@ impl Plant {
 
     /// What the encoders read now: the joint angles, in whole counts when quantization is on.
     pub fn encoders(&self) -> Result<Joints, DynamicsError> {
-        let (q, _) = self.joints()?;
+        Ok(self.encoders_of(&self.model.joints(&self.state.platform)?))
+    }
+
+    /// What the encoders read at the true joint angles `q_rad` (the plant's now, computed by the caller).
+    pub fn encoders_of(&self, q_rad: &Joints) -> Joints {
         if !self.settings.realism.quantization {
-            return Ok(q);
+            return *q_rad;
         }
-        Ok(Joints::from_fn(|j, _| {
+        Joints::from_fn(|j, _| {
             let count = std::f64::consts::TAU / self.settings.counts_per_rev[j];
-            (q[j] / count).floor() * count
-        }))
+            (q_rad[j] / count).floor() * count
+        })
     }
 
     /// Torques acting on the plant during the last period (N·m).
