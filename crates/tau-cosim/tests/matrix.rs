@@ -1,4 +1,4 @@
-//! The workspace matrix as CI runs it (648 co-simulations over the cores, ≈ 5 s on this 2-core machine): every
+//! The workspace matrix as CI runs it (648 co-simulations over the cores, 3.5 s in a release build on this 2-core machine): every
 //! case runs without divergence or fault, and the rendering issue's rows that hold today hold in every case (no
 //! sideways push: device tangential force < 0.1 N and slide < 0.5 mm; one contact entry per touch). The rows not yet met everywhere are
 //! guarded at today's counts so that a change that loses ground fails here; each guard is the count measured on

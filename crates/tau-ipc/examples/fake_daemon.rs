@@ -1,6 +1,6 @@
 //! A stand-in daemon for trying `tau-monitor` and the Python reader without `taud`: publishes synthetic
 //! states at about 1 kHz (a TCP circling above a wall at z = 0.10 m, in contact below it) and answers
-//! commands with the default limits. `cargo run -p tau-ipc --example fake_daemon [-- INSTANCE]`; Ctrl-C stops.
+//! commands with the default limits. `cargo run -p tau-ipc --example fake_daemon -- INSTANCE` (its own instance, never `taud`); Ctrl-C stops.
 
 use std::time::{Duration, Instant};
 
@@ -64,7 +64,11 @@ impl CommandSink for Log {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let instance = std::env::args().nth(1).unwrap_or_else(|| tau_ipc::services::DEFAULT_INSTANCE.into());
+    // A publisher replaces whatever services of its instance exist: never run this on a live daemon's.
+    let instance = std::env::args().nth(1).filter(|i| i != tau_ipc::services::DEFAULT_INSTANCE).ok_or(
+        "usage: fake_daemon INSTANCE, an instance name of its own (not the daemon's `taud`: a publisher creates its \
+         services anew and would replace a running daemon's)",
+    )?;
     let names = ServiceNames::new(&instance)?;
     let limits = CommandLimits {
         walls_max: 16,

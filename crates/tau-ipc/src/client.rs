@@ -60,8 +60,8 @@ pub struct Reader<T: Topic> {
     orphaned_since: Option<Instant>,
 }
 
-/// A service without a publisher for this long is given up and opened anew: its gateway died, and the new one
-/// may have had to replace it (a damaged service).
+/// A service without a publisher for this long is given up and opened anew: its gateway died or replaced it, and
+/// a gateway creates its services anew at every start.
 const ORPHANED_FOR: Duration = Duration::from_secs(1);
 
 impl<T: Topic> Reader<T> {
@@ -112,8 +112,9 @@ impl<T: Topic> Reader<T> {
         Ok(true)
     }
 
-    /// Why the last [`Reader::connect`] found no service to open (`DoesNotExist`: no daemon yet; others: a
-    /// gateway that is starting again, or a service left damaged, which its restart replaces).
+    /// Why the last [`Reader::connect`] found no service to open (`DoesNotExist`: no daemon yet, or a gateway
+    /// creating its services again; others: a gateway that is starting again, or a service left damaged, which
+    /// the gateway's next start or check replaces).
     pub fn waiting_for(&self) -> Option<&str> {
         self.waiting_for.as_deref()
     }

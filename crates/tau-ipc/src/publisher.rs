@@ -15,6 +15,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use iceoryx2::identifiers::UniqueServiceId;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
@@ -95,6 +96,12 @@ impl PublisherHandle {
     /// States published so far.
     pub fn published(&self) -> u64 {
         self.counters.published.load(Ordering::Relaxed)
+    }
+
+    /// Whether the thread still runs (it ends early on an iceoryx2 failure, which [`PublisherHandle::stop`]
+    /// then returns).
+    pub fn is_running(&self) -> bool {
+        self.thread.as_ref().is_some_and(|t| !t.is_finished())
     }
 
     /// Its counts so far (`ring_dropped`: 0, known to the source).
@@ -221,21 +228,36 @@ fn daemon_publisher<T: std::fmt::Debug + ZeroCopySend>(
     Ok((svc, publisher))
 }
 
-/// The daemon's three services and its ports on them (fields in drop order: each port before its service).
-struct Ports {
-    state_pub: Publisher<ipc::Service, State, ()>,
-    _state_svc: PubSubFactory<ipc::Service, State, ()>,
-    stats_pub: Publisher<ipc::Service, Stats, ()>,
-    _stats_svc: PubSubFactory<ipc::Service, Stats, ()>,
-    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
-    _fault_svc: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
+/// The daemon's three services (kept alive by their port factories).
+struct Services {
+    state: PubSubFactory<ipc::Service, State, ()>,
+    stats: PubSubFactory<ipc::Service, Stats, ()>,
+    faults: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
 }
+
+/// The ports on them (dropped before the services: `Ports` declares them first).
+struct Publishers {
+    state: Publisher<ipc::Service, State, ()>,
+    stats: Publisher<ipc::Service, Stats, ()>,
+    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
+}
+
+/// The services of one creation and the ports on them (fields in drop order).
+struct Ports {
+    publishers: Publishers,
+    services: Services,
+}
+
+/// How many replaced generations of its services the publisher keeps before it gives up and ends (the daemon
+/// then starts a new gateway): each replacement is one more set of mapped segments, and only somebody deleting
+/// the service files again and again (a member of the runtime folder's group) makes more than one or two.
+const RETIRED_MAX: usize = 16;
 
 impl Ports {
     fn open(node: &Node<ipc::Service>, names: &ServiceNames) -> Result<Ports, IpcError> {
-        let (state_svc, state_pub) = daemon_publisher::<State>(node, &names.state(), STATE_BUFFER_MAX)?;
-        let (stats_svc, stats_pub) = daemon_publisher::<Stats>(node, &names.stats(), 16)?;
-        let fault_svc = create_anew(node, &names.faults(), MessagingPattern::Event, || {
+        let (state, state_pub) = daemon_publisher::<State>(node, &names.state(), STATE_BUFFER_MAX)?;
+        let (stats, stats_pub) = daemon_publisher::<Stats>(node, &names.stats(), 16)?;
+        let faults = create_anew(node, &names.faults(), MessagingPattern::Event, || {
             node.service_builder(&names.faults())
                 .event()
                 .max_notifiers(1)
@@ -245,27 +267,33 @@ impl Ports {
                 .create()
         })?;
         let notifier =
-            fault_svc.notifier_builder().create().map_err(|e| IpcError::ice("creating the fault notifier", e))?;
+            faults.notifier_builder().create().map_err(|e| IpcError::ice("creating the fault notifier", e))?;
         Ok(Ports {
-            state_pub,
-            _state_svc: state_svc,
-            stats_pub,
-            _stats_svc: stats_svc,
-            notifier,
-            _fault_svc: fault_svc,
+            publishers: Publishers { state: state_pub, stats: stats_pub, notifier },
+            services: Services { state, stats, faults },
         })
     }
 
-    /// Whether all three services can still be found by name. A replaced service loses its files when the last
-    /// client of the old one lets go of it (iceoryx2 removes by name), leaving this publisher unreachable.
-    fn findable(names: &ServiceNames) -> bool {
+    /// Whether each of the three names still leads to the service this publisher created (the same unique id).
+    /// iceoryx2 removes a service's files by name when its last holder lets go, so the last reader of a replaced
+    /// service deletes the new one's files; and a member of the runtime folder's group can delete them and create
+    /// a service of their own under the name, or scribble on the file. In each case the name no longer leads here.
+    fn reachable(&self, names: &ServiceNames) -> bool {
+        use iceoryx2::service::port_factory::PortFactory as _;
         let cfg = crate::root::config();
-        let exists = |name: &ServiceName, p: MessagingPattern| {
-            <ipc::Service as iceoryx2::service::Service>::does_exist(name, cfg, p).unwrap_or(true)
+        let leads_here = |name: &ServiceName, p: MessagingPattern, ours: UniqueServiceId| {
+            match <ipc::Service as iceoryx2::service::Service>::details(name, cfg, p) {
+                Ok(Some(d)) => d.static_details.unique_service_id() == ours,
+                Ok(None) => false,
+                // Interrupted: ask again next time. Anything else (unreadable, another version, damaged): the
+                // name does not lead to this service.
+                Err(e) => matches!(e, iceoryx2::service::ServiceDetailsError::Interrupt),
+            }
         };
-        exists(&names.state(), MessagingPattern::PublishSubscribe)
-            && exists(&names.stats(), MessagingPattern::PublishSubscribe)
-            && exists(&names.faults(), MessagingPattern::Event)
+        let s = &self.services;
+        leads_here(&names.state(), MessagingPattern::PublishSubscribe, s.state.unique_service_id())
+            && leads_here(&names.stats(), MessagingPattern::PublishSubscribe, s.stats.unique_service_id())
+            && leads_here(&names.faults(), MessagingPattern::Event, s.faults.unique_service_id())
     }
 }
 
@@ -277,8 +305,12 @@ fn run<S: StateSource>(
     ready: &std::sync::mpsc::Sender<()>,
 ) -> Result<u64, IpcError> {
     let names = &settings.names;
-    let node = node(&settings.node_name)?;
+    let mut node = node(&settings.node_name)?;
     let mut ports = Ports::open(&node, names)?;
+    // Services this publisher created and then replaced (see `Ports::reachable`), each with the node that
+    // created it: a node holds one registration per service name, so a new service of the same name needs a
+    // node of its own while the old one lives.
+    let mut retired: Vec<(Services, Node<ipc::Service>)> = Vec::with_capacity(RETIRED_MAX);
     let _ = ready.send(());
 
     let mut last_mode: Option<u8> = None;
@@ -293,7 +325,7 @@ fn run<S: StateSource>(
             drained += 1;
             state.version = STATE_VERSION;
             state.ring_dropped = source.dropped();
-            match ports.state_pub.send_copy(state) {
+            match ports.publishers.state.send_copy(state) {
                 Ok(_) => published += 1,
                 Err(e) => {
                     failed += 1;
@@ -310,7 +342,7 @@ fn run<S: StateSource>(
                 _ => None,
             };
             if let Some(id) = event {
-                match ports.notifier.notify_with_custom_event_id(EventId::new(id)) {
+                match ports.publishers.notifier.notify_with_custom_event_id(EventId::new(id)) {
                     Ok(_) => {
                         counters.faults.fetch_add(1, Ordering::Relaxed);
                     }
@@ -325,7 +357,7 @@ fn run<S: StateSource>(
         counters.publish_failed.store(failed, Ordering::Relaxed);
         if drained == 0 {
             // Connects late subscribers and hands them the history even while the loop is not publishing.
-            let _ = ports.state_pub.update_connections();
+            let _ = ports.publishers.state.update_connections();
         }
         let elapsed = window_start.elapsed();
         if elapsed >= settings.stats_period || stopping {
@@ -342,19 +374,37 @@ fn run<S: StateSource>(
                 phases: source.take_phase_summaries(),
                 ..Stats::default()
             };
-            if ports.stats_pub.send_copy(stats).is_ok() {
+            if ports.publishers.stats.send_copy(stats).is_ok() {
                 counters.stats.fetch_add(1, Ordering::Relaxed);
             }
             window_start = Instant::now();
             window_first_cycle = None;
-            if !stopping && !Ports::findable(names) {
-                tracing::warn!("{}: a service of ours is gone by name; creating them again", names.instance());
-                drop(ports);
-                ports = Ports::open(&node, names)?;
+            if !stopping && !ports.reachable(names) {
+                if retired.len() == RETIRED_MAX {
+                    return Err(IpcError::ice(
+                        format!("{}: services replaced {RETIRED_MAX} times", names.instance()),
+                        "somebody keeps deleting or replacing them; ending (the daemon starts a new gateway)",
+                    ));
+                }
+                tracing::warn!(
+                    "{}: a name no longer leads to our service (its files removed or replaced); creating them again",
+                    names.instance()
+                );
+                // The replaced services stay alive (without ports) until this publisher ends: their readers see
+                // no publisher and move to the new ones, and none of them is the last holder, whose letting go
+                // would delete the new services' files by name.
+                let fresh = crate::services::node(&format!("{}-{}", settings.node_name, retired.len() + 1))?;
+                let old = std::mem::replace(&mut ports, Ports::open(&fresh, names)?);
+                drop(old.publishers);
+                retired.push((old.services, std::mem::replace(&mut node, fresh)));
             }
         }
         if stopping {
             // One final drain after the request (a source that never runs dry must not keep us here).
+            // The current services first, then the replaced ones (a replaced one whose last holder we are
+            // would otherwise delete the current one's files on the way out).
+            drop(ports);
+            drop(retired);
             return Ok(source.dropped());
         }
         std::thread::sleep(settings.poll);

@@ -459,6 +459,13 @@ pub fn main(fd: i32, parent: u32, instance: &str) -> i32 {
     };
     let mut last = Instant::now();
     while !eof.load(Ordering::Acquire) {
+        if !publisher.is_running() {
+            // It failed (e.g. its services could not be created again): end, so that the daemon starts a new
+            // gateway, rather than take states and publish none until the daemon finds this one stuck.
+            let e = publisher.stop().err().map_or_else(|| "ended".to_string(), |e| e.to_string());
+            tracing::error!("gateway: the publisher stopped: {e}");
+            return 1;
+        }
         std::thread::sleep(Duration::from_millis(10));
         if last.elapsed() >= REPORT_EVERY {
             last = Instant::now();

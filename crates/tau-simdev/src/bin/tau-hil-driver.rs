@@ -127,6 +127,9 @@ fn run(args: Args) -> Result<()> {
             let mut sample = EncoderSample::default();
             let mut fault: Option<(u64, String)> = None;
             let (mut fresh, mut stale, mut max_torque) = (0u64, 0u64, [0.0f64; JOINTS]);
+            // Runs of fresh samples whose angles equal the previous fresh sample's (a stuck encoder), seen here
+            // without loss, where candump in the guest drops frames: the longest and the next.
+            let (mut frozen, mut last_fresh_q) = (FrozenRuns::default(), None::<[f64; JOINTS]>);
             dev.enable().context("enable")?;
             let start = Instant::now();
             let period = Duration::from_secs_f64(period_s);
@@ -143,7 +146,11 @@ fn run(args: Args) -> Result<()> {
                     status = dev.read(&mut sample);
                 }
                 match status {
-                    Ok(ReadStatus::Fresh) => fresh += 1,
+                    Ok(ReadStatus::Fresh) => {
+                        fresh += 1;
+                        frozen.push(last_fresh_q == Some(sample.q_rad));
+                        last_fresh_q = Some(sample.q_rad);
+                    }
                     _ => stale += 1,
                 }
                 let check = monitor.check(status, &sample, &limits);
@@ -183,6 +190,8 @@ fn run(args: Args) -> Result<()> {
             let _ = writeln!(text, "fault_cycle={}", fault.as_ref().map_or(0, |f| f.0));
             let _ = writeln!(text, "fault_cause={}", fault.as_ref().map_or("none", |f| f.1.as_str()));
             let _ = writeln!(text, "fresh={fresh}\nstale={stale}");
+            let (longest, next) = frozen.finish();
+            let _ = writeln!(text, "frozen_runs={longest},{next}");
             let _ = writeln!(text, "max_abs_torque_nm={}", join(&max_torque));
             let _ = writeln!(text, "torque_nm_max={}", join(&torque_nm_max));
             let _ = writeln!(
@@ -213,4 +222,37 @@ fn run(args: Args) -> Result<()> {
 
 fn join(xs: &[f64; JOINTS]) -> String {
     xs.iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>().join(",")
+}
+
+/// The two longest runs of `push(true)` (a sample equal to the one before).
+#[derive(Default)]
+struct FrozenRuns {
+    run: u64,
+    longest: u64,
+    next: u64,
+}
+
+impl FrozenRuns {
+    fn push(&mut self, same: bool) {
+        if same {
+            self.run += 1;
+        } else {
+            self.close();
+        }
+    }
+
+    fn close(&mut self) {
+        let run = std::mem::take(&mut self.run);
+        if run > self.longest {
+            self.next = self.longest;
+            self.longest = run;
+        } else if run > self.next {
+            self.next = run;
+        }
+    }
+
+    fn finish(mut self) -> (u64, u64) {
+        self.close();
+        (self.longest, self.next)
+    }
 }

@@ -146,8 +146,10 @@ pub(super) fn torques_after_fault(log: &Log, plan: &Plan) -> Result<usize, Strin
     Ok(syncs)
 }
 
-/// The two longest runs of encoder answers (frame 1) whose counts equal the previous answer's while the counter
-/// advanced. Runs, not cycle numbers: candump in the slow guest drops frames, so positions in the log shift.
+/// The two longest runs of encoder answers (frame 1) whose counts equal the previous logged answer's while the
+/// counter advanced, in answers: the counter's advance over the run, not the number of logged frames, since
+/// candump in the slow guest drops frames (44 % of the encoder frames in one loaded run), which a count of logged
+/// frames would take for a shorter run.
 pub(super) fn frozen_runs(log: &Log, plan: &Plan) -> (usize, usize) {
     let (mut longest, mut second, mut run) = (0, 0, 0);
     let mut previous: Option<(u8, [i64; 6])> = None;
@@ -163,8 +165,13 @@ pub(super) fn frozen_runs(log: &Log, plan: &Plan) -> (usize, usize) {
         if let Ok(Message::Encoder(e)) = plan.decode(f.id, f.extended, f.fd, &f.data)
             && e.frame == 0
         {
-            if previous.is_some_and(|(c, raw)| c != e.counter && raw == e.raw) {
-                run += 1;
+            if let Some((c, raw)) = previous
+                && c != e.counter
+                && raw == e.raw
+            {
+                // The counter rolls over at 2^counter_bits.
+                let modulus = 1u16 << e.counter_bits;
+                run += usize::from((u16::from(e.counter) + modulus - u16::from(c)) % modulus);
             } else {
                 close(run);
                 run = 0;
@@ -309,6 +316,15 @@ mod tests {
             let _ = writeln!(text, "(1.{i:06}) vcan0 {:?}", frames[0]);
         }
         assert_eq!(frozen_runs(&Log::parse(&text), &s.plan), (49, 0));
+        // candump dropping frames (every third, and ten in a row inside the run) shortens it only at its edge: the
+        // first frozen answer (100) is among the dropped, so the run counts from 101.
+        let dropped: String = text
+            .lines()
+            .enumerate()
+            .filter(|(i, _)| i % 3 != 1 && !(120..130).contains(i))
+            .map(|(_, l)| format!("{l}\n"))
+            .collect();
+        assert_eq!(frozen_runs(&Log::parse(&dropped), &s.plan), (48, 0));
     }
 
     #[test]
