@@ -491,6 +491,15 @@ impl Dynamics {
         Ok(jinv)
     }
 
+    /// The map from a TCP force (N, world frame) to generalized forces at a platform pose: `W = [I; [R t]×]`.
+    fn tcp_force_map(&self, platform: &Pose) -> Matrix6x3<f64> {
+        let lever = platform.orientation * self.kin.geometry().tcp_in_platform_m;
+        let mut w = Matrix6x3::zeros();
+        w.fixed_view_mut::<3, 3>(0, 0).fill_diagonal(1.0);
+        w.fixed_view_mut::<3, 3>(3, 0).copy_from(&skew(&lever));
+        w
+    }
+
     /// The static terms at a platform pose (G, J⁻¹, the TCP force map): the same numbers as
     /// [`Dynamics::equations_of_motion`] at rest, computed without the mass matrix and the velocity terms.
     pub fn statics(&self, platform: &Pose) -> Result<Statics, DynamicsError> {
@@ -520,9 +529,7 @@ impl Dynamics {
             out.gravity[3 + i] += g_m[i];
         }
         out.gravity[2] += pl.mass_kg * g;
-        let lever = platform.orientation * self.kin.geometry().tcp_in_platform_m;
-        out.tcp_force_map.fixed_view_mut::<3, 3>(0, 0).fill_diagonal(1.0);
-        out.tcp_force_map.fixed_view_mut::<3, 3>(3, 0).copy_from(&skew(&lever));
+        out.tcp_force_map = self.tcp_force_map(platform);
         Ok(out)
     }
 
@@ -589,9 +596,7 @@ impl Dynamics {
         }
         out.gravity[2] += pl.mass_kg * g;
 
-        let lever = state.platform.orientation * self.kin.geometry().tcp_in_platform_m;
-        out.tcp_force_map.fixed_view_mut::<3, 3>(0, 0).fill_diagonal(1.0);
-        out.tcp_force_map.fixed_view_mut::<3, 3>(3, 0).copy_from(&skew(&lever));
+        out.tcp_force_map = self.tcp_force_map(&state.platform);
 
         out.friction_nm = self.friction(&out.joint_rates_rad_per_s);
         Ok(out)

@@ -256,3 +256,20 @@ impl FrozenRuns {
         (self.longest, self.next)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::FrozenRuns;
+
+    #[test]
+    fn frozen_runs_are_the_two_longest_runs_of_repeats() {
+        let mut f = FrozenRuns::default();
+        // A moving device (no repeats), a run of 3, moving, a stuck encoder (49 repeats), moving, a run of 5 last.
+        let pattern = [vec![false; 10], vec![true; 3], vec![false; 4], vec![true; 49], vec![false; 2], vec![true; 5]];
+        for same in pattern.concat() {
+            f.push(same);
+        }
+        assert_eq!(f.finish(), (49, 5));
+        assert_eq!(FrozenRuns::default().finish(), (0, 0));
+    }
+}
