@@ -122,8 +122,16 @@ def main() -> int:
     import iceoryx2 as iox2
 
     iox2.set_log_level(iox2.LogLevel.Warn)
+    # iceoryx2's own removal of dead nodes walks every service a dead node used, and any local user can scribble
+    # on those segments: one damaged service in the root made every node creation abort (docs/ipc.md, "Dead
+    # processes"). The daemon's gateway and the Rust clients remove this instance's dead nodes instead.
+    config = iox2.config.global_config()
+    config.global_cfg.node.cleanup_dead_nodes_on_creation = False
+    config.global_cfg.node.cleanup_dead_nodes_on_destruction = False
+    config.global_cfg.service.cleanup_dead_nodes_on_open = False
     node = (
         iox2.NodeBuilder.new()
+        .config(config)
         .name(iox2.NodeName.new("tau-python-reader"))
         .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
         .create(iox2.ServiceType.Ipc)

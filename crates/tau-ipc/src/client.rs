@@ -66,12 +66,16 @@ const ORPHANED_FOR: Duration = Duration::from_secs(1);
 
 impl<T: Topic> Reader<T> {
     /// A reader with its own node (`node_name`) and a queue of `buffer` samples (≤ the service's maximum,
-    /// 256 for the state). Does not open anything yet.
+    /// 256 for the state). Does not open anything yet; removes the dead nodes of `names`' services
+    /// ([`crate::services::remove_dead_nodes`]).
     ///
     /// # Errors
     /// [`IpcError`] if the node cannot be created.
     pub fn new(names: ServiceNames, node_name: &str, buffer: usize) -> Result<Reader<T>, IpcError> {
-        Ok(Reader { open: None, node: node(node_name)?, names, buffer, waiting_for: None, orphaned_since: None })
+        let node = node(node_name)?;
+        // A monitor killed earlier leaves its slots taken until somebody removes its dead node.
+        crate::services::remove_dead_nodes(&names);
+        Ok(Reader { open: None, node, names, buffer, waiting_for: None, orphaned_since: None })
     }
 
     /// Opens the service if it is not open yet. `Ok(false)`: it does not exist (no daemon yet).
@@ -174,6 +178,7 @@ impl FaultListener {
     /// [`IpcError`].
     pub fn open(names: &ServiceNames, node_name: &str) -> Result<Option<FaultListener>, IpcError> {
         let node = node(node_name)?;
+        crate::services::remove_dead_nodes(names);
         let svc = match node.service_builder(&names.faults()).event().open() {
             Ok(svc) => svc,
             Err(

@@ -297,6 +297,49 @@ impl Ports {
     }
 }
 
+/// How long after a gateway died while removing dead nodes the next ones skip that step.
+const DEAD_NODE_RETRY: Duration = Duration::from_secs(600);
+
+/// Removes this instance's dead nodes ([`crate::services::remove_dead_nodes`]: monitors or gateways killed with
+/// SIGKILL, or ones that died inside iceoryx2 on a damaged segment) once this publisher's services are new,
+/// so that the dead nodes' registrations lead to sound segments. Their connection segments may still be
+/// damaged, and walking one may kill this process; so the step is marked by a file
+/// `<instance>.removing-dead-nodes` in the runtime folder while it runs, and a gateway that finds a mark younger
+/// than [`DEAD_NODE_RETRY`] (its predecessor died there) skips the step and says so: publishing comes first.
+fn remove_dead_nodes(names: &ServiceNames) {
+    let mark = crate::root::IpcRoot::get().dir.join(format!("{}.removing-dead-nodes", names.instance()));
+    if let Ok(meta) = std::fs::symlink_metadata(&mark) {
+        let age = meta.modified().ok().and_then(|m| m.elapsed().ok()).unwrap_or_default();
+        if age < DEAD_NODE_RETRY {
+            tracing::warn!(
+                "not removing dead nodes: a gateway died while doing it {:.0} s ago ({} is left); a gateway \
+                 started {} s after that tries again",
+                age.as_secs_f64(),
+                mark.display(),
+                DEAD_NODE_RETRY.as_secs()
+            );
+            return;
+        }
+        let _ = std::fs::remove_file(&mark);
+    }
+    // A new file, never one that is there (a symbolic link a member of the folder's group put in its place).
+    if let Err(e) = std::fs::OpenOptions::new().write(true).create_new(true).open(&mark) {
+        tracing::warn!("not removing dead nodes: cannot create {} ({e})", mark.display());
+        return;
+    }
+    let done = crate::services::remove_dead_nodes(names);
+    let _ = std::fs::remove_file(&mark);
+    if done != crate::services::DeadNodes::default() {
+        tracing::info!(
+            "dead nodes: {} removed, {} of other services left alone, {} not removable (another user's files, \
+             or being removed)",
+            done.removed,
+            done.foreign,
+            done.failed
+        );
+    }
+}
+
 fn run<S: StateSource>(
     mut source: S,
     settings: &PublisherSettings,
@@ -311,6 +354,7 @@ fn run<S: StateSource>(
     // created it: a node holds one registration per service name, so a new service of the same name needs a
     // node of its own while the old one lives.
     let mut retired: Vec<(Services, Node<ipc::Service>)> = Vec::with_capacity(RETIRED_MAX);
+    remove_dead_nodes(names);
     let _ = ready.send(());
 
     let mut last_mode: Option<u8> = None;
@@ -395,6 +439,7 @@ fn run<S: StateSource>(
                 // would delete the new services' files by name.
                 let fresh = crate::services::node(&format!("{}-{}", settings.node_name, retired.len() + 1))?;
                 let old = std::mem::replace(&mut ports, Ports::open(&fresh, names)?);
+                remove_dead_nodes(names);
                 drop(old.publishers);
                 retired.push((old.services, std::mem::replace(&mut node, fresh)));
             }

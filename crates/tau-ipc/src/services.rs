@@ -117,14 +117,92 @@ impl Default for ServiceNames {
 }
 
 /// A node with the project's settings: iceoryx2's own signal handling off (the daemon has one shutdown
-/// mechanism), dead nodes' resources removed on creation (iceoryx2's default, relied on).
+/// mechanism), and none of iceoryx2's own removal of dead nodes (on creation, on drop, on opening a service):
+/// that removal walks the shared management data of *every* service a dead node used, and any local user can
+/// scribble on those segments (`/dev/shm`, mode 0666 with `multi-user`). A damaged service that a dead monitor
+/// or gateway is still registered in made every node creation abort inside iceoryx2 (a misaligned pointer in a
+/// debug build; anything in a release build) — the next gateway's too, so none could replace the damaged
+/// service, and a damaged service of another instance under the same root poisoned every process of this one.
+/// Dead nodes are removed by [`remove_dead_nodes`] instead, which touches only this instance's services.
 ///
 /// # Errors
 /// [`IpcError::Iceoryx`].
 pub fn node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
+    static CONFIG: std::sync::OnceLock<Config> = std::sync::OnceLock::new();
+    let config = CONFIG.get_or_init(|| {
+        let mut c = crate::root::config().clone();
+        c.global.node.cleanup_dead_nodes_on_creation = false;
+        c.global.node.cleanup_dead_nodes_on_destruction = false;
+        c.global.service.cleanup_dead_nodes_on_open = false;
+        c
+    });
+    node_with(name, config)
+}
+
+/// What [`remove_dead_nodes`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct DeadNodes {
+    /// Dead nodes whose resources were removed.
+    pub removed: usize,
+    /// Dead nodes left alone: registered in a service of another instance (or their registrations unreadable).
+    pub foreign: usize,
+    /// Dead nodes whose removal failed (another user's files in sticky `/dev/shm`, or being removed right now).
+    pub failed: usize,
+}
+
+/// Removes the resources of the dead nodes (processes killed with SIGKILL, or that died inside iceoryx2) that
+/// are registered in no service but `names`' three (or in none): their subscriber, publisher and node slots,
+/// their port tags and the data segments this user may unlink. A monitor killed and started again so finds its
+/// predecessor's slots free. Dead nodes of other services are left to those services' own processes. Walks
+/// this instance's services' management data: call it when they are known to be sound (the publisher: right
+/// after creating them anew; clients: at start).
+pub fn remove_dead_nodes(names: &ServiceNames) -> DeadNodes {
+    use iceoryx2::node::NodeView as _;
+    use iceoryx2::service::service_hash::ServiceHash;
+    type Hasher = <ipc::Service as iceoryx2::service::Service>::ServiceNameHasher;
+    let ours = [
+        ServiceHash::new::<Hasher>(&names.state(), MessagingPattern::PublishSubscribe),
+        ServiceHash::new::<Hasher>(&names.stats(), MessagingPattern::PublishSubscribe),
+        ServiceHash::new::<Hasher>(&names.faults(), MessagingPattern::Event),
+    ];
+    let cfg = crate::root::config();
+    let nodes = crate::root::IpcRoot::get().root.join(cfg.global.node.directory.to_string());
+    let (prefix, suffix) = (cfg.global.prefix.to_string(), cfg.global.node.service_tag_suffix.to_string());
+    // The services a node is registered in: one tag file `<prefix><service hash><suffix>` each in its folder.
+    let only_ours = |id: u128| -> bool {
+        let Ok(entries) = std::fs::read_dir(nodes.join(id.to_string())) else { return false };
+        entries.flatten().all(|e| {
+            let file = e.file_name();
+            let file = file.to_string_lossy();
+            match file.strip_prefix(&prefix).and_then(|f| f.strip_suffix(&suffix)) {
+                Some(hash) => ours.iter().any(|o| o.as_str() == hash),
+                None => true,
+            }
+        })
+    };
+    let mut done = DeadNodes::default();
+    let listed = Node::<ipc::Service>::list(cfg, |state| {
+        if let NodeState::Dead(view) = state {
+            if !only_ours(view.id().value()) {
+                done.foreign += 1;
+            } else if view.blocking_remove_stale_resources(std::time::Duration::ZERO).is_ok() {
+                done.removed += 1;
+            } else {
+                done.failed += 1;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    if let Err(e) = listed {
+        tracing::warn!("listing the nodes to remove dead ones failed: {e:?}");
+    }
+    done
+}
+
+fn node_with(name: &str, config: &Config) -> Result<Node<ipc::Service>, IpcError> {
     let node_name = NodeName::new(name).map_err(|e| IpcError::ice(format!("node name {name:?}"), e))?;
     NodeBuilder::new()
-        .config(crate::root::config())
+        .config(config)
         .name(&node_name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
@@ -178,7 +256,8 @@ pub fn access_problem(root: &std::path::Path) -> Option<String> {
 }
 
 /// Nodes on this machine's iceoryx2 root: (alive, dead). Dead ones are processes that ended without cleaning
-/// up (e.g. SIGKILL); the next node creation removes their resources.
+/// up (e.g. SIGKILL); [`remove_dead_nodes`] (each client's start, each publisher's creation of its services)
+/// removes an instance's.
 ///
 /// # Errors
 /// [`IpcError::Iceoryx`] if the node list cannot be read.

@@ -154,8 +154,10 @@ fn after_a_sigkill_a_new_monitor_attaches_and_the_dead_one_is_cleaned_up() {
     let m = Monitor::start(&inst, &[]);
     let a = m.next_cycle();
     assert!(m.next_cycle() > a);
-    let (_, dead) = tau_ipc::services::node_census().unwrap();
-    assert_eq!(dead, 0, "creating the new monitor's node removed the dead nodes");
+    // The new monitor removed its dead predecessors at its start: none of this instance's is left (dead nodes of
+    // other instances, in the same root, are left to those).
+    let left = tau_ipc::services::remove_dead_nodes(&tau_ipc::ServiceNames::new(&inst).unwrap());
+    assert_eq!((left.removed, left.failed), (0, 0), "the new monitor removed the dead nodes: {left:?}");
 }
 
 /// Project crates the monitor's binary links, from Cargo.lock (transitively): only tau-ipc.

@@ -24,6 +24,7 @@ use crate::multi_user::{GROUP, MEMBER, OTHER, as_user, ensure_accounts, is_root,
 const ISO_DAEMON: &str = "tau-iso-daemon";
 const KILL_DAEMON: &str = "tau-isk-daemon";
 const CMD_DAEMON: &str = "tau-isc-daemon";
+const DAMAGE_DAEMON: &str = "tau-isd-daemon";
 
 fn root_or_skip(test: &str, daemon: &str) -> bool {
     if is_root() {
@@ -97,6 +98,30 @@ impl Daemon {
     }
 }
 
+/// Kills the gateway with SIGKILL and waits until the daemon has started the next one.
+fn kill_gateway(daemon: &Daemon) {
+    let pid = daemon.gateway();
+    run(Command::new("kill").args(["-KILL", &pid.to_string()]));
+    let t = Instant::now();
+    while daemon.gateway() == pid {
+        assert!(t.elapsed() < Duration::from_secs(15), "the gateway came back");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// The rig of `test` (instance `taud-<tag><pid>`) with its daemon running as `user`, in contact; `None` without
+/// root (skipped).
+fn daemon_in_contact(test: &str, tag: &str, user: &str) -> Option<(Daemon, std::path::PathBuf, String)> {
+    if !root_or_skip("isolation", user) {
+        return None;
+    }
+    let instance = format!("taud-{tag}{}", std::process::id());
+    let dir = rig_for(test, &instance, user);
+    let daemon = start(&dir, user, 90);
+    wait_for_contact(&dir, &instance);
+    Some((daemon, dir, instance))
+}
+
 /// Waits until a member's monitor shows the loop in contact.
 fn wait_for_contact(dir: &Path, instance: &str) {
     let mut m = monitor(dir, MEMBER, instance, Some(4000));
@@ -156,15 +181,14 @@ fn publishing_resumes(daemon: &Daemon, dir: &Path, instance: &str, n: usize) {
     let got = match a_monitor_reads(dir, instance, n, Duration::from_secs(30)) {
         Ok(got) => got,
         Err(first) => {
-            let pid = daemon.gateway();
-            run(Command::new("kill").args(["-KILL", &pid.to_string()]));
-            let t = Instant::now();
-            while daemon.gateway() == pid {
-                assert!(t.elapsed() < Duration::from_secs(15), "the gateway came back");
-                std::thread::sleep(Duration::from_millis(50));
-            }
+            kill_gateway(daemon);
             let got = a_monitor_reads(dir, instance, n, Duration::from_secs(30)).unwrap_or_else(|after| {
-                panic!("no monitor reads after the attack: {first:#?}; nor after the gateway was replaced: {after:#?}")
+                let log = std::fs::read_to_string(dir.join("taud.log")).unwrap_or_default();
+                let tail: Vec<&str> = log.lines().rev().take(60).collect::<Vec<_>>().into_iter().rev().collect();
+                panic!(
+                    "no monitor reads after the attack: {first:#?}; nor after the gateway was replaced: {after:#?}; \
+                     the daemon's log ends: {tail:#?}"
+                )
             });
             eprintln!(
                 "scribble: monitors read again only after the gateway was replaced; before: {} monitors ended: {:?}",
@@ -228,13 +252,7 @@ fn writes(c: Child) -> u64 {
 
 #[test]
 fn scribbling_on_every_segment_and_file_another_user_can_open_never_reaches_the_loop() {
-    if !root_or_skip("isolation", ISO_DAEMON) {
-        return;
-    }
-    let instance = format!("taud-iso{}", std::process::id());
-    let dir = rig_for("isolation-scribble", &instance, ISO_DAEMON);
-    let daemon = start(&dir, ISO_DAEMON, 90);
-    wait_for_contact(&dir, &instance);
+    let Some((daemon, dir, instance)) = daemon_in_contact("isolation-scribble", "iso", ISO_DAEMON) else { return };
     let first_gateway = daemon.gateway();
     // A user outside the group (the segments in /dev/shm only) and a member (the root's files too), together.
     let outsider = scribble(&dir, OTHER, &dir.join("run"), 10);
@@ -257,15 +275,51 @@ fn scribbling_on_every_segment_and_file_another_user_can_open_never_reaches_the_
     }
 }
 
+/// The state the random scribbling above reaches only now and then (it failed a CI run): a monitor killed with
+/// SIGKILL is still registered in the state service when another user overwrites that service's management
+/// segments in `/dev/shm` (all but the version word, so iceoryx2 still opens them). Every node creation then
+/// removes the dead monitor's registration by walking the damaged segment and aborts inside iceoryx2; the
+/// gateway's own did too, so no gateway could ever replace the damaged service, and every monitor died, also
+/// after the gateway was replaced. Now the gateway creates its node without that step, replaces the services
+/// first and removes dead nodes after: the gateway that follows a killed one publishes, and a monitor reads.
+#[test]
+fn a_damaged_service_a_dead_monitor_is_registered_in_is_replaced_by_the_next_gateway() {
+    let Some((daemon, dir, instance)) = daemon_in_contact("isolation-damage", "isd", DAMAGE_DAEMON) else { return };
+    // A monitor that reads and is killed: a dead node registered in the state service.
+    let mut m = monitor(&dir, MEMBER, &instance, None);
+    assert_eq!(lines(&mut m, 50, Duration::from_secs(20)).len(), 50, "the monitor read");
+    run(Command::new("kill").args(["-KILL", &m.id().to_string()]));
+    let _ = m.wait();
+    // The outsider overwrites every management segment of the daemon's user from byte 64 on.
+    let script = format!(
+        r#"n=0; for f in $(find /dev/shm -maxdepth 1 -user {DAMAGE_DAEMON} -name '*.dynamic' -type f); do
+  sz=$(stat -c %s "$f"); head -c $((sz - 64)) /dev/urandom | dd of="$f" bs=1 seek=64 conv=notrunc status=none && n=$((n+1))
+done; echo $n"#
+    );
+    let damaged = writes(
+        as_user(OTHER, &dir, Path::new("/bin/bash")).args(["-c", &script]).stdout(Stdio::piped()).spawn().unwrap(),
+    );
+    assert!(damaged >= 3, "the outsider overwrote the state, stats and fault services' segments: {damaged}");
+    // The gateway that served them is killed; the daemon starts the next one.
+    kill_gateway(&daemon);
+    let got = a_monitor_reads(&dir, &instance, 200, Duration::from_secs(30)).unwrap_or_else(|ended| {
+        let log = std::fs::read_to_string(dir.join("taud.log")).unwrap_or_default();
+        panic!("no monitor reads after the next gateway started: {ended:#?}; taud: {log}")
+    });
+    let cycles: Vec<u64> = got.iter().filter_map(|s| s["cycle"].as_u64()).collect();
+    assert!(cycles.windows(2).all(|w| w[1] > w[0]), "increasing: {cycles:?}");
+    let (s, log) = daemon.stop();
+    loop_held(&s);
+    // The next gateway removed the dead monitor (and its dead predecessor) once its services were new.
+    let removed: Vec<&str> = log.lines().filter(|l| l.contains("dead nodes: ")).collect();
+    let count = |l: &&str| l.split("dead nodes: ").nth(1).and_then(|r| r.split(' ').next()?.parse::<u32>().ok());
+    assert!(removed.iter().filter_map(count).any(|n| n >= 1), "the gateway removed the dead nodes: {removed:?}");
+    eprintln!("damage: {damaged} segments overwritten; {}; {removed:?}", s["ipc"]);
+}
+
 #[test]
 fn a_gateway_killed_with_sigkill_under_load_comes_back_and_the_loop_runs_on() {
-    if !root_or_skip("isolation", KILL_DAEMON) {
-        return;
-    }
-    let instance = format!("taud-isk{}", std::process::id());
-    let dir = rig_for("isolation-kill", &instance, KILL_DAEMON);
-    let daemon = start(&dir, KILL_DAEMON, 90);
-    wait_for_contact(&dir, &instance);
+    let Some((daemon, dir, instance)) = daemon_in_contact("isolation-kill", "isk", KILL_DAEMON) else { return };
     // Load: two monitors reading all along.
     let readers: Vec<Child> = (0..2).map(|_| monitor(&dir, MEMBER, &instance, None)).collect();
     let mut seen = Vec::new();
@@ -273,12 +327,7 @@ fn a_gateway_killed_with_sigkill_under_load_comes_back_and_the_loop_runs_on() {
         let pid = daemon.gateway();
         assert!(!seen.contains(&pid), "a new gateway each time: {pid} in {seen:?}");
         seen.push(pid);
-        run(Command::new("kill").args(["-KILL", &pid.to_string()]));
-        let t = Instant::now();
-        while daemon.gateway() == pid {
-            assert!(t.elapsed() < Duration::from_secs(15), "the gateway came back");
-            std::thread::sleep(Duration::from_millis(50));
-        }
+        kill_gateway(&daemon);
         publishing_resumes(&daemon, &dir, &instance, 100);
     }
     for mut r in readers {
