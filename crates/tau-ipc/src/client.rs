@@ -158,7 +158,7 @@ impl<T: Topic> Reader<T> {
         }
     }
 
-    /// The node (e.g. for `try_cleanup_dead_nodes`).
+    /// The node.
     pub fn node(&self) -> &Node<ipc::Service> {
         &self.node
     }

@@ -68,6 +68,7 @@ struct Counters {
     publish_failed: AtomicU64,
     faults: AtomicU64,
     stats: AtomicU64,
+    dead_node_steps: AtomicU64,
 }
 
 /// What the publisher did.
@@ -102,6 +103,12 @@ impl PublisherHandle {
     /// then returns).
     pub fn is_running(&self) -> bool {
         self.thread.as_ref().is_some_and(|t| !t.is_finished())
+    }
+
+    /// How many removals of dead nodes have ended (one starts when the services are created, and again
+    /// each time they are re-created; see `spawn_dead_node_removal`).
+    pub fn dead_node_steps(&self) -> u64 {
+        self.counters.dead_node_steps.load(Ordering::Acquire)
     }
 
     /// Its counts so far (`ring_dropped`: 0, known to the source).
@@ -297,46 +304,34 @@ impl Ports {
     }
 }
 
-/// How long after a gateway died while removing dead nodes the next ones skip that step.
-const DEAD_NODE_RETRY: Duration = Duration::from_secs(600);
-
 /// Removes this instance's dead nodes ([`crate::services::remove_dead_nodes`]: monitors or gateways killed with
-/// SIGKILL, or ones that died inside iceoryx2 on a damaged segment) once this publisher's services are new,
-/// so that the dead nodes' registrations lead to sound segments. Their connection segments may still be
-/// damaged, and walking one may kill this process; so the step is marked by a file
-/// `<instance>.removing-dead-nodes` in the runtime folder while it runs, and a gateway that finds a mark younger
-/// than [`DEAD_NODE_RETRY`] (its predecessor died there) skips the step and says so: publishing comes first.
-fn remove_dead_nodes(names: &ServiceNames) {
-    let mark = crate::root::IpcRoot::get().dir.join(format!("{}.removing-dead-nodes", names.instance()));
-    if let Ok(meta) = std::fs::symlink_metadata(&mark) {
-        let age = meta.modified().ok().and_then(|m| m.elapsed().ok()).unwrap_or_default();
-        if age < DEAD_NODE_RETRY {
-            tracing::warn!(
-                "not removing dead nodes: a gateway died while doing it {:.0} s ago ({} is left); a gateway \
-                 started {} s after that tries again",
-                age.as_secs_f64(),
-                mark.display(),
-                DEAD_NODE_RETRY.as_secs()
+/// SIGKILL, or ones that died inside iceoryx2 on a damaged segment) once this publisher's services are new, so
+/// that the dead nodes' registrations lead to sound management segments; on a thread of its own, so that
+/// publishing starts at once and a slow removal (many dead monitors) is not taken for a hung gateway. Counts
+/// the finished steps in `counters.dead_node_steps`.
+fn spawn_dead_node_removal(names: &ServiceNames, counters: &Arc<Counters>) -> Option<JoinHandle<()>> {
+    let (names, counters) = (names.clone(), Arc::clone(counters));
+    let step = move || {
+        let done = crate::services::remove_dead_nodes(&names);
+        if let Some(why) = &done.skipped {
+            tracing::warn!("{}: dead nodes not removed: {why}", names.instance());
+        } else if done.removed + done.foreign + done.failed > 0 {
+            tracing::info!(
+                "dead nodes: {} removed, {} of other services left alone, {} not removable (another user's \
+                 files, or being removed)",
+                done.removed,
+                done.foreign,
+                done.failed
             );
-            return;
         }
-        let _ = std::fs::remove_file(&mark);
-    }
-    // A new file, never one that is there (a symbolic link a member of the folder's group put in its place).
-    if let Err(e) = std::fs::OpenOptions::new().write(true).create_new(true).open(&mark) {
-        tracing::warn!("not removing dead nodes: cannot create {} ({e})", mark.display());
-        return;
-    }
-    let done = crate::services::remove_dead_nodes(names);
-    let _ = std::fs::remove_file(&mark);
-    if done != crate::services::DeadNodes::default() {
-        tracing::info!(
-            "dead nodes: {} removed, {} of other services left alone, {} not removable (another user's files, \
-             or being removed)",
-            done.removed,
-            done.foreign,
-            done.failed
-        );
+        counters.dead_node_steps.fetch_add(1, Ordering::Release);
+    };
+    match std::thread::Builder::new().name("taud-ipc-dead".into()).spawn(step) {
+        Ok(t) => Some(t),
+        Err(e) => {
+            tracing::warn!("dead nodes not removed: cannot start a thread ({e})");
+            None
+        }
     }
 }
 
@@ -344,7 +339,7 @@ fn run<S: StateSource>(
     mut source: S,
     settings: &PublisherSettings,
     stop: &AtomicBool,
-    counters: &Counters,
+    counters: &Arc<Counters>,
     ready: &std::sync::mpsc::Sender<()>,
 ) -> Result<u64, IpcError> {
     let names = &settings.names;
@@ -354,8 +349,8 @@ fn run<S: StateSource>(
     // created it: a node holds one registration per service name, so a new service of the same name needs a
     // node of its own while the old one lives.
     let mut retired: Vec<(Services, Node<ipc::Service>)> = Vec::with_capacity(RETIRED_MAX);
-    remove_dead_nodes(names);
     let _ = ready.send(());
+    let mut dead_node_removal = spawn_dead_node_removal(names, counters);
 
     let mut last_mode: Option<u8> = None;
     let mut window_start = Instant::now();
@@ -439,7 +434,9 @@ fn run<S: StateSource>(
                 // would delete the new services' files by name.
                 let fresh = crate::services::node(&format!("{}-{}", settings.node_name, retired.len() + 1))?;
                 let old = std::mem::replace(&mut ports, Ports::open(&fresh, names)?);
-                remove_dead_nodes(names);
+                if dead_node_removal.as_ref().is_none_or(JoinHandle::is_finished) {
+                    dead_node_removal = spawn_dead_node_removal(names, counters);
+                }
                 drop(old.publishers);
                 retired.push((old.services, std::mem::replace(&mut node, fresh)));
             }
@@ -450,6 +447,9 @@ fn run<S: StateSource>(
             // would otherwise delete the current one's files on the way out).
             drop(ports);
             drop(retired);
+            if let Some(t) = dead_node_removal {
+                let _ = t.join();
+            }
             return Ok(source.dropped());
         }
         std::thread::sleep(settings.poll);

@@ -140,23 +140,63 @@ pub fn node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
 }
 
 /// What [`remove_dead_nodes`] did.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct DeadNodes {
     /// Dead nodes whose resources were removed.
     pub removed: usize,
-    /// Dead nodes left alone: registered in a service of another instance (or their registrations unreadable).
+    /// Dead nodes left alone: registered in a service of another instance, or their registrations or details
+    /// unreadable.
     pub foreign: usize,
     /// Dead nodes whose removal failed (another user's files in sticky `/dev/shm`, or being removed right now).
     pub failed: usize,
+    /// Why nothing was tried, if so: a process died during this step not long ago (see [`remove_dead_nodes`]),
+    /// or its mark cannot be made.
+    pub skipped: Option<String>,
+}
+
+/// How long after a process died while removing an instance's dead nodes the others skip that step.
+pub const DEAD_NODE_RETRY: std::time::Duration = std::time::Duration::from_secs(600);
+
+/// The file that marks the removal of `instance`'s dead nodes while it runs.
+pub fn dead_node_mark(instance: &str) -> std::path::PathBuf {
+    crate::root::IpcRoot::get().dir.join(format!("{instance}.removing-dead-nodes"))
 }
 
 /// Removes the resources of the dead nodes (processes killed with SIGKILL, or that died inside iceoryx2) that
 /// are registered in no service but `names`' three (or in none): their subscriber, publisher and node slots,
 /// their port tags and the data segments this user may unlink. A monitor killed and started again so finds its
-/// predecessor's slots free. Dead nodes of other services are left to those services' own processes. Walks
-/// this instance's services' management data: call it when they are known to be sound (the publisher: right
-/// after creating them anew; clients: at start).
+/// predecessor's slots free. Dead nodes of other services are left to those services' own processes.
+///
+/// It walks this instance's services' management data and the dead nodes' connection segments, which other
+/// users can damage, so a process may die in it (the publisher calls it right after creating its services
+/// anew, clients at their start). The step is therefore marked by the file [`dead_node_mark`] in the runtime
+/// folder while it runs: whoever finds a mark younger than [`DEAD_NODE_RETRY`] (the process that made it died)
+/// skips the step and says why in [`DeadNodes::skipped`]; so does one that cannot make the mark (a client
+/// without write access to the folder). A mark dated in the future counts as old.
 pub fn remove_dead_nodes(names: &ServiceNames) -> DeadNodes {
+    let mark = dead_node_mark(names.instance());
+    if let Ok(meta) = std::fs::symlink_metadata(&mark) {
+        if let Some(age) = meta.modified().ok().and_then(|m| m.elapsed().ok()).filter(|a| *a < DEAD_NODE_RETRY) {
+            let why = format!(
+                "a process died removing dead nodes {:.0} s ago ({} is left); tried again {} s after that",
+                age.as_secs_f64(),
+                mark.display(),
+                DEAD_NODE_RETRY.as_secs()
+            );
+            return DeadNodes { skipped: Some(why), ..DeadNodes::default() };
+        }
+        let _ = std::fs::remove_file(&mark);
+    }
+    // A new file, never one that is there (a symbolic link a member of the folder's group put in its place).
+    if let Err(e) = std::fs::OpenOptions::new().write(true).create_new(true).open(&mark) {
+        return DeadNodes { skipped: Some(format!("cannot create {} ({e})", mark.display())), ..DeadNodes::default() };
+    }
+    let done = remove_dead_nodes_of(names);
+    let _ = std::fs::remove_file(&mark);
+    done
+}
+
+fn remove_dead_nodes_of(names: &ServiceNames) -> DeadNodes {
     use iceoryx2::node::NodeView as _;
     use iceoryx2::service::service_hash::ServiceHash;
     type Hasher = <ipc::Service as iceoryx2::service::Service>::ServiceNameHasher;
@@ -165,12 +205,13 @@ pub fn remove_dead_nodes(names: &ServiceNames) -> DeadNodes {
         ServiceHash::new::<Hasher>(&names.stats(), MessagingPattern::PublishSubscribe),
         ServiceHash::new::<Hasher>(&names.faults(), MessagingPattern::Event),
     ];
-    let cfg = crate::root::config();
-    let nodes = crate::root::IpcRoot::get().root.join(cfg.global.node.directory.to_string());
-    let (prefix, suffix) = (cfg.global.prefix.to_string(), cfg.global.node.service_tag_suffix.to_string());
-    // The services a node is registered in: one tag file `<prefix><service hash><suffix>` each in its folder.
-    let only_ours = |id: u128| -> bool {
-        let Ok(entries) = std::fs::read_dir(nodes.join(id.to_string())) else { return false };
+    // The services a node is registered in: one tag file `<prefix><service hash><suffix>` each in its folder,
+    // all under the configuration the node itself was created with (which iceoryx2's removal uses).
+    let only_ours = |id: u128, cfg: &Config| -> bool {
+        let root = std::path::PathBuf::from(cfg.global.root_path().to_string());
+        let folder = root.join(cfg.global.node.directory.to_string()).join(id.to_string());
+        let (prefix, suffix) = (cfg.global.prefix.to_string(), cfg.global.node.service_tag_suffix.to_string());
+        let Ok(entries) = std::fs::read_dir(folder) else { return false };
         entries.flatten().all(|e| {
             let file = e.file_name();
             let file = file.to_string_lossy();
@@ -181,9 +222,11 @@ pub fn remove_dead_nodes(names: &ServiceNames) -> DeadNodes {
         })
     };
     let mut done = DeadNodes::default();
-    let listed = Node::<ipc::Service>::list(cfg, |state| {
+    let listed = Node::<ipc::Service>::list(crate::root::config(), |state| {
         if let NodeState::Dead(view) = state {
-            if !only_ours(view.id().value()) {
+            // Without its details iceoryx2 would remove it under its global configuration, not the node's.
+            let ours = view.details().as_ref().is_some_and(|d| only_ours(view.id().value(), d.config()));
+            if !ours {
                 done.foreign += 1;
             } else if view.blocking_remove_stale_resources(std::time::Duration::ZERO).is_ok() {
                 done.removed += 1;

@@ -1,17 +1,17 @@
 //! Dead nodes (processes killed with SIGKILL while registered in a service) are removed per instance: a client's
 //! start and a publisher's creation of its services remove the dead nodes registered in their own instance's
 //! services only, and leave those of another instance, whose management data may be damaged (walking a damaged
-//! one aborted every node creation in the root, the next gateway's included). A gateway that died while
-//! removing them leaves a mark, and the next one skips that step for ten minutes.
+//! one aborted every node creation in the root, the next gateway's included). A process that died while
+//! removing them leaves a mark, and the others skip that step for ten minutes.
 
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant, SystemTime};
 
-use tau_ipc::services::remove_dead_nodes;
+use tau_ipc::services::{dead_node_mark, remove_dead_nodes};
 use tau_ipc::state::{PHASES, STATE_VERSION};
-use tau_ipc::{IpcRoot, PhaseSummary, PublisherSettings, Reader, ServiceNames, State, StateSource, publisher};
+use tau_ipc::{PhaseSummary, PublisherSettings, Reader, ServiceNames, State, StateSource, publisher};
 
 /// The instance the helper opens.
 const HELPER: &str = "TAU_DEAD_NODE_HELPER_INSTANCE";
@@ -39,7 +39,9 @@ impl StateSource for Counting {
 #[test]
 #[ignore = "a helper the tests below run in a child process"]
 fn helper_a_reader_that_is_killed() {
-    let instance = std::env::var(HELPER).expect("run by killed_reader");
+    let Ok(instance) = std::env::var(HELPER) else {
+        return; // run by hand (`--include-ignored`): there is nothing to open
+    };
     let mut r = Reader::<State>::new(ServiceNames::new(&instance).unwrap(), "doomed", 4).unwrap();
     let t = Instant::now();
     while !r.connect().unwrap() {
@@ -97,8 +99,8 @@ fn names(tag: &str) -> ServiceNames {
 fn an_instance_removes_its_own_dead_nodes_and_leaves_another_instances_to_it() {
     let _serial = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     let (a, b) = (names("dead-a"), names("dead-b"));
-    let pa = publisher::spawn(Counting(0), PublisherSettings::new(a.clone())).unwrap();
-    let pb = publisher::spawn(Counting(0), PublisherSettings::new(b.clone())).unwrap();
+    // (Their own removals end before the readers die, so the removals below are the only ones.)
+    let (pa, pb) = (publisher_after_its_removal(&a), publisher_after_its_removal(&b));
     killed_reader(&a);
     killed_reader(&b);
     let first = remove_dead_nodes(&a);
@@ -111,42 +113,70 @@ fn an_instance_removes_its_own_dead_nodes_and_leaves_another_instances_to_it() {
     pb.stop().unwrap();
 }
 
+/// A publisher and the end of its removal of dead nodes (on a thread of its own).
+fn publisher_after_its_removal(names: &ServiceNames) -> tau_ipc::PublisherHandle {
+    let p = publisher::spawn(Counting(0), PublisherSettings::new(names.clone())).unwrap();
+    let t = Instant::now();
+    while p.dead_node_steps() == 0 {
+        assert!(t.elapsed() < Duration::from_secs(20), "the removal of dead nodes ended");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    p
+}
+
+/// Sets the mark of `names`' removal of dead nodes, dated `age_s` ago (negative: in the future).
+fn mark_dated(names: &ServiceNames, age_s: i64) {
+    let now = SystemTime::now();
+    let at = if age_s >= 0 {
+        now - Duration::from_secs(age_s.unsigned_abs())
+    } else {
+        now + Duration::from_secs(age_s.unsigned_abs())
+    };
+    let f = std::fs::File::options().create(true).truncate(false).write(true).open(dead_node_mark(names.instance()));
+    f.unwrap().set_modified(at).unwrap();
+}
+
 #[test]
 fn a_gateway_that_finds_the_mark_of_one_that_died_removing_dead_nodes_skips_that_step_for_ten_minutes() {
     let _serial = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     let c = names("dead-mark");
-    let mark = IpcRoot::get().dir.join(format!("{}.removing-dead-nodes", c.instance()));
+    let mark = dead_node_mark(c.instance());
     let _ = std::fs::remove_file(&mark);
-    // Without a mark the publisher removes the dead reader of its service before it returns from `spawn`.
-    let first = publisher::spawn(Counting(0), PublisherSettings::new(c.clone())).unwrap();
+    // Without a mark the publisher removes the dead reader of its service.
+    let first = publisher_after_its_removal(&c);
     killed_reader(&c);
     first.stop().unwrap();
-    let second = publisher::spawn(Counting(0), PublisherSettings::new(c.clone())).unwrap();
+    let second = publisher_after_its_removal(&c);
     let left = remove_dead_nodes(&c);
-    assert_eq!((left.removed, left.failed), (0, 0), "the publisher removed the dead reader: {left:?}");
+    assert_eq!((left.removed, left.failed, &left.skipped), (0, 0, &None), "the publisher removed it: {left:?}");
     assert!(!mark.exists(), "and took its mark away");
     killed_reader(&c);
     second.stop().unwrap();
 
-    // A mark of a minute ago: a gateway died while removing dead nodes. The next one leaves them and the mark.
-    std::fs::File::create(&mark).unwrap().set_modified(SystemTime::now() - Duration::from_secs(60)).unwrap();
-    let third = publisher::spawn(Counting(0), PublisherSettings::new(c.clone())).unwrap();
+    // A mark of a minute ago: a process died while removing dead nodes. The next publisher (and a client) leaves
+    // them and the mark.
+    mark_dated(&c, 60);
+    let third = publisher_after_its_removal(&c);
     assert!(mark.exists(), "the mark stays");
+    let skipped = remove_dead_nodes(&c);
+    assert!(skipped.skipped.as_deref().is_some_and(|w| w.contains("died")), "a client skips too: {skipped:?}");
+    std::fs::remove_file(&mark).unwrap();
     let left = remove_dead_nodes(&c);
-    assert!(left.removed >= 1, "the publisher skipped removing the dead reader: {left:?}");
+    assert!(left.removed >= 1, "the publisher had left the dead reader: {left:?}");
     killed_reader(&c);
     third.stop().unwrap();
 
-    // Eleven minutes old: the next publisher tries again.
-    std::fs::File::options()
-        .write(true)
-        .open(&mark)
-        .unwrap()
-        .set_modified(SystemTime::now() - Duration::from_secs(660))
-        .unwrap();
-    let fourth = publisher::spawn(Counting(0), PublisherSettings::new(c.clone())).unwrap();
+    // Eleven minutes old, or dated in the future (a clock step; somebody's `touch`): the next publisher tries
+    // again.
+    for age_s in [660, -3600] {
+        mark_dated(&c, age_s);
+        let next = publisher_after_its_removal(&c);
+        let left = remove_dead_nodes(&c);
+        assert_eq!((left.removed, left.failed, &left.skipped), (0, 0, &None), "removed again ({age_s} s): {left:?}");
+        assert!(!mark.exists(), "the mark is gone ({age_s} s)");
+        killed_reader(&c);
+        next.stop().unwrap();
+    }
     let left = remove_dead_nodes(&c);
-    assert_eq!((left.removed, left.failed), (0, 0), "removed again after ten minutes: {left:?}");
-    assert!(!mark.exists(), "the mark is gone");
-    fourth.stop().unwrap();
+    assert!(left.removed >= 1, "{left:?}");
 }

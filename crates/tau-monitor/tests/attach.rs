@@ -1,6 +1,6 @@
 //! `tau-monitor` as a process against a publisher in this test process: it waits for a daemon that is not up
 //! yet, survives a daemon restart, and after a SIGKILL a new monitor attaches (the dead one's resources are
-//! removed when the new one's node is created). Also: the binary links `tau-ipc` and no control code.
+//! removed when the new one starts, `tau_ipc::services::remove_dead_nodes`). Also: the binary links `tau-ipc` and no control code.
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
