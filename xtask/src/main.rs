@@ -284,6 +284,15 @@ fn mutant_counts(out: &std::path::Path) -> Result<std::collections::BTreeMap<Str
     Ok(counts)
 }
 
+/// The crates whose tests check `krate`'s behaviour besides its own (tau-design's designs are checked by
+/// tau-control's tests and by tau-setup's, which design the shipped gains).
+fn tested_also_by(krate: &str) -> &'static [&'static str] {
+    match krate {
+        "tau-design" => &["tau-control", "tau-setup"],
+        _ => &[],
+    }
+}
+
 /// `cargo xtask mutants [--min-score P] [CRATE…] [-- ARGS]`: runs cargo-mutants (installed first, pinned) on the
 /// crates (default [`MUTANT_CRATES`]) in a scratch copy of the tree, prints caught / missed / timeout / unviable and
 /// the score per crate and every missed mutant, and fails if a crate scores below `P` % (default: report only).
@@ -331,6 +340,19 @@ fn mutants(args: &[String]) -> Result<()> {
     let mut all: Vec<&str> = vec!["mutants", "--no-shuffle", "-o", &out_arg];
     for c in &crates {
         all.extend(["-p", c]);
+    }
+    // A crate whose behaviour is tested from other crates as well: their tests run for every mutant too (else
+    // cargo-mutants runs the mutated crate's own tests only, and tau-design scored 1 %).
+    let mut tests_of: Vec<&str> = crates.clone();
+    for c in crates.iter().flat_map(|c| tested_also_by(c)) {
+        if !tests_of.contains(c) {
+            tests_of.push(c);
+        }
+    }
+    if tests_of.len() > crates.len() {
+        for c in &tests_of {
+            all.extend(["--test-package", c]);
+        }
     }
     all.extend(passed.iter().map(String::as_str));
     let started = std::time::Instant::now();

@@ -414,6 +414,54 @@ impl Design {
 
 #[cfg(test)]
 mod tests {
+    use super::Weights;
+
+    /// Distinct values, so that a weight in the wrong place shows.
+    fn weights(transport_delay_periods: u32, r_torque_rate: f64) -> Weights {
+        Weights {
+            period_s: 1e-3,
+            q_velocity: 2.0,
+            q_angle: 3.0,
+            q_integral: 5.0,
+            r_torque: 7.0,
+            transport_delay_periods,
+            r_torque_rate,
+            observer_process_noise_rad_per_s2: 11.0,
+            observer_measurement_noise_rad: 13.0,
+        }
+    }
+
+    #[test]
+    fn the_torque_change_is_weighed_only_with_a_delay_and_a_positive_rate_weight() {
+        assert!(weights(1, 17.0).weighs_rate());
+        assert!(weights(1, 1e-300).weighs_rate(), "any positive rate weight");
+        assert!(!weights(0, 17.0).weighs_rate(), "no delay: no previous torque in the state");
+        assert!(!weights(1, 0.0).weighs_rate(), "a rate weight of 0 means: weigh the torque itself");
+        assert!(!weights(0, 0.0).weighs_rate());
+        assert_eq!(weights(0, 17.0).with_delay(1), weights(1, 17.0));
+        assert_eq!(weights(1, 17.0).with_delay(0), weights(0, 17.0));
+    }
+
+    /// Q's diagonal block by block and R, without a delay, with one (the previous torque's block 0), and with
+    /// the torque's change weighed (that block `r_torque`, R `r_torque_rate`).
+    #[test]
+    fn q_and_r_put_each_weight_on_its_block() {
+        let diagonal = |w: &Weights| -> Vec<f64> {
+            let q = w.q();
+            assert_eq!(q.nrows(), q.ncols());
+            assert_eq!(q.sum() - q.diagonal().sum(), 0.0, "Q is diagonal");
+            q.diagonal().iter().copied().collect()
+        };
+        let blocks = |values: &[f64]| -> Vec<f64> { values.iter().flat_map(|v| [*v; 6]).collect() };
+        assert_eq!(diagonal(&weights(0, 17.0)), blocks(&[2.0, 3.0, 5.0]));
+        assert_eq!(diagonal(&weights(1, 0.0)), blocks(&[2.0, 3.0, 0.0, 5.0]));
+        assert_eq!(diagonal(&weights(1, 17.0)), blocks(&[2.0, 3.0, 7.0, 5.0]));
+        assert_eq!(diagonal(&weights(2, 17.0)).len(), 24, "one period of delay in the state at most");
+        for (w, r) in [(weights(0, 17.0), 7.0), (weights(1, 0.0), 7.0), (weights(1, 17.0), 17.0)] {
+            assert_eq!(w.r(), nalgebra::DMatrix::identity(6, 6) * r, "{w:?}");
+        }
+    }
+
     #[test]
     fn parallel_map_keeps_the_order_for_any_thread_count() {
         let items: Vec<u32> = (0..27).collect();
