@@ -105,10 +105,28 @@ fn the_binary_reaches_contact_and_ends_on_sigterm_with_zero_torque() {
         .env("RUST_LOG", "info")
         .env("RUNTIME_DIRECTORY", crate::private_runtime_dir())
         .env_remove("NOTIFY_SOCKET")
-        .stderr(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(5_500));
+    // Stopped after two whole seconds in contact by its own log (`contact: … contact 100 % of the second`), at
+    // least 5.5 s after the start: a slow start on a loaded machine must not leave the approach in the last
+    // second the summary measures.
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    let err = child.stderr.take().unwrap();
+    std::thread::spawn(move || {
+        use std::io::BufRead;
+        for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let started = std::time::Instant::now();
+    let mut in_contact = 0;
+    while in_contact < 2 || started.elapsed() < Duration::from_millis(5_500) {
+        assert!(started.elapsed() < Duration::from_secs(40), "two seconds in contact within 40 s: {in_contact}");
+        if rx.recv_timeout(Duration::from_millis(100)).is_ok_and(|l| l.contains("contact 100 % of the second")) {
+            in_contact += 1;
+        }
+    }
     assert!(Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap().success());
     let status = child.wait().unwrap();
     assert_eq!(status.code(), Some(0));
